@@ -1,0 +1,41 @@
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "ptsil/cloud.h"
+
+namespace ptsil {
+
+/// Options for the k-nearest-neighbour graph.
+struct KnnOptions {
+  int k = 16;       // neighbours per point, the point itself excluded (paper §6: 16)
+  int threads = 0;  // worker threads, 0 = all cores
+};
+
+/// The k nearest neighbours of every point, the point itself excluded, in input-order ids.
+/// Row i (neighbors[i*k .. i*k+k)) lists point i's neighbours by increasing distance, ties broken
+/// by smaller id, so the graph is deterministic. Exact duplicates of a point appear as neighbours
+/// at distance 0. When the cloud has fewer than k+1 points, k is reduced to n-1.
+struct KnnGraph {
+  int k = 0;
+  std::vector<PointId> neighbors;  // n*k ids
+  std::vector<float> distances;    // n*k Euclidean distances (not squared)
+  /// Point ids in spatial (Morton) order: passes iterate in this order for cache locality.
+  std::vector<PointId> spatial_order;
+
+  std::size_t size() const { return k == 0 ? spatial_order.size() : neighbors.size() / k; }
+  const PointId* Row(PointId i) const { return neighbors.data() + std::size_t(i) * k; }
+  const float* RowDistances(PointId i) const { return distances.data() + std::size_t(i) * k; }
+};
+
+/// Builds the kNN graph with a nanoflann k-d tree, querying points in Morton order on
+/// options.threads threads. Throws Error(kInvalidArgument) for k < 1 or non-finite points.
+KnnGraph ComputeKnn(const Points& points, const KnnOptions& options = {},
+                    const ProgressFn& progress = {});
+
+/// Point ids sorted by the Morton code of their position quantised on a 2^21 grid over the
+/// bounding box (ties by id).
+std::vector<PointId> MortonOrder(const Points& points);
+
+}  // namespace ptsil

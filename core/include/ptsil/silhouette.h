@@ -1,0 +1,107 @@
+#pragma once
+
+// The silhouette service's core API: an immutable per-dataset engine shared read-only by every
+// viewer, and a small per-viewer tracker that turns eye positions into deltas (paper §3, §5).
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "ptsil/cloud.h"
+#include "ptsil/umbrella.h"
+
+namespace ptsil {
+
+/// How boundary edges of partial umbrellas take part in the silhouette test (§3).
+enum class BoundaryMode : std::uint8_t {
+  kNone,         // boundary edges are ignored: only the faces decide
+  kFrontFacing,  // a boundary edge is a silhouette when its face is front-facing
+  kAlwaysOn,     // a boundary edge is always a silhouette (an implied back-facing face)
+};
+
+/// Which classifier answers a view.
+enum class SilhouetteMethod : std::uint8_t {
+  kSgs,        // silhouette-generating sets of the umbrellas (the paper's method)
+  kThreshold,  // normal thresholding: |n_p·(e−p)| < t·|e−p| (Zakaria & Seidel, the baseline)
+};
+
+struct SilhouetteOptions {
+  BoundaryMode boundary_mode = BoundaryMode::kFrontFacing;  // see sgs.h for why
+  int threads = 0;  // worker threads for building the index, 0 = all cores
+};
+
+/// A consensus silhouette arc or a boundary arc: an edge between two points, first < second.
+using Arc = std::array<PointId, 2>;
+
+/// What changed between two views.
+struct SilhouetteDelta {
+  std::vector<PointId> added;    // sorted ids that entered the silhouette
+  std::vector<PointId> removed;  // sorted ids that left it
+  std::vector<Arc> arcs_added;   // sorted consensus arcs that appeared (when arcs are tracked)
+  std::vector<Arc> arcs_removed;
+};
+
+/// Per-dataset, immutable after construction, shared by all viewers: points, umbrellas, the
+/// Hough-space octree over the umbrella faces, boundary arcs and feature weights.
+class SilhouetteEngine {
+ public:
+  SilhouetteEngine(Points points, Umbrellas umbrellas, const SilhouetteOptions& options = {});
+  ~SilhouetteEngine();
+  SilhouetteEngine(const SilhouetteEngine&) = delete;
+  SilhouetteEngine& operator=(const SilhouetteEngine&) = delete;
+
+  const Points& points() const;
+  const Umbrellas& umbrellas() const;
+  const std::vector<float>& feature_weights() const;  // per point, [0, 1] (§5)
+  const std::vector<Arc>& boundary_arcs() const;       // sorted
+  std::size_t IndexBytes() const;                      // bytes of the Hough index
+
+  /// The exact SGS predicate for one point (reference; used by the index for final decisions).
+  bool IsSilhouette(PointId p, const Eigen::Vector3d& eye) const;
+  /// Sorted silhouette ids for `eye` by testing every point (the reference implementation).
+  std::vector<PointId> BruteForce(const Eigen::Vector3d& eye) const;
+  /// Sorted silhouette ids for `eye` through the Hough index (equal to BruteForce).
+  std::vector<PointId> Extract(const Eigen::Vector3d& eye) const;
+  /// Sorted ids of points whose status may differ between eyes `from` and `to` (a superset of
+  /// the points that do change), found through B(from) Δ B(to) in the index.
+  std::vector<PointId> Candidates(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const;
+  /// Sorted normal-thresholding silhouette for `eye` with threshold t.
+  std::vector<PointId> Threshold(const Eigen::Vector3d& eye, double t) const;
+  /// Sorted consensus silhouette arcs among the given sorted silhouette ids (§5).
+  std::vector<Arc> ConsensusArcs(const std::vector<PointId>& silhouette,
+                                 const Eigen::Vector3d& eye) const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// One viewer's state: the set it last reported and the eye it was computed for. Small (the set
+/// plus a few words), so one server holds many. Not thread-safe; one per stream.
+class SilhouetteTracker {
+ public:
+  SilhouetteTracker(std::shared_ptr<const SilhouetteEngine> engine, SilhouetteMethod method,
+                    double threshold, bool track_arcs);
+  /// Moves the eye and returns what changed relative to the previous call (the first call: all).
+  SilhouetteDelta Update(const Eigen::Vector3d& eye);
+  /// Forgets the reported set, so the next Update returns everything (a full resync).
+  void Reset();
+  const std::vector<PointId>& silhouette() const { return silhouette_; }  // sorted
+  const std::vector<Arc>& arcs() const { return arcs_; }                  // sorted
+  std::size_t MemoryBytes() const;
+
+ private:
+  std::shared_ptr<const SilhouetteEngine> engine_;
+  SilhouetteMethod method_;
+  double threshold_;
+  bool track_arcs_;
+  bool has_eye_ = false;
+  Eigen::Vector3d eye_ = Eigen::Vector3d::Zero();
+  std::vector<PointId> silhouette_;
+  std::vector<Arc> arcs_;
+};
+
+}  // namespace ptsil

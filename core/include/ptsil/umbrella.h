@@ -1,0 +1,107 @@
+#pragma once
+
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "ptsil/cloud.h"
+#include "ptsil/knn.h"
+
+namespace ptsil {
+
+constexpr double kPi = 3.14159265358979323846;
+
+/// Parameters of the umbrella construction (paper §4, Figure 5; defaults from §6).
+struct UmbrellaOptions {
+  int k = 16;                 // |Q_k(p)|: nearest neighbours considered per point
+  double omega = kPi / 6;     // ω: largest angle between an edge pq and the reference plane (§4.1)
+  double omega_t = kPi / 36;  // ω_t: half-width of the marginal band [ω−ω_t, ω+ω_t] where q is
+                              // kept only if |pq| < γ·r_tG (§4.1). The paper gives no value; 5° is
+                              // ours (see README, "Choosing ω_t").
+  double phi = kPi - kPi / 6;  // φ: a triangle whose angle at p exceeds φ is a concave boundary
+                               // (§4.3); the paper uses φ = π − ω
+  double gamma = 2.0;  // γ: triangles with circumradius r_t > γ·r_tG mark a boundary (§4.3)
+  int threads = 0;     // worker threads, 0 = all cores
+};
+
+/// Throws Error(kInvalidArgument) naming the first out-of-range field.
+void ValidateOptions(const UmbrellaOptions& options);
+
+/// Per-point flags of Umbrellas::flags.
+enum PointFlag : std::uint8_t {
+  kTrusted = 1,          // the canonical Gabriel triangle t_G(p) passed the trust test (§4.4)
+  kBoundary = 2,         // p lies on a surface boundary: an umbrella boundary edge that no other
+                         // umbrella of p shares (after §4.5)
+  kMultiUmbrella = 4,    // p has two or more (partial) umbrellas: a sharp feature
+};
+
+/// The local reconstruction of every point: zero or more umbrellas (one-ring fans) per point.
+///
+/// Umbrella u belongs to point owner[u]; its ring is ring[ring_begin[u] .. ring_begin[u+1]), the
+/// neighbours in counter-clockwise order about the umbrella's plane. Slot j spans face
+/// (owner, ring[j], ring[j+1], cyclically) unless open[j] is set, in which case that face is absent:
+/// a complete umbrella has no open slot; a partial one has its open slot(s), the ring rotated so that
+/// the last slot is open. The radial edge owner–ring[j] is a boundary edge iff slot j or slot j−1
+/// is open. Faces of one umbrella are oriented alike, and the umbrellas of one point are oriented
+/// consistently with each other through the boundary edges they share, so (q_j − p) × (q_{j+1} − p)
+/// is a consistent face normal over all of p's umbrellas.
+///
+/// Storage is flat (no per-point allocation); umbrellas are stored in spatial order, so use
+/// first_umbrella / umbrella_count to find a point's umbrellas.
+struct Umbrellas {
+  // Per point, indexed by PointId.
+  std::vector<std::uint32_t> first_umbrella;  // index of the point's first (main) umbrella
+  std::vector<std::uint8_t> umbrella_count;   // how many umbrellas (0..3)
+  std::vector<std::uint8_t> flags;            // PointFlag bits
+  std::vector<Eigen::Vector3f> normals;       // unit unoriented normal of the main umbrella; zero
+                                              // when the point has no umbrella
+  // Per umbrella.
+  std::vector<std::uint32_t> ring_begin;  // size U+1
+  std::vector<PointId> owner;             // size U
+  // Per ring slot.
+  std::vector<PointId> ring;        // neighbour ids
+  std::vector<std::uint8_t> open;   // 1 when the face after this slot is absent
+
+  std::size_t num_points() const { return first_umbrella.size(); }
+  std::size_t num_umbrellas() const { return owner.size(); }
+  std::size_t RingSize(std::size_t u) const { return ring_begin[u + 1] - ring_begin[u]; }
+  bool IsComplete(std::size_t u) const;
+  std::size_t NumFaces(std::size_t u) const;
+  /// Bytes held by the arrays above.
+  std::size_t MemoryBytes() const;
+};
+
+/// Calls f(p, a, b) for every face (p, a, b) of umbrella u, in ring order.
+template <typename F>
+void ForEachFace(const Umbrellas& umbrellas, std::size_t u, F&& f) {
+  const std::uint32_t begin = umbrellas.ring_begin[u], end = umbrellas.ring_begin[u + 1];
+  const std::uint32_t m = end - begin;
+  for (std::uint32_t j = 0; j < m; ++j) {
+    if (umbrellas.open[begin + j]) continue;
+    f(umbrellas.owner[u], umbrellas.ring[begin + j], umbrellas.ring[begin + (j + 1) % m]);
+  }
+}
+
+/// Summary counts, as reported by the service.
+struct UmbrellaStats {
+  std::size_t points = 0;
+  std::size_t umbrellas = 0;
+  std::size_t faces = 0;
+  std::size_t without_umbrella = 0;  // points with no umbrella at all
+  std::size_t trusted = 0;
+  std::size_t boundary = 0;
+  std::size_t multi_umbrella = 0;
+};
+UmbrellaStats ComputeStats(const Umbrellas& umbrellas);
+
+/// Builds every point's umbrellas in the three passes of Figure 5: one-rings from trusted Gabriel
+/// triangles (§4.1–4.3), multi-umbrellas from trusted neighbours' normals (§4.4), and boundary
+/// consistency through reciprocal edges (§4.5). `knn` must have k ≥ options.k (only the first
+/// options.k neighbours are used). Results are identical for any thread count.
+Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const UmbrellaOptions& options,
+                         const ProgressFn& progress = {});
+
+}  // namespace ptsil

@@ -1,0 +1,22 @@
+include(GoogleTest)
+
+# One executable per *_test.cc file, so tests mirror the modules they test.
+function(ptsil_add_tests dir)
+  cmake_parse_arguments(ARG "" "" "LIBS" ${ARGN})
+  file(GLOB tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/*_test.cc)
+  foreach(src ${tests})
+    get_filename_component(name ${src} NAME_WE)
+    set(target ${dir}_${name})
+    add_executable(${target} ${src})
+    target_link_libraries(${target} PRIVATE ${ARG_LIBS} GTest::gtest GTest::gtest_main ptsil_build_flags)
+    gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS ${dir})
+  endforeach()
+endfunction()
+
+ptsil_add_tests(core LIBS ptsil::core)
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/quality/CMakeLists.txt)
+  add_subdirectory(quality)
+endif()
+if(PTSIL_BUILD_SERVICE AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/service/CMakeLists.txt)
+  add_subdirectory(service)
+endif()
