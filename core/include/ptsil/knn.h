@@ -9,8 +9,10 @@ namespace ptsil {
 
 /// Options for the k-nearest-neighbour graph.
 struct KnnOptions {
-  int k = 16;       // neighbours per point, the point itself excluded (paper §6: 16)
-  int threads = 0;  // worker threads, 0 = all cores
+  int k = 16;          // neighbours per point, the point itself excluded (paper §6: 16)
+  int threads = 0;     // worker threads, 0 = all cores
+  int leaf_size = 16;  // most points per k-d tree leaf: a speed knob only, the graph does not
+                       // depend on it (bench/preprocess_bench.cc --leaf-sizes measures it)
 };
 
 /// The k nearest neighbours of every point, the point itself excluded, in input-order ids.
@@ -30,12 +32,18 @@ struct KnnGraph {
 };
 
 /// Builds the kNN graph with a nanoflann k-d tree, querying points in Morton order on
-/// options.threads threads. Throws Error(kInvalidArgument) for k < 1 or non-finite points.
+/// options.threads threads. The graph is exact: row i holds the k smallest (distance, id) pairs
+/// over all other points, whatever the thread count or leaf size. Clouds of 0 or 1 points give
+/// k = 0 and no neighbours. `progress` is called about every few thousand points, from worker
+/// threads but never concurrently; returning false makes ComputeKnn throw Error(kCancelled).
+/// Throws Error(kInvalidArgument) for k < 1, leaf_size < 1, non-finite points (naming the first
+/// one) or a bounding box so large that squared distances overflow.
 KnnGraph ComputeKnn(const Points& points, const KnnOptions& options = {},
                     const ProgressFn& progress = {});
 
 /// Point ids sorted by the Morton code of their position quantised on a 2^21 grid over the
-/// bounding box (ties by id).
-std::vector<PointId> MortonOrder(const Points& points);
+/// bounding cube (the bounding box's largest side on every axis; ties by id), computed on
+/// `threads` threads (0 = all cores). Throws Error(kInvalidArgument) for non-finite points.
+std::vector<PointId> MortonOrder(const Points& points, int threads = 0);
 
 }  // namespace ptsil
