@@ -1,0 +1,44 @@
+#pragma once
+
+// A dataset's durable form: a versioned, checksummed binary file holding the points, the umbrella
+// parameters and (once preprocessed) the umbrellas, so a restarted server serves it again without
+// re-upload and without recomputing umbrellas.
+
+#include <cstdint>
+#include <string>
+
+#include "ptsil/cloud.h"
+#include "ptsil/umbrella.h"
+
+namespace ptsil {
+
+/// Everything stored for one dataset.
+struct Snapshot {
+  std::string name;               // the dataset's name (its id)
+  UmbrellaOptions options;        // the parameters the umbrellas were (or will be) built with;
+                                  // `threads` is not stored and reads back as 0
+  Points points;                  // in input order
+  bool has_umbrellas = false;     // false: stored right after upload, preprocessing not done
+  Umbrellas umbrellas;            // valid when has_umbrellas
+  double preprocess_seconds = 0;  // wall time the preprocessing took, for statistics
+};
+
+/// Current on-disk format version. Files of other versions are rejected.
+constexpr std::uint32_t kSnapshotVersion = 1;
+
+/// Writes `snapshot` to `path` atomically: to `path + ".tmp"`, fsync, rename over `path`, fsync
+/// the directory; a crash leaves either the old file or the new one. Layout: a 40-byte header
+/// (magic "PTSILSNP", version, payload size, CRC-32C of the payload, CRC-32C of the header), then
+/// the payload: little-endian fields and arrays, each array preceded by its element count.
+/// Throws Error(kNotFound) if the directory does not exist and Error(kInternal) on I/O failure.
+void WriteSnapshot(const std::string& path, const Snapshot& snapshot);
+
+/// Reads and verifies a snapshot. Throws Error(kNotFound) for a missing file and Error(kDataLoss)
+/// for a bad magic, an unsupported version, a truncated file, a checksum mismatch or contents that
+/// are inconsistent (array sizes, ids out of range); the message names the file and what failed.
+Snapshot ReadSnapshot(const std::string& path);
+
+/// CRC-32C (Castagnoli) of `size` bytes, continuing from `crc` (0 to start).
+std::uint32_t Crc32c(const void* data, std::size_t size, std::uint32_t crc = 0);
+
+}  // namespace ptsil

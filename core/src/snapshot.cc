@@ -1,0 +1,418 @@
+#include "ptsil/snapshot.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <array>
+#include <cerrno>
+#include <cstring>
+#include <limits>
+#include <type_traits>
+#include <vector>
+
+#include "ptsil/error.h"
+
+namespace ptsil {
+namespace {
+
+static_assert(sizeof(Eigen::Vector3d) == 24 && sizeof(Eigen::Vector3f) == 12,
+              "points and normals are stored as packed arrays");
+
+constexpr char kMagic[8] = {'P', 'T', 'S', 'I', 'L', 'S', 'N', 'P'};
+constexpr std::size_t kHeaderSize = 40;
+
+bool LittleEndianHost() {
+  const std::uint16_t one = 1;
+  unsigned char first;
+  std::memcpy(&first, &one, 1);
+  return first == 1;
+}
+
+// Table for the byte-at-a-time CRC-32C (reflected polynomial 0x82F63B78).
+struct CrcTable {
+  std::array<std::array<std::uint32_t, 256>, 8> t{};
+  CrcTable() {
+    for (std::uint32_t i = 0; i < 256; ++i) {
+      std::uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c >> 1) ^ (0x82F63B78u & (0u - (c & 1u)));
+      t[0][i] = c;
+    }
+    for (std::uint32_t i = 0; i < 256; ++i) {
+      for (int s = 1; s < 8; ++s) t[s][i] = (t[s - 1][i] >> 8) ^ t[0][t[s - 1][i] & 0xFF];
+    }
+  }
+};
+
+std::uint32_t Crc32cSoftware(const unsigned char* p, std::size_t n, std::uint32_t c) {
+  static const CrcTable table;
+  const auto& t = table.t;
+  while (n >= 8) {  // slicing-by-8
+    std::uint64_t word;
+    std::memcpy(&word, p, 8);
+    word ^= c;
+    c = t[7][word & 0xFF] ^ t[6][(word >> 8) & 0xFF] ^ t[5][(word >> 16) & 0xFF] ^
+        t[4][(word >> 24) & 0xFF] ^ t[3][(word >> 32) & 0xFF] ^ t[2][(word >> 40) & 0xFF] ^
+        t[1][(word >> 48) & 0xFF] ^ t[0][word >> 56];
+    p += 8;
+    n -= 8;
+  }
+  while (n--) c = (c >> 8) ^ t[0][(c ^ *p++) & 0xFF];
+  return c;
+}
+
+#if defined(__x86_64__)
+__attribute__((target("sse4.2"))) std::uint32_t Crc32cHardware(const unsigned char* p,
+                                                               std::size_t n, std::uint32_t c) {
+  std::uint64_t c64 = c;
+  while (n >= 8) {
+    std::uint64_t word;
+    std::memcpy(&word, p, 8);
+    c64 = __builtin_ia32_crc32di(c64, word);
+    p += 8;
+    n -= 8;
+  }
+  c = static_cast<std::uint32_t>(c64);
+  while (n--) c = __builtin_ia32_crc32qi(c, *p++);
+  return c;
+}
+#endif
+
+std::string ErrnoText() { return std::strerror(errno); }
+
+// Sequential writer that checksums the payload as it goes.
+class Writer {
+ public:
+  Writer(int fd, const std::string& path) : fd_(fd), path_(path) {}
+
+  void Raw(const void* data, std::size_t size) {
+    const auto* p = static_cast<const char*>(data);
+    std::size_t left = size;
+    while (left > 0) {
+      const ssize_t w = ::write(fd_, p, left);
+      if (w < 0) {
+        if (errno == EINTR) continue;
+        throw Error(ErrorCode::kInternal, "cannot write " + path_ + ": " + ErrnoText());
+      }
+      p += w;
+      left -= static_cast<std::size_t>(w);
+    }
+  }
+  void Payload(const void* data, std::size_t size) {
+    crc_ = Crc32c(data, size, crc_);
+    bytes_ += size;
+    Raw(data, size);
+  }
+  template <typename T>
+  void Value(T v) {
+    static_assert(std::is_trivially_copyable<T>::value, "plain values only");
+    Payload(&v, sizeof(T));
+  }
+  template <typename T>
+  void Array(const std::vector<T>& v) {
+    Value<std::uint64_t>(v.size());
+    Payload(v.data(), v.size() * sizeof(T));
+  }
+  std::uint32_t crc() const { return crc_; }
+  std::uint64_t bytes() const { return bytes_; }
+
+ private:
+  int fd_;
+  const std::string& path_;
+  std::uint32_t crc_ = 0;
+  std::uint64_t bytes_ = 0;
+};
+
+struct Header {
+  std::uint32_t version = 0;
+  std::uint64_t payload_size = 0;
+  std::uint32_t payload_crc = 0;
+};
+
+std::array<unsigned char, kHeaderSize> EncodeHeader(const Header& h) {
+  std::array<unsigned char, kHeaderSize> b{};
+  std::memcpy(b.data(), kMagic, 8);
+  std::memcpy(b.data() + 8, &h.version, 4);
+  // bytes 12..15: reserved flags (0)
+  std::memcpy(b.data() + 16, &h.payload_size, 8);
+  std::memcpy(b.data() + 24, &h.payload_crc, 4);
+  // bytes 28..31 reserved (0); 32..35 header CRC over bytes 0..31; 36..39 reserved (0)
+  const std::uint32_t header_crc = Crc32c(b.data(), 32);
+  std::memcpy(b.data() + 32, &header_crc, 4);
+  return b;
+}
+
+// Reads the payload in place from a file, bounded by the payload size the header announced, so
+// that a corrupted count can never make us allocate more than the file holds.
+class Reader {
+ public:
+  Reader(int fd, const std::string& path, std::uint64_t size) : fd_(fd), path_(path), left_(size) {}
+
+  void Payload(void* data, std::size_t size, const char* what) {
+    if (size > left_) Truncated(what);
+    auto* p = static_cast<char*>(data);
+    std::size_t want = size;
+    while (want > 0) {
+      const ssize_t r = ::read(fd_, p, want);
+      if (r < 0) {
+        if (errno == EINTR) continue;
+        throw Error(ErrorCode::kDataLoss, "cannot read " + path_ + ": " + ErrnoText());
+      }
+      if (r == 0) Truncated(what);
+      p += r;
+      want -= static_cast<std::size_t>(r);
+    }
+    crc_ = Crc32c(data, size, crc_);
+    left_ -= size;
+    offset_ += size;
+  }
+  template <typename T>
+  T Value(const char* what) {
+    T v;
+    Payload(&v, sizeof(T), what);
+    return v;
+  }
+  template <typename T>
+  void Array(std::vector<T>* v, const char* what) {
+    const std::uint64_t count = Value<std::uint64_t>(what);
+    if (count > left_ / sizeof(T)) {
+      throw Error(ErrorCode::kDataLoss, path_ + ": " + what + " claims " + std::to_string(count) +
+                                            " elements at payload byte " + std::to_string(offset_) +
+                                            ", more than the file holds");
+    }
+    v->resize(count);
+    Payload(v->data(), count * sizeof(T), what);
+  }
+  [[noreturn]] void Truncated(const char* what) const {
+    throw Error(ErrorCode::kDataLoss,
+                path_ + ": truncated in " + what + " at payload byte " + std::to_string(offset_));
+  }
+  std::uint32_t crc() const { return crc_; }
+  std::uint64_t left() const { return left_; }
+
+ private:
+  int fd_;
+  const std::string& path_;
+  std::uint64_t left_;
+  std::uint64_t offset_ = 0;
+  std::uint32_t crc_ = 0;
+};
+
+[[noreturn]] void Inconsistent(const std::string& path, const std::string& what) {
+  throw Error(ErrorCode::kDataLoss, path + ": inconsistent contents: " + what);
+}
+
+// Checks the invariants the engine relies on, so that a file that passes its checksum but was
+// written wrongly still cannot make the server index out of bounds.
+void CheckUmbrellas(const std::string& path, std::size_t n, const Umbrellas& u) {
+  if (u.first_umbrella.size() != n || u.umbrella_count.size() != n || u.flags.size() != n ||
+      u.normals.size() != n) {
+    Inconsistent(path, "per-point umbrella arrays do not have one entry per point");
+  }
+  const std::size_t num = u.owner.size();
+  if (u.ring_begin.size() != num + 1) Inconsistent(path, "ring_begin size is not umbrellas + 1");
+  if (u.ring_begin[0] != 0 || u.ring_begin[num] != u.ring.size()) {
+    Inconsistent(path, "ring_begin does not span the ring array");
+  }
+  if (u.open.size() != u.ring.size()) Inconsistent(path, "open and ring differ in size");
+  for (std::size_t i = 0; i < num; ++i) {
+    if (u.ring_begin[i] > u.ring_begin[i + 1]) {
+      Inconsistent(path, "ring_begin decreases at umbrella " + std::to_string(i));
+    }
+    if (u.owner[i] >= n) Inconsistent(path, "owner of umbrella " + std::to_string(i));
+  }
+  for (std::size_t j = 0; j < u.ring.size(); ++j) {
+    if (u.ring[j] >= n) Inconsistent(path, "ring slot " + std::to_string(j) + " names no point");
+  }
+  for (std::size_t p = 0; p < n; ++p) {
+    const std::size_t c = u.umbrella_count[p];
+    if (c == 0) continue;
+    if (u.first_umbrella[p] >= num || c > num - u.first_umbrella[p] ||
+        u.owner[u.first_umbrella[p]] != p) {
+      Inconsistent(path, "umbrellas of point " + std::to_string(p));
+    }
+  }
+}
+
+void FsyncDirectoryOf(const std::string& path) {
+  const std::size_t slash = path.find_last_of('/');
+  const std::string dir =
+      slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
+  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0)
+    throw Error(ErrorCode::kInternal, "cannot open directory " + dir + ": " + ErrnoText());
+  const int rc = ::fsync(fd);
+  const std::string err = rc != 0 ? ErrnoText() : "";
+  ::close(fd);
+  if (rc != 0) throw Error(ErrorCode::kInternal, "cannot fsync directory " + dir + ": " + err);
+}
+
+}  // namespace
+
+std::uint32_t Crc32c(const void* data, std::size_t size, std::uint32_t crc) {
+  const auto* p = static_cast<const unsigned char*>(data);
+  std::uint32_t c = ~crc;
+#if defined(__x86_64__)
+  static const bool hardware = __builtin_cpu_supports("sse4.2");
+  c = hardware ? Crc32cHardware(p, size, c) : Crc32cSoftware(p, size, c);
+#else
+  c = Crc32cSoftware(p, size, c);
+#endif
+  return ~c;
+}
+
+void WriteSnapshot(const std::string& path, const Snapshot& s) {
+  if (!LittleEndianHost()) throw Error(ErrorCode::kInternal, "snapshots need a little-endian host");
+  const std::string tmp = path + ".tmp";
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) {
+    const ErrorCode code = errno == ENOENT ? ErrorCode::kNotFound : ErrorCode::kInternal;
+    throw Error(code, "cannot create " + tmp + ": " + ErrnoText());
+  }
+  try {
+    Writer w(fd, tmp);
+    w.Raw(std::array<unsigned char, kHeaderSize>{}.data(), kHeaderSize);  // placeholder
+    w.Value<std::uint64_t>(s.name.size());
+    w.Payload(s.name.data(), s.name.size());
+    w.Value<std::int32_t>(s.options.k);
+    w.Value<double>(s.options.omega);
+    w.Value<double>(s.options.omega_t);
+    w.Value<double>(s.options.phi);
+    w.Value<double>(s.options.gamma);
+    w.Value<double>(s.preprocess_seconds);
+    w.Array(s.points);
+    w.Value<std::uint8_t>(s.has_umbrellas ? 1 : 0);
+    if (s.has_umbrellas) {
+      const Umbrellas& u = s.umbrellas;
+      w.Array(u.first_umbrella);
+      w.Array(u.umbrella_count);
+      w.Array(u.flags);
+      w.Array(u.normals);
+      w.Array(u.ring_begin);
+      w.Array(u.owner);
+      w.Array(u.ring);
+      w.Array(u.open);
+    }
+    Header h;
+    h.version = kSnapshotVersion;
+    h.payload_size = w.bytes();
+    h.payload_crc = w.crc();
+    const auto header = EncodeHeader(h);
+    if (::pwrite(fd, header.data(), kHeaderSize, 0) != static_cast<ssize_t>(kHeaderSize)) {
+      throw Error(ErrorCode::kInternal, "cannot write header of " + tmp + ": " + ErrnoText());
+    }
+    if (::fsync(fd) != 0)
+      throw Error(ErrorCode::kInternal, "cannot fsync " + tmp + ": " + ErrnoText());
+  } catch (...) {
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    throw;
+  }
+  if (::close(fd) != 0) {
+    ::unlink(tmp.c_str());
+    throw Error(ErrorCode::kInternal, "cannot close " + tmp + ": " + ErrnoText());
+  }
+  if (::rename(tmp.c_str(), path.c_str()) != 0) {
+    const std::string err = ErrnoText();
+    ::unlink(tmp.c_str());
+    throw Error(ErrorCode::kInternal, "cannot rename " + tmp + " to " + path + ": " + err);
+  }
+  FsyncDirectoryOf(path);
+}
+
+Snapshot ReadSnapshot(const std::string& path) {
+  if (!LittleEndianHost()) throw Error(ErrorCode::kInternal, "snapshots need a little-endian host");
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) {
+    const ErrorCode code = errno == ENOENT ? ErrorCode::kNotFound : ErrorCode::kDataLoss;
+    throw Error(code, "cannot open " + path + ": " + ErrnoText());
+  }
+  struct Closer {
+    int fd;
+    ~Closer() { ::close(fd); }
+  } closer{fd};
+
+  struct stat st {};
+  if (::fstat(fd, &st) != 0) throw Error(ErrorCode::kDataLoss, "cannot stat " + path);
+  std::array<unsigned char, kHeaderSize> hb{};
+  std::size_t got = 0;
+  while (got < kHeaderSize) {
+    const ssize_t r = ::read(fd, hb.data() + got, kHeaderSize - got);
+    if (r < 0 && errno == EINTR) continue;
+    if (r <= 0) {
+      throw Error(ErrorCode::kDataLoss, path + ": truncated header (" + std::to_string(got) +
+                                            " of " + std::to_string(kHeaderSize) + " bytes)");
+    }
+    got += static_cast<std::size_t>(r);
+  }
+  if (std::memcmp(hb.data(), kMagic, 8) != 0) {
+    throw Error(ErrorCode::kDataLoss, path + ": not a ptsil snapshot (bad magic at byte 0)");
+  }
+  std::uint32_t header_crc;
+  std::memcpy(&header_crc, hb.data() + 32, 4);
+  const bool reserved_zero = hb[36] == 0 && hb[37] == 0 && hb[38] == 0 && hb[39] == 0;
+  if (Crc32c(hb.data(), 32) != header_crc || !reserved_zero) {
+    throw Error(ErrorCode::kDataLoss, path + ": header checksum mismatch");
+  }
+  Header h;
+  std::memcpy(&h.version, hb.data() + 8, 4);
+  std::memcpy(&h.payload_size, hb.data() + 16, 8);
+  std::memcpy(&h.payload_crc, hb.data() + 24, 4);
+  if (h.version != kSnapshotVersion) {
+    throw Error(ErrorCode::kDataLoss, path + ": unsupported snapshot version " +
+                                          std::to_string(h.version) + " (this build reads " +
+                                          std::to_string(kSnapshotVersion) + ")");
+  }
+  const std::uint64_t file_size = static_cast<std::uint64_t>(st.st_size);
+  if (file_size != kHeaderSize + h.payload_size) {
+    throw Error(ErrorCode::kDataLoss,
+                path + ": size " + std::to_string(file_size) + " bytes, header announces " +
+                    std::to_string(kHeaderSize + h.payload_size) + " (truncated or trailing data)");
+  }
+
+  Snapshot s;
+  Reader r(fd, path, h.payload_size);
+  const auto name_size = r.Value<std::uint64_t>("name length");
+  if (name_size > 4096) Inconsistent(path, "name length " + std::to_string(name_size));
+  s.name.resize(name_size);
+  r.Payload(s.name.data(), name_size, "name");
+  s.options.k = r.Value<std::int32_t>("options.k");
+  s.options.omega = r.Value<double>("options.omega");
+  s.options.omega_t = r.Value<double>("options.omega_t");
+  s.options.phi = r.Value<double>("options.phi");
+  s.options.gamma = r.Value<double>("options.gamma");
+  s.options.threads = 0;
+  s.preprocess_seconds = r.Value<double>("preprocess_seconds");
+  r.Array(&s.points, "points");
+  const auto has = r.Value<std::uint8_t>("has_umbrellas");
+  if (has > 1) Inconsistent(path, "has_umbrellas flag " + std::to_string(has));
+  s.has_umbrellas = has == 1;
+  if (s.has_umbrellas) {
+    Umbrellas& u = s.umbrellas;
+    r.Array(&u.first_umbrella, "first_umbrella");
+    r.Array(&u.umbrella_count, "umbrella_count");
+    r.Array(&u.flags, "flags");
+    r.Array(&u.normals, "normals");
+    r.Array(&u.ring_begin, "ring_begin");
+    r.Array(&u.owner, "owner");
+    r.Array(&u.ring, "ring");
+    r.Array(&u.open, "open");
+  }
+  if (r.left() != 0) {
+    throw Error(ErrorCode::kDataLoss,
+                path + ": " + std::to_string(r.left()) + " unexpected bytes after the payload");
+  }
+  if (r.crc() != h.payload_crc) {
+    throw Error(ErrorCode::kDataLoss, path + ": payload checksum mismatch (the file is corrupted)");
+  }
+  // The checksum passed; still verify what the engine indexes with.
+  for (std::size_t i = 0; i < s.points.size(); ++i) {
+    if (!s.points[i].allFinite())
+      Inconsistent(path, "point " + std::to_string(i) + " is not finite");
+  }
+  if (s.points.size() > std::numeric_limits<PointId>::max()) Inconsistent(path, "too many points");
+  if (s.has_umbrellas) CheckUmbrellas(path, s.points.size(), s.umbrellas);
+  return s;
+}
+
+}  // namespace ptsil

@@ -1,0 +1,202 @@
+#include "ptsil/snapshot.h"
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "ptsil/error.h"
+
+namespace ptsil {
+namespace {
+
+std::string TempPath(const std::string& leaf) {
+  return ::testing::TempDir() + "/snapshot_test_" + std::to_string(::getpid()) + "_" + leaf;
+}
+
+std::vector<char> ReadBytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::vector<char>(std::istreambuf_iterator<char>(in), {});
+}
+
+void WriteBytes(const std::string& path, const std::vector<char>& bytes) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
+// A square pyramid: apex 4 over the base 0..3. The apex has one complete umbrella over the base;
+// base point 0 has a partial umbrella (two faces and an open slot) and a second one-face umbrella,
+// so both multi-umbrella storage and open slots are exercised.
+Snapshot MakePyramid() {
+  Snapshot s;
+  s.name = "pyramid";
+  s.options.k = 7;
+  s.options.omega = 0.4;
+  s.options.omega_t = 0.05;
+  s.options.phi = 2.5;
+  s.options.gamma = 2.25;
+  s.preprocess_seconds = 1.5;
+  s.points = {{0, 0, 0}, {1, 0, 0}, {1, 1, 0}, {0, 1, 0}, {0.5, 0.5, 1}};
+  s.has_umbrellas = true;
+  Umbrellas& u = s.umbrellas;
+  u.first_umbrella = {1, 0, 0, 0, 0};
+  u.umbrella_count = {2, 0, 0, 0, 1};
+  u.flags = {kTrusted | kMultiUmbrella | kBoundary, 0, 0, 0, kTrusted};
+  u.normals = {{0, 0, 1}, {0, 0, 0}, {0, 0, 0}, {0, 0, 0}, {0, 0, 1}};
+  // Umbrella 0: apex ring 0 1 2 3 (complete); umbrella 1: point 0 ring 1 4 3 (last slot open);
+  // umbrella 2: point 0 ring 1 2 (one face, second slot open).
+  u.owner = {4, 0, 0};
+  u.ring_begin = {0, 4, 7, 9};
+  u.ring = {0, 1, 2, 3, 1, 4, 3, 1, 2};
+  u.open = {0, 0, 0, 0, 0, 0, 1, 0, 1};
+  return s;
+}
+
+void ExpectEqual(const Snapshot& a, const Snapshot& b) {
+  EXPECT_EQ(a.name, b.name);
+  EXPECT_EQ(a.options.k, b.options.k);
+  EXPECT_EQ(a.options.omega, b.options.omega);
+  EXPECT_EQ(a.options.omega_t, b.options.omega_t);
+  EXPECT_EQ(a.options.phi, b.options.phi);
+  EXPECT_EQ(a.options.gamma, b.options.gamma);
+  EXPECT_EQ(a.preprocess_seconds, b.preprocess_seconds);
+  EXPECT_EQ(a.points, b.points);
+  ASSERT_EQ(a.has_umbrellas, b.has_umbrellas);
+  if (!a.has_umbrellas) return;
+  EXPECT_EQ(a.umbrellas.first_umbrella, b.umbrellas.first_umbrella);
+  EXPECT_EQ(a.umbrellas.umbrella_count, b.umbrellas.umbrella_count);
+  EXPECT_EQ(a.umbrellas.flags, b.umbrellas.flags);
+  EXPECT_EQ(a.umbrellas.normals, b.umbrellas.normals);
+  EXPECT_EQ(a.umbrellas.ring_begin, b.umbrellas.ring_begin);
+  EXPECT_EQ(a.umbrellas.owner, b.umbrellas.owner);
+  EXPECT_EQ(a.umbrellas.ring, b.umbrellas.ring);
+  EXPECT_EQ(a.umbrellas.open, b.umbrellas.open);
+}
+
+ErrorCode ReadCode(const std::string& path, std::string* message = nullptr) {
+  try {
+    ReadSnapshot(path);
+  } catch (const Error& e) {
+    if (message) *message = e.what();
+    return e.code();
+  }
+  ADD_FAILURE() << path << " was read without error";
+  return ErrorCode::kInternal;
+}
+
+TEST(Crc32cTest, MatchesTheStandardCheckValueAndContinues) {
+  const std::string check = "123456789";
+  EXPECT_EQ(Crc32c(check.data(), check.size()), 0xE3069283u);  // RFC 3720 check value
+  // Long input crosses the 8-byte fast path; splitting anywhere gives the same CRC.
+  std::string big;
+  for (int i = 0; i < 1000; ++i) big.push_back(static_cast<char>(i * 37 + 11));
+  const std::uint32_t whole = Crc32c(big.data(), big.size());
+  for (std::size_t cut : {0u, 1u, 7u, 8u, 9u, 500u, 999u, 1000u}) {
+    EXPECT_EQ(Crc32c(big.data() + cut, big.size() - cut, Crc32c(big.data(), cut)), whole) << cut;
+  }
+}
+
+TEST(SnapshotTest, RoundTripWithUmbrellas) {
+  const std::string path = TempPath("roundtrip.snap");
+  const Snapshot s = MakePyramid();
+  WriteSnapshot(path, s);
+  ExpectEqual(ReadSnapshot(path), s);
+  std::ifstream tmp(path + ".tmp");
+  EXPECT_FALSE(tmp.good()) << "the temporary file must be renamed away";
+  std::remove(path.c_str());
+}
+
+TEST(SnapshotTest, RoundTripPointsOnlyAndOverwrite) {
+  const std::string path = TempPath("points.snap");
+  WriteSnapshot(path, MakePyramid());
+  Snapshot s;
+  s.name = "cloud";
+  for (int i = 0; i < 1000; ++i) s.points.emplace_back(i * 0.5, -i, 1e300 / (i + 1));
+  WriteSnapshot(path, s);  // replaces the first file atomically
+  const Snapshot back = ReadSnapshot(path);
+  ExpectEqual(back, s);
+  EXPECT_FALSE(back.has_umbrellas);
+  EXPECT_EQ(back.umbrellas.num_points(), 0u);
+  std::remove(path.c_str());
+}
+
+TEST(SnapshotTest, MissingFileIsNotFound) {
+  EXPECT_EQ(ReadCode(TempPath("never-written.snap")), ErrorCode::kNotFound);
+  try {
+    WriteSnapshot(TempPath("no-such-dir") + "/x.snap", MakePyramid());
+    ADD_FAILURE() << "writing into a missing directory succeeded";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kNotFound);
+  }
+}
+
+TEST(SnapshotTest, EveryTruncationIsDataLoss) {
+  const std::string path = TempPath("trunc.snap");
+  WriteSnapshot(path, MakePyramid());
+  const std::vector<char> bytes = ReadBytes(path);
+  ASSERT_GT(bytes.size(), 40u);
+  const std::string cut = TempPath("trunc-cut.snap");
+  for (std::size_t len = 0; len < bytes.size(); ++len) {
+    WriteBytes(cut, std::vector<char>(bytes.begin(), bytes.begin() + len));
+    std::string message;
+    EXPECT_EQ(ReadCode(cut, &message), ErrorCode::kDataLoss) << "length " << len;
+    EXPECT_NE(message.find(cut), std::string::npos) << message;
+  }
+  std::vector<char> longer = bytes;
+  longer.push_back('x');
+  WriteBytes(cut, longer);
+  EXPECT_EQ(ReadCode(cut), ErrorCode::kDataLoss) << "trailing byte";
+  std::remove(path.c_str());
+  std::remove(cut.c_str());
+}
+
+TEST(SnapshotTest, EverySingleBitFlipIsDataLoss) {
+  const std::string path = TempPath("flip.snap");
+  WriteSnapshot(path, MakePyramid());
+  const std::vector<char> bytes = ReadBytes(path);
+  const std::string flipped = TempPath("flip-bad.snap");
+  for (std::size_t i = 0; i < bytes.size(); ++i) {
+    // Every byte is covered: the header by its CRC (the bytes after it must be zero), the payload
+    // by the payload CRC, so every single flip must be caught.
+    // All bits of the header; one bit per payload byte (rotating) keeps the test fast.
+    for (int bit = 0; bit < 8; ++bit) {
+      if (i >= 40 && bit != static_cast<int>(i % 8)) continue;
+      std::vector<char> bad = bytes;
+      bad[i] = static_cast<char>(bad[i] ^ (1 << bit));
+      WriteBytes(flipped, bad);
+      EXPECT_EQ(ReadCode(flipped), ErrorCode::kDataLoss) << "byte " << i << " bit " << bit;
+    }
+  }
+  std::remove(path.c_str());
+  std::remove(flipped.c_str());
+}
+
+TEST(SnapshotTest, InconsistentContentsAreRejectedDespiteAValidChecksum) {
+  const std::string path = TempPath("inconsistent.snap");
+  Snapshot s = MakePyramid();
+  s.umbrellas.ring[3] = 99;  // names no point
+  WriteSnapshot(path, s);
+  std::string message;
+  EXPECT_EQ(ReadCode(path, &message), ErrorCode::kDataLoss);
+  EXPECT_NE(message.find("ring slot 3"), std::string::npos) << message;
+
+  s = MakePyramid();
+  s.umbrellas.ring_begin[3] = 8;  // does not span the ring array
+  WriteSnapshot(path, s);
+  EXPECT_EQ(ReadCode(path), ErrorCode::kDataLoss);
+
+  s = MakePyramid();
+  s.points[2].y() = std::nan("");
+  WriteSnapshot(path, s);
+  EXPECT_EQ(ReadCode(path, &message), ErrorCode::kDataLoss);
+  EXPECT_NE(message.find("point 2"), std::string::npos) << message;
+  std::remove(path.c_str());
+}
+
+}  // namespace
+}  // namespace ptsil
