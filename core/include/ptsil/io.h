@@ -3,6 +3,7 @@
 #include <array>
 #include <cstdint>
 #include <istream>
+#include <ostream>
 #include <string>
 #include <vector>
 
@@ -20,6 +21,16 @@ enum class CloudFormat { kAuto, kPly, kXyz, kOff };
 /// Throws Error(kNotFound) for a missing file and Error(kInvalidArgument) for anything malformed,
 /// truncated, empty, with wrong counts or NaN/Inf coordinates; the message names the file and the
 /// line (text) or byte offset (binary) and what was expected there.
+///
+/// Details: lines are numbered from 1, byte offsets from 0, vertices/points from 0 (the point id).
+/// Text lines may end in LF or CRLF. PLY: one element instance per line in ascii; the elements
+/// after `vertex` are not read. XYZ (.xyz .txt .pts .asc .csv): columns split by whitespace or
+/// commas, columns after the third are ignored, lines starting with "//" are comments too, and a
+/// first line holding a single integer is a point count (PTS) that the file must match. OFF:
+/// [ST][C][N][4][n]OFF headers, counts on the keyword line or the next, the first 3 numbers of
+/// each vertex line (divided by the 4th for 4OFF). More than 2^32 - 1 points is
+/// Error(kResourceExhausted); a read failure of the underlying device is Error(kDataLoss).
+/// Memory: the points plus a buffer of about 1 MiB.
 Points ReadPointCloud(const std::string& path, CloudFormat format = CloudFormat::kAuto);
 
 /// Same as ReadPointCloud, from a stream; `name` is used in error messages.
@@ -33,12 +44,32 @@ struct PlyProperty {
   std::vector<double> values;  // one per point
 };
 
-/// Writes a binary little-endian PLY: vertex x y z (float, or double when `double_coords`), then the
-/// extra properties in order, then an optional face element (list uchar int vertex_indices).
+/// Writes a binary little-endian PLY: vertex x y z (float, or double when `double_coords`), then
+/// the extra properties in order, then an optional face element (list uchar int vertex_indices).
 /// Throws Error(kInvalidArgument) if a property has the wrong length or a face index is out of
 /// range, and Error(kNotFound) if the file cannot be created.
 void WritePly(const std::string& path, const Points& points,
               const std::vector<PlyProperty>& properties = {},
               const std::vector<std::array<PointId, 3>>& faces = {}, bool double_coords = false);
+
+/// How WritePly encodes the file.
+struct PlyWriteOptions {
+  bool double_coords = false;  // x y z as double (exact) instead of float
+  bool ascii = false;  // ascii instead of binary little-endian: ~2-3x larger and slower to read
+};
+
+/// WritePly with options. Integer properties (uchar, int, uint) must hold integers within their
+/// type's range and coordinates must be finite (and within float range for float coordinates),
+/// else Error(kInvalidArgument) naming the property and point. A failed write (disk full) is
+/// Error(kDataLoss) and removes the partial file.
+void WritePly(const std::string& path, const Points& points,
+              const std::vector<PlyProperty>& properties,
+              const std::vector<std::array<PointId, 3>>& faces, const PlyWriteOptions& options);
+
+/// WritePly to a stream; `name` is used in error messages. Nothing is written when the arguments
+/// are invalid; a stream failure is Error(kDataLoss).
+void WritePly(std::ostream& out, const std::string& name, const Points& points,
+              const std::vector<PlyProperty>& properties,
+              const std::vector<std::array<PointId, 3>>& faces, const PlyWriteOptions& options);
 
 }  // namespace ptsil
