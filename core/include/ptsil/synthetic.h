@@ -41,18 +41,21 @@ struct SyntheticOptions {
   std::uint64_t seed = 1;
 };
 
-SyntheticCloud MakeSphere(const SyntheticOptions& o);       // unit sphere
-SyntheticCloud MakeTorus(const SyntheticOptions& o);        // R = 1, r = 0.35, about z
-SyntheticCloud MakeDisk(const SyntheticOptions& o);         // unit disk in z = 0, boundary circle
-SyntheticCloud MakeSaddle(const SyntheticOptions& o);       // z = x² − y² over [−1, 1]², boundary
-SyntheticCloud MakeHemisphere(const SyntheticOptions& o);   // z ≥ 0 half of the unit sphere
-SyntheticCloud MakeCube(const SyntheticOptions& o);         // [−1, 1]³ surface, 6 patches
-SyntheticCloud MakeCsgSolid(const SyntheticOptions& o);     // fandisk-like: planes, cylinder, cone
-SyntheticCloud MakeTwoSheets(const SyntheticOptions& o);    // two parallel squares closer than the
-                                                            // kNN radius (components 0 and 1)
-SyntheticCloud MakeFingers(const SyntheticOptions& o);      // side-by-side closed cylinders
+SyntheticCloud MakeSphere(const SyntheticOptions& o);  // unit sphere
+SyntheticCloud MakeTorus(const SyntheticOptions& o);   // R = 1, r = 0.35, about z
+SyntheticCloud MakeDisk(const SyntheticOptions& o);    // unit disk in z = 0, boundary circle
+SyntheticCloud MakeSaddle(const SyntheticOptions& o);  // z = x² − y² over [−1, 1]², boundary
+SyntheticCloud MakeHemisphere(const SyntheticOptions& o);  // z ≥ 0 half of the unit sphere
+SyntheticCloud MakeCube(const SyntheticOptions& o);        // [−1, 1]³ surface, 6 patches
+SyntheticCloud MakeCsgSolid(const SyntheticOptions& o);    // fandisk-like: planes, cylinder, cone
+SyntheticCloud MakeTwoSheets(const SyntheticOptions& o);   // two parallel squares closer than the
+                                                           // kNN radius (components 0 and 1)
+SyntheticCloud MakeFingers(const SyntheticOptions& o);     // side-by-side closed cylinders
 /// The server's built-in demo: a solid with sharp edges, curved parts and an open boundary.
 SyntheticCloud MakeDemoSolid(const SyntheticOptions& o);
+
+/// The names MakeShape knows, in a fixed order.
+const std::vector<std::string>& ShapeNames();
 
 /// The builder for `name` ("sphere", "torus", "disk", "saddle", "hemisphere", "cube", "csg",
 /// "two_sheets", "fingers", "demo"); throws Error(kInvalidArgument) for an unknown name.
