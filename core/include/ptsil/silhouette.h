@@ -29,9 +29,11 @@ enum class SilhouetteMethod : std::uint8_t {
 };
 
 struct SilhouetteOptions {
-  BoundaryMode boundary_mode = BoundaryMode::kFrontFacing;  // see sgs.h for why
+  BoundaryMode boundary_mode = BoundaryMode::kAlwaysOn;  // see sgs.h for why
   int threads = 0;  // worker threads for building the index, 0 = all cores
 };
+
+struct HoughOctreeStats;
 
 /// A consensus silhouette arc or a boundary arc: an edge between two points, first < second.
 using Arc = std::array<PointId, 2>;
@@ -48,6 +50,8 @@ struct SilhouetteDelta {
 /// Hough-space octree over the umbrella faces, boundary arcs and feature weights.
 class SilhouetteEngine {
  public:
+  /// Validates the points and umbrellas (Error(kInvalidArgument) naming the first problem) and
+  /// builds the Hough index, feature weights and boundary arcs on options.threads threads.
   SilhouetteEngine(Points points, Umbrellas umbrellas, const SilhouetteOptions& options = {});
   ~SilhouetteEngine();
   SilhouetteEngine(const SilhouetteEngine&) = delete;
@@ -56,8 +60,11 @@ class SilhouetteEngine {
   const Points& points() const;
   const Umbrellas& umbrellas() const;
   const std::vector<float>& feature_weights() const;  // per point, [0, 1] (§5)
-  const std::vector<Arc>& boundary_arcs() const;       // sorted
-  std::size_t IndexBytes() const;                      // bytes of the Hough index
+  const std::vector<Arc>& boundary_arcs() const;      // sorted
+  std::size_t IndexBytes() const;                     // bytes of the Hough index
+  BoundaryMode boundary_mode() const;
+  std::size_t points_without_umbrella() const;  // never silhouettes
+  const HoughOctreeStats& index_stats() const;  // see hough_octree.h
 
   /// The exact SGS predicate for one point (reference; used by the index for final decisions).
   bool IsSilhouette(PointId p, const Eigen::Vector3d& eye) const;
@@ -68,11 +75,22 @@ class SilhouetteEngine {
   /// Sorted ids of points whose status may differ between eyes `from` and `to` (a superset of
   /// the points that do change), found through B(from) Δ B(to) in the index.
   std::vector<PointId> Candidates(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const;
-  /// Sorted normal-thresholding silhouette for `eye` with threshold t.
+  /// Exactly the points whose status differs between `from` and `to` (sorted `entered`, `left`),
+  /// through the index; with `touched`, also the sorted points with a face that may change facing
+  /// (whose consensus arcs may change). Eyes must be finite (Error(kInvalidArgument)).
+  void Changes(const Eigen::Vector3d& from, const Eigen::Vector3d& to,
+               std::vector<PointId>* entered, std::vector<PointId>* left,
+               std::vector<PointId>* touched = nullptr) const;
+  /// Sorted normal-thresholding silhouette for `eye` with threshold t in [0, 1], on the umbrella
+  /// normals (points without umbrellas are never on it).
   std::vector<PointId> Threshold(const Eigen::Vector3d& eye, double t) const;
   /// Sorted consensus silhouette arcs among the given sorted silhouette ids (§5).
   std::vector<Arc> ConsensusArcs(const std::vector<PointId>& silhouette,
                                  const Eigen::Vector3d& eye) const;
+  /// The consensus arcs with an endpoint in the sorted set `at` (silhouette as above).
+  std::vector<Arc> ConsensusArcsAt(const std::vector<PointId>& at,
+                                   const std::vector<PointId>& silhouette,
+                                   const Eigen::Vector3d& eye) const;
 
  private:
   struct Impl;
@@ -83,9 +101,14 @@ class SilhouetteEngine {
 /// plus a few words), so one server holds many. Not thread-safe; one per stream.
 class SilhouetteTracker {
  public:
+  /// `threshold` (in [0, 1]) is used by kThreshold only. With `track_arcs`, deltas carry arcs:
+  /// consensus arcs for kSgs, mutual umbrella edges between silhouette points for kThreshold.
+  /// Throws Error(kInvalidArgument) for a null engine or a threshold outside [0, 1].
   SilhouetteTracker(std::shared_ptr<const SilhouetteEngine> engine, SilhouetteMethod method,
                     double threshold, bool track_arcs);
   /// Moves the eye and returns what changed relative to the previous call (the first call: all).
+  /// SGS updates go through the Hough index (only B(e) Δ B(e′) is re-tested). Throws
+  /// Error(kInvalidArgument) for a non-finite eye (the state is then unchanged).
   SilhouetteDelta Update(const Eigen::Vector3d& eye);
   /// Forgets the reported set, so the next Update returns everything (a full resync).
   void Reset();

@@ -16,8 +16,8 @@ constexpr double kPi = 3.14159265358979323846;
 
 /// Parameters of the umbrella construction (paper §4, Figure 5; defaults from §6).
 struct UmbrellaOptions {
-  int k = 16;                 // |Q_k(p)|: nearest neighbours considered per point
-  double omega = kPi / 6;     // ω: largest angle between an edge pq and the reference plane (§4.1)
+  int k = 16;              // |Q_k(p)|: nearest neighbours considered per point
+  double omega = kPi / 6;  // ω: largest angle between an edge pq and the reference plane (§4.1)
   double omega_t = kPi / 36;  // ω_t: half-width of the marginal band [ω−ω_t, ω+ω_t] where q is
                               // kept only if |pq| < γ·r_tG (§4.1). The paper gives no value; 5° is
                               // ours (see README, "Choosing ω_t").
@@ -32,22 +32,22 @@ void ValidateOptions(const UmbrellaOptions& options);
 
 /// Per-point flags of Umbrellas::flags.
 enum PointFlag : std::uint8_t {
-  kTrusted = 1,          // the canonical Gabriel triangle t_G(p) passed the trust test (§4.4)
-  kBoundary = 2,         // p lies on a surface boundary: an umbrella boundary edge that no other
-                         // umbrella of p shares (after §4.5)
-  kMultiUmbrella = 4,    // p has two or more (partial) umbrellas: a sharp feature
+  kTrusted = 1,        // the canonical Gabriel triangle t_G(p) passed the trust test (§4.4)
+  kBoundary = 2,       // p lies on a surface boundary: an umbrella boundary edge that no other
+                       // umbrella of p shares (after §4.5)
+  kMultiUmbrella = 4,  // p has two or more (partial) umbrellas: a sharp feature
 };
 
 /// The local reconstruction of every point: zero or more umbrellas (one-ring fans) per point.
 ///
 /// Umbrella u belongs to point owner[u]; its ring is ring[ring_begin[u] .. ring_begin[u+1]), the
 /// neighbours in counter-clockwise order about the umbrella's plane. Slot j spans face
-/// (owner, ring[j], ring[j+1], cyclically) unless open[j] is set, in which case that face is absent:
-/// a complete umbrella has no open slot; a partial one has its open slot(s), the ring rotated so that
-/// the last slot is open. The radial edge owner–ring[j] is a boundary edge iff slot j or slot j−1
-/// is open. Faces of one umbrella are oriented alike, and the umbrellas of one point are oriented
-/// consistently with each other through the boundary edges they share, so (q_j − p) × (q_{j+1} − p)
-/// is a consistent face normal over all of p's umbrellas.
+/// (owner, ring[j], ring[j+1], cyclically) unless open[j] is set, in which case that face is
+/// absent: a complete umbrella has no open slot; a partial one has its open slot(s), the ring
+/// rotated so that the last slot is open. The radial edge owner–ring[j] is a boundary edge iff slot
+/// j or slot j−1 is open. Faces of one umbrella are oriented alike, and the umbrellas of one point
+/// are oriented consistently with each other through the boundary edges they share, so (q_j − p) ×
+/// (q_{j+1} − p) is a consistent face normal over all of p's umbrellas.
 ///
 /// Storage is flat (no per-point allocation); umbrellas are stored in spatial order, so use
 /// first_umbrella / umbrella_count to find a point's umbrellas.
@@ -62,8 +62,8 @@ struct Umbrellas {
   std::vector<std::uint32_t> ring_begin;  // size U+1
   std::vector<PointId> owner;             // size U
   // Per ring slot.
-  std::vector<PointId> ring;        // neighbour ids
-  std::vector<std::uint8_t> open;   // 1 when the face after this slot is absent
+  std::vector<PointId> ring;       // neighbour ids
+  std::vector<std::uint8_t> open;  // 1 when the face after this slot is absent
 
   std::size_t num_points() const { return first_umbrella.size(); }
   std::size_t num_umbrellas() const { return owner.size(); }

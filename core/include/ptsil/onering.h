@@ -1,0 +1,65 @@
+#pragma once
+
+#include <cstdint>
+
+#include <Eigen/Core>
+
+#include "ptsil/cloud.h"
+#include "ptsil/umbrella.h"
+
+namespace ptsil {
+
+/// Largest supported k (the one-ring of a point never has more than k vertices).
+constexpr int kMaxRing = 64;
+
+/// One umbrella under construction: p's neighbours in counter-clockwise order about `normal`.
+/// Slot j spans face (p, ids[j], ids[j+1 mod size]) unless open[j]. After BuildOnering a partial
+/// ring has exactly one open slot, the last one.
+struct Onering {
+  int size = 0;
+  PointId ids[kMaxRing] = {};
+  std::uint8_t open[kMaxRing] = {};
+  Eigen::Vector3d normal = Eigen::Vector3d::Zero();  // the reference normal it was built on
+
+  int NumFaces() const;
+  bool IsComplete() const { return size >= 3 && NumFaces() == size; }
+  bool empty() const { return size == 0; }
+  /// The radial edge p–ids[j] borders an open slot.
+  bool IsBoundaryVertex(int j) const { return open[j] || open[(j + size - 1) % size]; }
+  /// Slot of `id` in the ring, or -1.
+  int Find(PointId id) const;
+};
+
+/// Neighbour filtering of §4.1 against the plane with unit normal `normal`: q is kept when the
+/// angle between pq and the plane is below ω − ω_t, or within the marginal band [ω − ω_t, ω + ω_t]
+/// and |pq| < γ·r_tG. Coincident points are dropped. Writes the kept ids to `out` (capacity k)
+/// in input order and returns their number.
+int FilterNeighbours(const Points& points, PointId p, const PointId* nbrs, int k,
+                     const Eigen::Vector3d& normal, double r_tg, const UmbrellaOptions& options,
+                     PointId* out);
+
+/// BuildOnering of Figure 5 (§4.2–4.3) on already filtered candidates: sort counter-clockwise in
+/// the plane of `normal`; mark convex (angular gap > π) and concave (angle at p > φ) boundaries;
+/// remove triangles whose normals are beyond ω from `normal` (unless the merged triangle would
+/// fail too; boundary edges stay); extrinsic Delaunay flips (q_i leaves when the two angles
+/// opposite p–q_i sum to more than π; boundary edges never flip; new concave boundaries are
+/// marked); boundary at triangles with r_t > γ·r_tG and its enlargement (samples left between two
+/// open slots are dropped). Keeps the largest contiguous fan. Returns an empty ring if no face is
+/// left.
+Onering BuildOnering(const Points& points, PointId p, const PointId* candidates, int count,
+                     const Eigen::Vector3d& normal, double r_tg, const UmbrellaOptions& options);
+
+/// Turns a cyclic ring with open slots into an Onering: a complete ring as it is (needs ≥ 3
+/// vertices), otherwise the largest contiguous run of faces, rotated so its open slot is last.
+Onering KeepLargestFan(const PointId* ids, const std::uint8_t* open, int m,
+                       const Eigen::Vector3d& normal);
+
+/// The candidates sorted counter-clockwise about `normal`, open only at angular gaps over π
+/// (used by the boundary-consistency pass, §4.5, which fills spurious boundaries).
+Onering SortedFan(const Points& points, PointId p, const PointId* candidates, int count,
+                  const Eigen::Vector3d& normal);
+
+/// Circumradius of the triangle (a, b, c); infinity when degenerate.
+double Circumradius(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c);
+
+}  // namespace ptsil

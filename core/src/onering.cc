@@ -1,0 +1,352 @@
+#include "ptsil/onering.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Geometry>
+
+#include "ptsil/gabriel.h"
+
+namespace ptsil {
+namespace {
+
+constexpr double kTwoPi = 2 * kPi;
+
+// Is the angle between a and b larger than the angle whose cosine is cos_limit?
+bool AngleExceeds(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double cos_limit) {
+  return a.dot(b) < cos_limit * std::sqrt(a.squaredNorm() * b.squaredNorm());
+}
+
+// sin(α + β) for α = ∠(u1, v1) and β = ∠(u2, v2), both in [0, π]: negative iff α + β > π.
+double SinOfSum(const Eigen::Vector3d& u1, const Eigen::Vector3d& v1, const Eigen::Vector3d& u2,
+                const Eigen::Vector3d& v2) {
+  const double n1 = std::sqrt(u1.squaredNorm() * v1.squaredNorm());
+  const double n2 = std::sqrt(u2.squaredNorm() * v2.squaredNorm());
+  if (n1 <= 0 || n2 <= 0) return 0;
+  const double sin_a = u1.cross(v1).norm() / n1, cos_a = u1.dot(v1) / n1;
+  const double sin_b = u2.cross(v2).norm() / n2, cos_b = u2.dot(v2) / n2;
+  return sin_a * cos_b + cos_a * sin_b;
+}
+
+// The ring while it is being edited: vertices with their offsets from p and projected angles.
+class Fan {
+ public:
+  Fan(const Points& points, PointId p, const Eigen::Vector3d& normal)
+      : points_(points), p_(points[p]), normal_(normal) {
+    // An orthonormal frame (e1, e2, normal) for the counter-clockwise order.
+    const Eigen::Vector3d helper =
+        std::abs(normal.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+    e1_ = normal.cross(helper).normalized();
+    e2_ = normal.cross(e1_);
+  }
+
+  // Sorts the candidates by angle; of candidates in the same direction only the nearest stays.
+  void Init(const PointId* ids, int count) {
+    struct Entry {
+      double angle, len;
+      PointId id;
+    };
+    Entry entries[kMaxRing];
+    int n = 0;
+    for (int i = 0; i < count && n < kMaxRing; ++i) {
+      const Eigen::Vector3d d = points_[ids[i]] - p_;
+      entries[n++] = {std::atan2(d.dot(e2_), d.dot(e1_)), d.norm(), ids[i]};
+    }
+    std::sort(entries, entries + n, [](const Entry& a, const Entry& b) {
+      if (a.angle != b.angle) return a.angle < b.angle;
+      if (a.len != b.len) return a.len < b.len;
+      return a.id < b.id;
+    });
+    m_ = 0;
+    for (int i = 0; i < n; ++i) {
+      if (m_ > 0 && entries[i].angle - angle_[m_ - 1] < 1e-12) continue;
+      if (m_ > 0 && i == n - 1 && angle_[0] + kTwoPi - entries[i].angle < 1e-12) continue;
+      ids_[m_] = entries[i].id;
+      d_[m_] = points_[entries[i].id] - p_;
+      angle_[m_] = entries[i].angle;
+      open_[m_] = 0;
+      ++m_;
+    }
+  }
+
+  int size() const { return m_; }
+  int Next(int j) const { return j + 1 == m_ ? 0 : j + 1; }
+  int Prev(int j) const { return j == 0 ? m_ - 1 : j - 1; }
+
+  // Counter-clockwise angular gap of slot j in the reference plane, in (0, 2π].
+  double Gap(int j) const {
+    if (m_ == 1) return kTwoPi;
+    double g = angle_[Next(j)] - angle_[j];
+    if (g <= 0) g += kTwoPi;
+    return g;
+  }
+  // Is the triangle's angle at p for slot j (3-D) larger than acos(cos_limit)?
+  bool AngleAtPExceeds(int j, double cos_limit) const {
+    return AngleExceeds(d_[j], d_[Next(j)], cos_limit);
+  }
+  Eigen::Vector3d FaceNormal(int j) const { return d_[j].cross(d_[Next(j)]); }
+  bool FacePasses(int j, double cos_omega) const {
+    const Eigen::Vector3d f = FaceNormal(j);
+    const double len = f.norm();
+    return len > 0 && f.dot(normal_) > cos_omega * len;
+  }
+  double FaceCircumradius(int j) const {
+    return Circumradius(Eigen::Vector3d::Zero(), d_[j], d_[Next(j)]);
+  }
+  // Would the slot replacing slots a..b (a run ending at vertex after b) be a boundary?
+  bool MergedIsBoundary(int from, int to, double cos_phi) const {
+    double gap = angle_[to] - angle_[from];
+    if (gap <= 0) gap += kTwoPi;
+    return gap > kPi || AngleExceeds(d_[from], d_[to], cos_phi);
+  }
+  bool MergedPasses(int from, int to, double cos_omega) const {
+    const Eigen::Vector3d f = d_[from].cross(d_[to]);
+    const double len = f.norm();
+    return len > 0 && f.dot(normal_) > cos_omega * len;
+  }
+
+  // Removes vertex j; the slots before and after it merge into slot Prev(j), open if either was.
+  void Remove(int j) {
+    const int prev = Prev(j);
+    const std::uint8_t merged_open = open_[prev] | open_[j];
+    for (int i = j; i + 1 < m_; ++i) {
+      ids_[i] = ids_[i + 1];
+      d_[i] = d_[i + 1];
+      angle_[i] = angle_[i + 1];
+      open_[i] = open_[i + 1];
+    }
+    --m_;
+    if (m_ > 0) open_[prev < j ? prev : prev - 1] = merged_open;
+  }
+
+  PointId ids_[kMaxRing];
+  Eigen::Vector3d d_[kMaxRing];
+  double angle_[kMaxRing];
+  std::uint8_t open_[kMaxRing];
+
+ private:
+  const Points& points_;
+  const Eigen::Vector3d p_;
+  const Eigen::Vector3d normal_;
+  Eigen::Vector3d e1_, e2_;
+  int m_ = 0;
+};
+
+// §4.2 triangle removal: vertex j goes when the faces on both sides fail the ω test, unless the
+// merged face would fail too (a merged slot that becomes a boundary is accepted). Runs of failing
+// faces are removed whole when their merged face passes, which handles clusters of samples from
+// the other patch. Returns true if something was removed.
+bool RemoveFailingTriangles(Fan& fan, double cos_omega, double cos_phi) {
+  const int m = fan.size();
+  if (m <= 2) return false;
+  bool fail[kMaxRing];
+  int failing = 0;
+  for (int j = 0; j < m; ++j) {
+    fail[j] = !fan.open_[j] && !fan.FacePasses(j, cos_omega);
+    failing += fail[j];
+  }
+  if (failing < 2 || failing == m) return false;
+  // Start scanning after a non-failing slot so that runs do not wrap around the start.
+  int start = 0;
+  while (fail[start]) ++start;
+  for (int step = 1; step <= m; ++step) {
+    const int s = (start + step) % m;
+    if (!fail[s] || fail[fan.Prev(s)]) continue;  // s begins a maximal failing run
+    int len = 0;
+    while (len < m && fail[(s + len) % m]) ++len;
+    if (len < 2) continue;
+    // The run covers slots s..s+len-1; its interior vertices are s+1..s+len-1.
+    const int from = s, to = (s + len) % m;
+    if (m - (len - 1) >= 2 &&
+        (fan.MergedPasses(from, to, cos_omega) || fan.MergedIsBoundary(from, to, cos_phi))) {
+      PointId doomed[kMaxRing];
+      for (int r = 1; r < len; ++r) doomed[r - 1] = fan.ids_[(s + r) % m];
+      for (int r = 0; r < len - 1; ++r) {
+        for (int v = 0; v < fan.size(); ++v) {
+          if (fan.ids_[v] == doomed[r]) {
+            fan.Remove(v);
+            break;
+          }
+        }
+      }
+      return true;
+    }
+    // Otherwise try single vertices inside the run.
+    for (int r = 1; r < len; ++r) {
+      const int v = (s + r) % m;
+      const int a = fan.Prev(v), b = fan.Next(v);
+      if (fan.MergedPasses(a, b, cos_omega) || fan.MergedIsBoundary(a, b, cos_phi)) {
+        fan.Remove(v);
+        return true;
+      }
+    }
+  }
+  return false;
+}
+
+// Extrinsic Delaunay flips in the one-ring (§4.2): the edge p–q_j flips (q_j leaves) when the
+// angles opposite it, at q_{j-1} and q_{j+1}, sum to more than π. The most violating edge goes
+// first, which makes the result independent of the starting vertex.
+void DelaunayFlips(Fan& fan, double cos_phi) {
+  // score[j] = sin(α + β) of edge p–q_j, or +inf when it may not flip; negative means flip.
+  // Only the neighbours of a removed vertex change, so scores are updated locally.
+  constexpr double kNoFlip = std::numeric_limits<double>::infinity();
+  double score[kMaxRing];
+  auto rescore = [&](int j) {
+    const int a = fan.Prev(j), b = fan.Next(j);
+    if (fan.open_[a] || fan.open_[j] || fan.Gap(a) + fan.Gap(j) >= kPi) return kNoFlip;
+    const Eigen::Vector3d& qa = fan.d_[a];
+    const Eigen::Vector3d& qj = fan.d_[j];
+    const Eigen::Vector3d& qb = fan.d_[b];
+    return SinOfSum(-qa, qj - qa, -qb, qj - qb);
+  };
+  for (int j = 0; j < fan.size(); ++j) score[j] = rescore(j);
+  while (fan.size() > 3) {
+    const int m = fan.size();
+    int best = -1;
+    double best_score = -1e-12;
+    for (int j = 0; j < m; ++j) {
+      if (score[j] < best_score) {
+        best_score = score[j];
+        best = j;
+      }
+    }
+    if (best < 0) return;
+    const int a = fan.Prev(best);
+    const bool concave = AngleExceeds(fan.d_[a], fan.d_[fan.Next(best)], cos_phi);
+    fan.Remove(best);
+    for (int j = best; j + 1 < m; ++j) score[j] = score[j + 1];
+    const int merged = best == 0 ? fan.size() - 1 : best - 1;
+    if (concave) fan.open_[merged] = 1;
+    score[merged] = rescore(merged);
+    score[fan.Next(merged)] = rescore(fan.Next(merged));
+    score[fan.Prev(merged)] = rescore(fan.Prev(merged));
+  }
+}
+
+}  // namespace
+
+int Onering::NumFaces() const {
+  int faces = 0;
+  for (int j = 0; j < size; ++j) faces += !open[j];
+  return size >= 2 ? faces : 0;
+}
+
+int Onering::Find(PointId id) const {
+  for (int j = 0; j < size; ++j)
+    if (ids[j] == id) return j;
+  return -1;
+}
+
+double Circumradius(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
+  const Eigen::Vector3d ab = b - a, ac = c - a;
+  const double cross = ab.cross(ac).norm();
+  if (cross <= 0) return std::numeric_limits<double>::infinity();
+  return ab.norm() * ac.norm() * (c - b).norm() / (2 * cross);
+}
+
+int FilterNeighbours(const Points& points, PointId p, const PointId* nbrs, int k,
+                     const Eigen::Vector3d& normal, double r_tg, const UmbrellaOptions& options,
+                     PointId* out) {
+  const Eigen::Vector3d& P = points[p];
+  const double far2 = k > 0 ? (points[nbrs[k - 1]] - P).squaredNorm() : 0;
+  const double eps2 = far2 * kCoincidentFraction * kCoincidentFraction;
+  const double sin_lo = std::sin(std::max(0.0, options.omega - options.omega_t));
+  const double sin_hi = std::sin(std::min(kPi / 2, options.omega + options.omega_t));
+  const double marginal_len = options.gamma * r_tg;
+  int n = 0;
+  for (int i = 0; i < k; ++i) {
+    const Eigen::Vector3d d = points[nbrs[i]] - P;
+    const double len2 = d.squaredNorm();
+    if (len2 <= eps2) continue;
+    const double len = std::sqrt(len2);
+    const double s = std::abs(normal.dot(d));  // |pq|·sin(angle to the plane)
+    if (s < sin_lo * len || (s <= sin_hi * len && len < marginal_len)) out[n++] = nbrs[i];
+  }
+  return n;
+}
+
+Onering BuildOnering(const Points& points, PointId p, const PointId* candidates, int count,
+                     const Eigen::Vector3d& normal, double r_tg, const UmbrellaOptions& options) {
+  Onering result;
+  result.normal = normal;
+  Fan fan(points, p, normal);
+  fan.Init(candidates, count);
+  if (fan.size() < 2) return result;
+  const double cos_omega = std::cos(options.omega);
+  const double cos_phi = std::cos(options.phi);
+
+  // Convex boundaries: angular gaps over π hold no triangle (Figure 8b).
+  for (int j = 0; j < fan.size(); ++j) fan.open_[j] = fan.Gap(j) > kPi;
+  // Triangle removal (§4.2, Figure 9a).
+  while (RemoveFailingTriangles(fan, cos_omega, cos_phi)) {
+    for (int j = 0; j < fan.size(); ++j) fan.open_[j] |= fan.Gap(j) > kPi;
+  }
+  // Boundary detection before flipping (§4.3, Figure 8): convex and concave.
+  for (int j = 0; j < fan.size(); ++j) {
+    if (fan.Gap(j) > kPi || fan.AngleAtPExceeds(j, cos_phi)) fan.open_[j] = 1;
+  }
+  DelaunayFlips(fan, cos_phi);  // Figure 9c
+  // Large circumradii mark boundaries, and boundaries are enlarged through them (Figure 9d).
+  const double max_radius = options.gamma * r_tg;
+  for (int j = 0; j < fan.size(); ++j) {
+    if (!fan.open_[j] && fan.FaceCircumradius(j) > max_radius) fan.open_[j] = 1;
+  }
+  for (bool changed = true; changed && fan.size() > 0;) {
+    changed = false;
+    for (int j = 0; j < fan.size(); ++j) {
+      if (fan.open_[j] && fan.open_[fan.Prev(j)] && fan.size() > 1) {
+        fan.Remove(j);
+        changed = true;
+        break;
+      }
+    }
+  }
+  return KeepLargestFan(fan.ids_, fan.open_, fan.size(), normal);
+}
+
+Onering KeepLargestFan(const PointId* ids, const std::uint8_t* open, int m,
+                       const Eigen::Vector3d& normal) {
+  Onering result;
+  result.normal = normal;
+  if (m < 2) return result;
+  int open_slots = 0;
+  for (int j = 0; j < m; ++j) open_slots += open[j] != 0;
+  if (open_slots == 0) {
+    if (m < 3) return result;
+    result.size = m;
+    for (int j = 0; j < m; ++j) {
+      result.ids[j] = ids[j];
+      result.open[j] = 0;
+    }
+    return result;
+  }
+  int best_start = -1, best_len = 0;
+  for (int s = 0; s < m; ++s) {
+    if (open[s] || !open[s == 0 ? m - 1 : s - 1]) continue;  // s starts a run of faces
+    int len = 0;
+    while (!open[(s + len) % m]) ++len;
+    if (len > best_len) {
+      best_len = len;
+      best_start = s;
+    }
+  }
+  if (best_len == 0) return result;
+  result.size = best_len + 1;
+  for (int r = 0; r <= best_len; ++r) {
+    result.ids[r] = ids[(best_start + r) % m];
+    result.open[r] = r == best_len;
+  }
+  return result;
+}
+
+Onering SortedFan(const Points& points, PointId p, const PointId* candidates, int count,
+                  const Eigen::Vector3d& normal) {
+  Fan fan(points, p, normal);
+  fan.Init(candidates, count);
+  for (int j = 0; j < fan.size(); ++j) fan.open_[j] = fan.size() < 2 || fan.Gap(j) > kPi;
+  return KeepLargestFan(fan.ids_, fan.open_, fan.size(), normal);
+}
+
+}  // namespace ptsil

@@ -1,0 +1,548 @@
+#include "ptsil/umbrella.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <mutex>
+#include <string>
+
+#include <Eigen/Geometry>
+
+#include "ptsil/error.h"
+#include "ptsil/gabriel.h"
+#include "ptsil/onering.h"
+#include "ptsil/parallel.h"
+
+namespace ptsil {
+namespace {
+
+constexpr int kMaxUmbrellas = 3;     // a manifold point lies on at most three smooth patches here
+constexpr std::size_t kGrain = 512;  // points per block of work, in spatial order
+
+// A point's umbrellas while a pass builds them.
+struct LocalUmbrellas {
+  int count = 0;
+  Onering rings[kMaxUmbrellas];
+};
+
+// Umbrellas of all points after one pass, plus what later passes need from it.
+struct Stage {
+  Umbrellas u;
+  std::vector<Eigen::Vector3f> reference;  // per umbrella: the normal its ring was sorted about
+};
+
+// Unit normal of a ring: the sum of its face normals (they all face along the reference normal).
+Eigen::Vector3d RingNormal(const Points& points, PointId p, const Onering& ring) {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  const Eigen::Vector3d& P = points[p];
+  for (int j = 0; j < ring.size; ++j) {
+    if (ring.open[j]) continue;
+    sum += (points[ring.ids[j]] - P).cross(points[ring.ids[(j + 1) % ring.size]] - P);
+  }
+  const double len = sum.norm();
+  return len > 0 ? Eigen::Vector3d(sum / len) : ring.normal;
+}
+
+// Boundary vertices of a partial ring: its first and last vertex (the open slot is last).
+bool IsEnd(const Onering& r, PointId v) {
+  return !r.IsComplete() && r.size >= 2 && (r.ids[0] == v || r.ids[r.size - 1] == v);
+}
+
+// An open boundary: a boundary vertex of one umbrella that no other umbrella of p shares.
+bool HasOpenBoundary(const LocalUmbrellas& l) {
+  for (int a = 0; a < l.count; ++a) {
+    const Onering& r = l.rings[a];
+    if (r.IsComplete()) continue;
+    for (PointId v : {r.ids[0], r.ids[r.size - 1]}) {
+      bool matched = false;
+      for (int b = 0; b < l.count && !matched; ++b) matched = b != a && IsEnd(l.rings[b], v);
+      if (!matched) return true;
+    }
+  }
+  return false;
+}
+
+// Runs `build(p, local)` for every point, in blocks of the spatial order, and stitches the
+// blocks' umbrellas in block order: the layout depends on the block size only, never on threads.
+template <typename Build>
+Stage RunPass(const Points& points, const KnnGraph& knn, int threads, std::atomic<bool>& cancelled,
+              const std::function<void(std::size_t)>& report, Build&& build) {
+  const std::size_t n = points.size();
+  const std::size_t blocks = (n + kGrain - 1) / kGrain;
+  struct Block {
+    std::vector<PointId> owner;
+    std::vector<std::uint32_t> sizes;
+    std::vector<PointId> ring;
+    std::vector<std::uint8_t> open;
+    std::vector<Eigen::Vector3f> reference;
+  };
+  std::vector<Block> out(blocks);
+  ParallelFor(blocks, threads, 1, [&](std::size_t b0, std::size_t b1) {
+    for (std::size_t b = b0; b < b1; ++b) {
+      if (cancelled.load(std::memory_order_relaxed)) return;
+      Block& block = out[b];
+      LocalUmbrellas local;
+      const std::size_t end = std::min(n, (b + 1) * kGrain);
+      for (std::size_t i = b * kGrain; i < end; ++i) {
+        const PointId p = knn.spatial_order[i];
+        local.count = 0;
+        build(p, local);
+        for (int a = 0; a < local.count; ++a) {
+          const Onering& r = local.rings[a];
+          block.owner.push_back(p);
+          block.sizes.push_back(r.size);
+          block.ring.insert(block.ring.end(), r.ids, r.ids + r.size);
+          block.open.insert(block.open.end(), r.open, r.open + r.size);
+          block.reference.push_back(r.normal.cast<float>());
+        }
+      }
+      report(end - b * kGrain);
+    }
+  });
+  if (cancelled) throw Error(ErrorCode::kCancelled, "umbrella construction cancelled");
+
+  Stage stage;
+  Umbrellas& u = stage.u;
+  std::size_t total_umbrellas = 0, total_slots = 0;
+  for (const Block& block : out) {
+    total_umbrellas += block.owner.size();
+    total_slots += block.ring.size();
+  }
+  u.first_umbrella.assign(n, 0);
+  u.umbrella_count.assign(n, 0);
+  u.owner.reserve(total_umbrellas);
+  u.ring_begin.reserve(total_umbrellas + 1);
+  u.ring.reserve(total_slots);
+  u.open.reserve(total_slots);
+  stage.reference.reserve(total_umbrellas);
+  u.ring_begin.push_back(0);
+  for (Block& block : out) {
+    for (std::size_t a = 0; a < block.owner.size(); ++a) {
+      const PointId p = block.owner[a];
+      if (u.umbrella_count[p] == 0)
+        u.first_umbrella[p] = static_cast<std::uint32_t>(u.owner.size());
+      ++u.umbrella_count[p];
+      u.owner.push_back(p);
+      u.ring_begin.push_back(u.ring_begin.back() + block.sizes[a]);
+    }
+    u.ring.insert(u.ring.end(), block.ring.begin(), block.ring.end());
+    u.open.insert(u.open.end(), block.open.begin(), block.open.end());
+    stage.reference.insert(stage.reference.end(), block.reference.begin(), block.reference.end());
+    block = Block();
+  }
+  return stage;
+}
+
+// Copies point p's umbrellas from a stage into a LocalUmbrellas.
+void Load(const Stage& s, PointId p, LocalUmbrellas& l) {
+  l.count = s.u.umbrella_count[p];
+  for (int a = 0; a < l.count; ++a) {
+    const std::size_t u = s.u.first_umbrella[p] + a;
+    Onering& r = l.rings[a];
+    r.size = static_cast<int>(s.u.RingSize(u));
+    std::copy_n(s.u.ring.begin() + s.u.ring_begin[u], r.size, r.ids);
+    std::copy_n(s.u.open.begin() + s.u.ring_begin[u], r.size, r.open);
+    r.normal = s.reference[u].cast<double>();
+  }
+}
+
+class Builder {
+ public:
+  Builder(const Points& points, const KnnGraph& knn, const UmbrellaOptions& options)
+      : points_(points), knn_(knn), o_(options), k_(std::min(options.k, knn.k)) {}
+
+  // Pass 1, CreateOnerings (Figure 5 lines 5–13): a one-ring on every trusted Gabriel plane.
+  void CreateOnering(PointId p, LocalUmbrellas& out) {
+    const PointId* nbrs = knn_.Row(p);
+    const GabrielTriangle tg = CanonicalGabrielTriangle(points_, p, nbrs, k_);
+    r_tg_[p] = tg.valid ? tg.circumradius : 0;
+    trusted_[p] = tg.valid && IsTrustworthy(points_, p, nbrs, k_, tg.normal, o_.omega);
+    if (!trusted_[p]) return;
+    PointId cands[kMaxRing];
+    const int count = FilterNeighbours(points_, p, nbrs, k_, tg.normal, tg.circumradius, o_, cands);
+    Onering ring = BuildOnering(points_, p, cands, count, tg.normal, tg.circumradius, o_);
+    if (ring.empty()) return;
+    out.rings[out.count++] = ring;
+  }
+
+  // After pass 1: which points can lend their normal (a single complete umbrella, §4.4).
+  void MarkTrustworthyNeighbours(const Stage& s1) {
+    const std::size_t n = points_.size();
+    lender_.assign(n, 0);
+    lender_normal_.assign(n, Eigen::Vector3f::Zero());
+    ParallelFor(n, o_.threads, 4096, [&](std::size_t b, std::size_t e) {
+      LocalUmbrellas l;
+      for (std::size_t p = b; p < e; ++p) {
+        if (s1.u.umbrella_count[p] != 1) continue;
+        Load(s1, static_cast<PointId>(p), l);
+        if (!l.rings[0].IsComplete()) continue;
+        lender_[p] = 1;
+        lender_normal_[p] = RingNormal(points_, static_cast<PointId>(p), l.rings[0]).cast<float>();
+      }
+    });
+  }
+
+  // Pass 2, FindMultiumbrellas (Figure 5 lines 19–30, §4.4): partial umbrellas on the normals of
+  // the closest trustworthy neighbours, for points with an open boundary or no umbrella.
+  void FindMultiUmbrellas(const Stage& s1, PointId p, LocalUmbrellas& out) {
+    Load(s1, p, out);
+    if (out.count == 1 && out.rings[0].IsComplete()) return;
+    const PointId* nbrs = knn_.Row(p);
+    const Eigen::Vector3d& P = points_[p];
+    const double sin_omega = std::sin(o_.omega), cos_omega = std::cos(o_.omega);
+    bool tried[kMaxRing] = {};
+    while (out.count < kMaxUmbrellas) {
+      if (out.count > 0 && !HasOpenBoundary(out)) break;
+      // The closest trustworthy neighbour whose normal no existing umbrella already covers.
+      int pick = -1;
+      for (int i = 0; i < k_ && pick < 0; ++i) {
+        if (tried[i] || !lender_[nbrs[i]]) continue;
+        const Eigen::Vector3d n = lender_normal_[nbrs[i]].cast<double>();
+        bool covered = false;
+        for (int a = 0; a < out.count && !covered; ++a)
+          covered = std::abs(n.dot(out.rings[a].normal)) > cos_omega;
+        if (covered) {
+          tried[i] = true;
+          continue;
+        }
+        pick = i;
+      }
+      if (pick < 0) break;
+      tried[pick] = true;
+      const PointId t = nbrs[pick];
+      const Eigen::Vector3d normal = lender_normal_[t].cast<double>();
+      const double r_tg = r_tg_[p] > 0 ? r_tg_[p] : r_tg_[t];
+      PointId cands[kMaxRing];
+      int count = FilterNeighbours(points_, p, nbrs, k_, normal, r_tg, o_, cands);
+      // Reject points admissible in an existing umbrella unless they lie on its boundary; a
+      // point on the boundaries of two umbrellas cannot lie on a third (§4.4).
+      int kept = 0;
+      for (int c = 0; c < count; ++c) {
+        const Eigen::Vector3d d = points_[cands[c]] - P;
+        const double len = d.norm();
+        bool reject = false;
+        int on_boundaries = 0;
+        for (int a = 0; a < out.count && !reject; ++a) {
+          const Onering& r = out.rings[a];
+          const bool end = IsEnd(r, cands[c]);
+          on_boundaries += end;
+          if (!end && std::abs(r.normal.dot(d)) < sin_omega * len) reject = true;
+          if (!end && r.Find(cands[c]) >= 0) reject = true;
+        }
+        if (!reject && on_boundaries < 2) cands[kept++] = cands[c];
+      }
+      Onering ring = BuildOnering(points_, p, cands, kept, normal, r_tg, o_);
+      if (ring.empty()) continue;
+      if (ring.IsComplete() && out.count > 0) {
+        // A complete umbrella among partial ones: kept only if it is not the smallest (§4.4).
+        int fewest = ring.size;
+        for (int a = 0; a < out.count; ++a) fewest = std::min(fewest, out.rings[a].size);
+        if (ring.size <= fewest) continue;
+        out.count = 0;
+      }
+      out.rings[out.count++] = ring;
+      if (ring.IsComplete()) break;
+    }
+  }
+
+  // Per point after pass 2: how many neighbours have p as an unmatched boundary vertex.
+  void CountIncoming(const Stage& s2) {
+    const std::size_t n = points_.size();
+    incoming_.assign(n, 0);
+    LocalUmbrellas l;
+    for (std::size_t q = 0; q < n; ++q) {
+      if (s2.u.umbrella_count[q] == 0) continue;
+      const std::size_t u0 = s2.u.first_umbrella[q];
+      bool any_partial = false;
+      for (std::size_t a = 0; a < s2.u.umbrella_count[q]; ++a)
+        any_partial |= !s2.u.IsComplete(u0 + a);
+      if (!any_partial) continue;
+      Load(s2, static_cast<PointId>(q), l);
+      for (int a = 0; a < l.count; ++a) {
+        const Onering& r = l.rings[a];
+        if (r.IsComplete()) continue;
+        for (PointId v : {r.ids[0], r.ids[r.size - 1]}) {
+          if (IsOpenEnd(l, a, v) && incoming_[v] < 255) ++incoming_[v];
+        }
+      }
+    }
+  }
+
+  // Pass 3, EnforceBoundaries (Figure 5 lines 31–41, §4.5): boundary consistency through
+  // reciprocal edges for points with a single umbrella.
+  void EnforceBoundaries(const Stage& s2, PointId p, LocalUmbrellas& out) {
+    Load(s2, p, out);
+    if (out.count != 1) return;  // none, or several partial umbrellas: accepted as they are
+    Onering& ring = out.rings[0];
+    const bool complete = ring.IsComplete();
+    if (complete && incoming_[p] < 2) return;
+    if (!complete && !IsSpurious(s2, p, ring)) return;  // both boundary edges are reciprocated
+    const PointId* nbrs = knn_.Row(p);
+    // Neighbours whose umbrellas have p as an unmatched boundary vertex: incoming boundary edges.
+    PointId incoming[kMaxRing];
+    int num_incoming = 0;
+    for (int i = 0; i < k_; ++i)
+      if (HasOpenEndAt(s2, nbrs[i], p)) incoming[num_incoming++] = nbrs[i];
+
+    if (complete) {
+      // Case one (Figure 10c): a full one-ring but two incoming boundary edges. Between two of
+      // them, neighbours without reciprocal edges are spurious: remove them and open there.
+      int pos[kMaxRing], num_pos = 0;
+      for (int j = 0; j < ring.size; ++j)
+        for (int i = 0; i < num_incoming; ++i)
+          if (ring.ids[j] == incoming[i]) pos[num_pos++] = j;
+      if (num_pos < 2) return;
+      int best = -1, best_count = 0;
+      for (int c = 0; c < num_pos; ++c) {
+        const int a = pos[c], b = pos[(c + 1) % num_pos];
+        int non_reciprocal = 0;
+        for (int j = (a + 1) % ring.size; j != b; j = (j + 1) % ring.size)
+          non_reciprocal += !InRings(s2, ring.ids[j], p);
+        if (non_reciprocal > best_count) {
+          best_count = non_reciprocal;
+          best = c;
+        }
+      }
+      if (best < 0) return;
+      const int a = pos[best], b = pos[(best + 1) % num_pos];
+      PointId ids[kMaxRing];
+      std::uint8_t open[kMaxRing];
+      int m = 0;
+      // Walk from b around to a (the kept side), then the open slot a → b.
+      for (int j = b;; j = (j + 1) % ring.size) {
+        ids[m] = ring.ids[j];
+        open[m++] = j == a;
+        if (j == a) break;
+      }
+      ring = KeepLargestFan(ids, open, m, ring.normal);
+      out.count = ring.empty() ? 0 : 1;
+      return;
+    }
+
+    if (num_incoming >= 2) {
+      // Case two with incoming boundary edges (Figure 10d): the boundary follows them; missing
+      // reciprocal edges are added.
+      PointId cands[2 * kMaxRing];
+      int count = 0;
+      for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
+      for (int i = 0; i < num_incoming; ++i)
+        if (ring.Find(incoming[i]) < 0 && count < kMaxRing) cands[count++] = incoming[i];
+      Onering fan = SortedFan(points_, p, cands, count, ring.normal);
+      if (fan.size < 3) return;
+      // The old gap lies between the old end and start; open the incoming pair around it.
+      const int old_end = fan.Find(ring.ids[ring.size - 1]);
+      if (old_end < 0) return;
+      auto is_incoming = [&](PointId v) {
+        for (int i = 0; i < num_incoming; ++i)
+          if (incoming[i] == v) return true;
+        return false;
+      };
+      int a = old_end;
+      for (int s = 0; s < fan.size && !is_incoming(fan.ids[a]); ++s)
+        a = (a + fan.size - 1) % fan.size;
+      int b = (old_end + 1) % fan.size;
+      for (int s = 0; s < fan.size && !is_incoming(fan.ids[b]); ++s) b = (b + 1) % fan.size;
+      if (a == b || !is_incoming(fan.ids[a]) || !is_incoming(fan.ids[b])) return;
+      PointId ids[kMaxRing];
+      std::uint8_t open[kMaxRing];
+      int m = 0;
+      for (int j = b;; j = (j + 1) % fan.size) {
+        ids[m] = fan.ids[j];
+        open[m++] = j == a;
+        if (j == a) break;
+      }
+      ring = KeepLargestFan(ids, open, m, ring.normal);
+      out.count = ring.empty() ? 0 : 1;
+      return;
+    }
+
+    // Case two without incoming boundary edges (Figure 10b): an isolated, spurious boundary,
+    // filled with the reciprocal edges found in Q_k(p).
+    PointId cands[2 * kMaxRing];
+    int count = 0;
+    for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
+    for (int i = 0; i < k_ && count < kMaxRing; ++i)
+      if (ring.Find(nbrs[i]) < 0 && InRings(s2, nbrs[i], p)) cands[count++] = nbrs[i];
+    Onering filled = SortedFan(points_, p, cands, count, ring.normal);
+    if (filled.NumFaces() >= ring.NumFaces()) ring = filled;
+  }
+
+  // Orders a point's umbrellas by size (the main one first) and orients them consistently
+  // through shared boundary vertices: a vertex that starts one fan must end the other.
+  static void Orient(LocalUmbrellas& l) {
+    std::stable_sort(l.rings, l.rings + l.count, [](const Onering& a, const Onering& b) {
+      return a.NumFaces() > b.NumFaces();
+    });
+    if (l.count < 2) return;
+    bool done[kMaxUmbrellas] = {true, false, false};
+    for (int round = 0; round < l.count; ++round) {
+      for (int a = 0; a < l.count; ++a) {
+        if (!done[a]) continue;
+        const Onering& ra = l.rings[a];
+        for (int b = 0; b < l.count; ++b) {
+          if (done[b]) continue;
+          Onering& rb = l.rings[b];
+          const PointId a_start = ra.ids[0], a_end = ra.ids[ra.size - 1];
+          const PointId b_start = rb.ids[0], b_end = rb.ids[rb.size - 1];
+          const bool same = a_start == b_start || a_end == b_end;
+          const bool opposite = a_start == b_end || a_end == b_start;
+          if (!same && !opposite) continue;
+          if (same && !opposite) {
+            std::reverse(rb.ids, rb.ids + rb.size);
+            rb.normal = -rb.normal;
+          }
+          done[b] = true;
+        }
+      }
+    }
+  }
+
+  std::vector<double> r_tg_;
+  std::vector<std::uint8_t> trusted_;
+
+ private:
+  bool InRings(const Stage& s, PointId q, PointId p) const {
+    const std::size_t u0 = s.u.first_umbrella[q];
+    for (std::size_t a = 0; a < s.u.umbrella_count[q]; ++a) {
+      const std::size_t u = u0 + a;
+      for (std::uint32_t j = s.u.ring_begin[u]; j < s.u.ring_begin[u + 1]; ++j)
+        if (s.u.ring[j] == p) return true;
+    }
+    return false;
+  }
+  bool HasOpenEndAt(const Stage& s, PointId q, PointId p) const {
+    if (s.u.umbrella_count[q] == 0) return false;
+    LocalUmbrellas l;
+    Load(s, q, l);
+    for (int a = 0; a < l.count; ++a)
+      if (IsEnd(l.rings[a], p) && IsOpenEnd(l, a, p)) return true;
+    return false;
+  }
+  static bool IsOpenEnd(const LocalUmbrellas& l, int a, PointId v) {
+    for (int b = 0; b < l.count; ++b)
+      if (b != a && IsEnd(l.rings[b], v)) return false;
+    return true;
+  }
+  // A partial umbrella whose boundary vertices do not have p on their boundaries in turn.
+  bool IsSpurious(const Stage& s, PointId p, const Onering& ring) const {
+    return !HasOpenEndAt(s, ring.ids[0], p) || !HasOpenEndAt(s, ring.ids[ring.size - 1], p);
+  }
+
+  const Points& points_;
+  const KnnGraph& knn_;
+  const UmbrellaOptions& o_;
+  const int k_;
+  std::vector<std::uint8_t> lender_;
+  std::vector<Eigen::Vector3f> lender_normal_;
+  std::vector<std::uint8_t> incoming_;
+};
+
+}  // namespace
+
+void ValidateOptions(const UmbrellaOptions& o) {
+  auto fail = [](const std::string& what) { throw Error(ErrorCode::kInvalidArgument, what); };
+  if (o.k < 3 || o.k > kMaxRing)
+    fail("k must be in [3, " + std::to_string(kMaxRing) + "], got " + std::to_string(o.k));
+  if (!(o.omega > 0 && o.omega < kPi / 2)) fail("omega must be in (0, pi/2) radians");
+  if (!(o.omega_t >= 0 && o.omega_t < o.omega)) fail("omega_t must be in [0, omega) radians");
+  if (!(o.phi > kPi / 2 && o.phi <= kPi)) fail("phi must be in (pi/2, pi] radians");
+  if (!(o.gamma >= 1 && std::isfinite(o.gamma))) fail("gamma must be a finite number >= 1");
+  if (o.threads < 0) fail("threads must be >= 0");
+}
+
+bool Umbrellas::IsComplete(std::size_t u) const {
+  const std::uint32_t b = ring_begin[u], e = ring_begin[u + 1];
+  if (e - b < 3) return false;
+  for (std::uint32_t j = b; j < e; ++j)
+    if (open[j]) return false;
+  return true;
+}
+
+std::size_t Umbrellas::NumFaces(std::size_t u) const {
+  const std::uint32_t b = ring_begin[u], e = ring_begin[u + 1];
+  if (e - b < 2) return 0;
+  std::size_t faces = 0;
+  for (std::uint32_t j = b; j < e; ++j) faces += !open[j];
+  return faces;
+}
+
+std::size_t Umbrellas::MemoryBytes() const {
+  return first_umbrella.capacity() * sizeof(std::uint32_t) + umbrella_count.capacity() +
+         flags.capacity() + normals.capacity() * sizeof(Eigen::Vector3f) +
+         ring_begin.capacity() * sizeof(std::uint32_t) + owner.capacity() * sizeof(PointId) +
+         ring.capacity() * sizeof(PointId) + open.capacity();
+}
+
+UmbrellaStats ComputeStats(const Umbrellas& u) {
+  UmbrellaStats s;
+  s.points = u.num_points();
+  s.umbrellas = u.num_umbrellas();
+  for (std::size_t a = 0; a < u.num_umbrellas(); ++a) s.faces += u.NumFaces(a);
+  for (std::size_t p = 0; p < s.points; ++p) {
+    s.without_umbrella += u.umbrella_count[p] == 0;
+    s.trusted += (u.flags[p] & kTrusted) != 0;
+    s.boundary += (u.flags[p] & kBoundary) != 0;
+    s.multi_umbrella += (u.flags[p] & kMultiUmbrella) != 0;
+  }
+  return s;
+}
+
+Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const UmbrellaOptions& options,
+                         const ProgressFn& progress) {
+  ValidateOptions(options);
+  const std::size_t n = points.size();
+  if (knn.spatial_order.size() != n || (n > 1 && knn.k < 1))
+    throw Error(ErrorCode::kInvalidArgument, "kNN graph does not match the cloud");
+  if (n > 1 && knn.k < std::min<int>(options.k, static_cast<int>(n) - 1))
+    throw Error(ErrorCode::kInvalidArgument, "kNN graph has k = " + std::to_string(knn.k) +
+                                                 " < options.k = " + std::to_string(options.k));
+
+  // Progress over the three passes, serialised; a false return cancels at the next block.
+  std::atomic<bool> cancelled{false};
+  std::mutex progress_mutex;
+  std::size_t done = 0;
+  const double total = 3.0 * std::max<std::size_t>(n, 1);
+  auto report = [&](std::size_t count) {
+    if (!progress) return;
+    std::lock_guard<std::mutex> lock(progress_mutex);
+    done += count;
+    if (!progress(std::min(1.0, done / total))) cancelled = true;
+  };
+
+  Builder builder(points, knn, options);
+  builder.r_tg_.assign(n, 0);
+  builder.trusted_.assign(n, 0);
+  Stage s1 = RunPass(points, knn, options.threads, cancelled, report,
+                     [&](PointId p, LocalUmbrellas& l) { builder.CreateOnering(p, l); });
+  builder.MarkTrustworthyNeighbours(s1);
+  Stage s2 = RunPass(points, knn, options.threads, cancelled, report,
+                     [&](PointId p, LocalUmbrellas& l) { builder.FindMultiUmbrellas(s1, p, l); });
+  s1 = Stage();
+  builder.CountIncoming(s2);
+  Stage s3 =
+      RunPass(points, knn, options.threads, cancelled, report, [&](PointId p, LocalUmbrellas& l) {
+        builder.EnforceBoundaries(s2, p, l);
+        Builder::Orient(l);
+      });
+
+  std::vector<std::uint8_t> flags(n, 0);
+  std::vector<Eigen::Vector3f> normals(n, Eigen::Vector3f::Zero());
+  ParallelFor(n, options.threads, 4096, [&](std::size_t b, std::size_t e) {
+    LocalUmbrellas l;
+    for (std::size_t p = b; p < e; ++p) {
+      std::uint8_t f = builder.trusted_[p] ? kTrusted : 0;
+      Load(s3, static_cast<PointId>(p), l);
+      if (l.count >= 2) f |= kMultiUmbrella;
+      if (l.count > 0 && HasOpenBoundary(l)) f |= kBoundary;
+      if (l.count > 0)
+        normals[p] = RingNormal(points, static_cast<PointId>(p), l.rings[0]).cast<float>();
+      flags[p] = f;
+    }
+  });
+  Umbrellas result = std::move(s3.u);
+  result.flags = std::move(flags);
+  result.normals = std::move(normals);
+  return result;
+}
+
+}  // namespace ptsil
