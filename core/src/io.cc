@@ -48,7 +48,7 @@ std::string Quote(std::string_view s) {
   std::string out = "\"";
   for (std::size_t i = 0; i < s.size() && i < kMax; ++i) {
     const unsigned char c = static_cast<unsigned char>(s[i]);
-    if (c >= 0x20 && c < 0x7f && c != '"') {
+    if (c >= 0x20 && c < 0x7f && c != '"' && c != '\\') {
       out += static_cast<char>(c);
     } else {
       static const char kHex[] = "0123456789abcdef";
@@ -59,6 +59,13 @@ std::string Quote(std::string_view s) {
   }
   if (s.size() > kMax) out += "...";
   return out + "\"";
+}
+
+// Shortest round-trip text of a double, for messages.
+std::string Number(double v) {
+  char text[64];
+  const auto result = std::to_chars(text, text + sizeof(text), v);
+  return std::string(text, result.ptr);
 }
 
 bool IsSpace(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\v' || c == '\f'; }
@@ -534,8 +541,8 @@ void CheckFinite(const Input& in, const Eigen::Vector3d& p, std::uint64_t vertex
                  const std::string& where) {
   if (!p.allFinite()) {
     Fail(in.name(), where,
-         "vertex " + std::to_string(vertex) + ": non-finite coordinate (" + std::to_string(p.x()) +
-             ", " + std::to_string(p.y()) + ", " + std::to_string(p.z()) + ")");
+         "vertex " + std::to_string(vertex) + ": non-finite coordinate (" + Number(p.x()) + ", " +
+             Number(p.y()) + ", " + Number(p.z()) + ")");
   }
 }
 
@@ -1113,7 +1120,7 @@ void ValidateForWrite(const std::string& name, const Points& points,
     for (std::size_t i = 0; i < prop.values.size(); ++i) {
       const double v = prop.values[i];
       if (!(v >= lo && v <= hi && v == std::floor(v))) {
-        fail(label + ": point " + std::to_string(i) + ": value " + std::to_string(v) +
+        fail(label + ": point " + std::to_string(i) + ": value " + Number(v) +
              " is not an integer in " + PlyTypeName(prop.type) + " range [" +
              std::to_string(static_cast<long long>(lo)) + ", " +
              std::to_string(static_cast<long long>(hi)) + "]");

@@ -252,6 +252,7 @@ TEST_F(IoTest, AsciiPlyWithExtraPropertiesAndElements) {
                                  "element face 1\r\n"
                                  "property list uchar int vertex_indices\r\n"
                                  "end_header\r\n"
+                                 "\r\n"
                                  "4 1 2 3 4 17\r\n"
                                  "255 3.5 2 7 8 1.5 -2.5\r\n"
                                  "0 -1e2 0 +4 6\r\n"
