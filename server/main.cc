@@ -1,0 +1,94 @@
+// ptsil-server: flags → ServerOptions → Server → wait for SIGINT/SIGTERM → graceful shutdown.
+
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <string>
+
+#include <spdlog/spdlog.h>
+
+#include "server.h"
+
+namespace {
+
+constexpr char kUsage[] = R"(usage: ptsil-server [options]
+
+Serves silhouettes of point clouds over gRPC (service ptsil.v1.Silhouettes).
+
+options:
+  --listen HOST:PORT   address to listen on (default 127.0.0.1:50051; port 0 = any free port)
+  --data-dir DIR       where datasets are persisted (default ./ptsil-data)
+  --no-demo            do not generate the built-in dataset 'demo'
+  --threads N          worker threads for preprocessing and streams (default 0 = all cores)
+  --log-level LEVEL    trace, debug, info, warn, error, critical or off (default info)
+  --help               print this help and exit
+)";
+
+[[noreturn]] void UsageError(const std::string& message) {
+  std::cerr << "ptsil-server: " << message << "\n(see ptsil-server --help)\n";
+  std::exit(2);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  ptsil::server::ServerOptions options;
+  std::string log_level = "info";
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) UsageError("option " + arg + " needs a value");
+      return argv[++i];
+    };
+    if (arg == "--help" || arg == "-h") {
+      std::cout << kUsage;
+      return 0;
+    } else if (arg == "--listen") {
+      options.listen = value();
+    } else if (arg == "--data-dir") {
+      options.data_dir = value();
+    } else if (arg == "--no-demo") {
+      options.demo = false;
+    } else if (arg == "--threads") {
+      const std::string v = value();
+      char* end = nullptr;
+      const long n = std::strtol(v.c_str(), &end, 10);
+      if (v.empty() || *end != '\0' || n < 0 || n > 1024) {
+        UsageError("--threads must be an integer in [0, 1024], got '" + v + "'");
+      }
+      options.threads = static_cast<int>(n);
+    } else if (arg == "--log-level") {
+      log_level = value();
+    } else {
+      UsageError("unknown option '" + arg + "'");
+    }
+  }
+  const auto level = spdlog::level::from_str(log_level);
+  if (level == spdlog::level::off && log_level != "off") {
+    UsageError("unknown --log-level '" + log_level + "'");
+  }
+  spdlog::set_level(level);
+  spdlog::set_pattern("[%Y-%m-%d %H:%M:%S.%e] [%^%l%$] %v");
+
+  // Block the stop signals in every thread (threads inherit the mask), then wait for them here.
+  sigset_t stop_signals;
+  sigemptyset(&stop_signals);
+  sigaddset(&stop_signals, SIGINT);
+  sigaddset(&stop_signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+
+  try {
+    ptsil::server::Server server(options);
+    server.Start();
+    int signal = 0;
+    sigwait(&stop_signals, &signal);
+    spdlog::info("received {}", signal == SIGINT ? "SIGINT" : "SIGTERM");
+    server.Shutdown();
+  } catch (const std::exception& e) {
+    spdlog::critical("{}", e.what());
+    return 1;
+  }
+  spdlog::info("stopped");
+  return 0;
+}

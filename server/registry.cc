@@ -1,0 +1,482 @@
+#include "registry.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <filesystem>
+#include <system_error>
+
+#include <spdlog/spdlog.h>
+
+#include "ptsil/error.h"
+#include "ptsil/knn.h"
+#include "ptsil/snapshot.h"
+#include "ptsil/synthetic.h"
+#include "status.h"
+
+namespace ptsil::server {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr char kSnapshotSuffix[] = ".snap";
+
+double SecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+std::size_t ResidentBytes(const SilhouetteEngine& e) {
+  return e.points().size() * sizeof(Eigen::Vector3d) + e.umbrellas().MemoryBytes() +
+         e.IndexBytes() + e.feature_weights().size() * sizeof(float) +
+         e.boundary_arcs().size() * sizeof(Arc);
+}
+
+// Serialises snapshot writes against deletes, so a deleted dataset's file never reappears.
+std::mutex& PersistMutex() {
+  static std::mutex mu;
+  return mu;
+}
+
+}  // namespace
+
+const char* StateName(DatasetState state) {
+  switch (state) {
+    case DatasetState::kIngesting:
+      return "INGESTING";
+    case DatasetState::kPreprocessing:
+      return "PREPROCESSING";
+    case DatasetState::kReady:
+      return "READY";
+    case DatasetState::kFailed:
+      return "FAILED";
+  }
+  return "UNKNOWN";
+}
+
+Dataset::Dataset(std::string name, UmbrellaOptions options, bool builtin)
+    : name_(std::move(name)), builtin_(builtin) {
+  status_.options = options;
+}
+
+DatasetStatus Dataset::status() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return status_;
+}
+
+std::shared_ptr<const SilhouetteEngine> Dataset::engine() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return status_.state == DatasetState::kReady ? engine_ : nullptr;
+}
+
+int Dataset::AddListener(std::function<void()> f) {
+  std::lock_guard<std::mutex> lock(mu_);
+  listeners_.emplace(next_listener_, std::move(f));
+  return next_listener_++;
+}
+
+void Dataset::RemoveListener(int id) {
+  std::lock_guard<std::mutex> lock(mu_);
+  listeners_.erase(id);
+}
+
+void Dataset::Update(const std::function<void(DatasetStatus&)>& change, bool notify) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    change(status_);
+  }
+  if (notify) Notify();
+}
+
+void Dataset::SetProgress(double progress) {
+  bool notify = false;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    status_.progress = std::clamp(progress, 0.0, 1.0);
+    if (status_.progress >= notified_progress_ + 0.01) {
+      notified_progress_ = status_.progress;
+      notify = true;
+    }
+  }
+  if (notify) Notify();
+}
+
+void Dataset::SetReady(std::shared_ptr<const SilhouetteEngine> engine, const UmbrellaStats& stats,
+                       double seconds) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    status_.stats = stats;
+    status_.points = engine->points().size();
+    status_.bounds = ComputeBounds(engine->points());
+    status_.preprocess_seconds = seconds;
+    status_.resident_bytes = ResidentBytes(*engine);
+    status_.progress = 1;
+    status_.state = DatasetState::kReady;
+    engine_ = std::move(engine);
+  }
+  Notify();
+}
+
+void Dataset::SetFailed(const std::string& reason) {
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    status_.state = DatasetState::kFailed;
+    status_.failure_reason = reason;
+    status_.resident_bytes = 0;
+    engine_.reset();
+  }
+  Notify();
+}
+
+void Dataset::Notify() {
+  std::vector<std::function<void()>> listeners;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    for (const auto& [id, f] : listeners_) listeners.push_back(f);
+  }
+  for (const auto& f : listeners) f();
+}
+
+Registry::Registry(RegistryOptions options) : options_(std::move(options)), pool_(1), io_pool_(1) {
+  std::error_code ec;
+  fs::create_directories(options_.data_dir, ec);
+  if (ec) {
+    throw Error(ErrorCode::kInternal,
+                "cannot create data directory " + options_.data_dir + ": " + ec.message());
+  }
+}
+
+Registry::~Registry() { Shutdown(); }
+
+void Registry::ValidateName(const std::string& name) {
+  if (name.empty()) throw Error(ErrorCode::kInvalidArgument, "dataset name is empty");
+  if (name.size() > 64) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "dataset name has " + std::to_string(name.size()) + " characters, at most 64");
+  }
+  if (name[0] == '.') {
+    throw Error(ErrorCode::kInvalidArgument, "dataset name '" + name + "' starts with '.'");
+  }
+  for (std::size_t i = 0; i < name.size(); ++i) {
+    const char c = name[i];
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '.' || c == '_' || c == '-';
+    if (!ok) {
+      throw Error(ErrorCode::kInvalidArgument, "dataset name '" + name + "' has character " +
+                                                   std::to_string(i) + " outside [A-Za-z0-9._-]");
+    }
+  }
+}
+
+std::string Registry::SnapshotPath(const std::string& name) const {
+  return (fs::path(options_.data_dir) / (name + kSnapshotSuffix)).string();
+}
+
+void Registry::Schedule(const std::shared_ptr<Dataset>& dataset, std::function<void()> job) {
+  const bool queued = pool_.Submit([dataset, job = std::move(job)] {
+    try {
+      job();
+    } catch (const std::exception& e) {
+      spdlog::error("dataset {}: {}", dataset->name(), e.what());
+      dataset->SetFailed(e.what());
+    }
+  });
+  if (!queued) dataset->SetFailed("server is shutting down");
+}
+
+void Registry::LoadStored() {
+  std::error_code ec;
+  std::vector<std::string> names;
+  for (const auto& entry : fs::directory_iterator(options_.data_dir, ec)) {
+    const fs::path path = entry.path();
+    const std::string file = path.filename().string();
+    if (path.extension() == ".tmp") {
+      // A write that never reached its rename: the previous file (if any) is still intact.
+      spdlog::warn("removing unfinished snapshot {}", path.string());
+      fs::remove(path, ec);
+      continue;
+    }
+    if (path.extension() != kSnapshotSuffix) continue;
+    const std::string name = path.stem().string();
+    try {
+      ValidateName(name);
+    } catch (const Error& e) {
+      spdlog::warn("ignoring {}: {}", path.string(), e.what());
+      continue;
+    }
+    names.push_back(name);
+  }
+  if (ec) spdlog::error("cannot list {}: {}", options_.data_dir, ec.message());
+  std::sort(names.begin(), names.end());
+  for (const auto& name : names) {
+    auto dataset = std::make_shared<Dataset>(name, UmbrellaOptions{}, false);
+    dataset->Update([](DatasetStatus& s) { s.state = DatasetState::kPreprocessing; }, false);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      datasets_[name] = dataset;
+    }
+    Schedule(dataset, [this, dataset] { LoadOne(dataset); });
+  }
+  spdlog::info("{} stored dataset(s) found in {}", names.size(), options_.data_dir);
+}
+
+void Registry::LoadOne(const std::shared_ptr<Dataset>& dataset) {
+  if (dataset->cancelled()) return;
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::string path = SnapshotPath(dataset->name());
+  Snapshot s;
+  try {
+    s = ReadSnapshot(path);
+    if (s.name != dataset->name()) {
+      throw Error(ErrorCode::kDataLoss,
+                  path + ": holds dataset '" + s.name + "', not '" + dataset->name() + "'");
+    }
+  } catch (const Error& e) {
+    spdlog::error("dataset {} not served: {}", dataset->name(), e.what());
+    dataset->SetFailed(std::string("stored snapshot unusable: ") + e.what());
+    return;
+  }
+  dataset->Update([&](DatasetStatus& st) {
+    st.options = s.options;
+    st.points = s.points.size();
+    st.bounds = ComputeBounds(s.points);
+  });
+  if (!s.has_umbrellas) {
+    spdlog::info("dataset {}: stored before preprocessing ended; preprocessing again",
+                 dataset->name());
+    Preprocess(dataset, std::move(s.points), /*persist=*/true);
+    return;
+  }
+  const UmbrellaStats stats = ComputeStats(s.umbrellas);
+  SilhouetteOptions engine_options;
+  engine_options.threads = options_.threads;
+  auto engine = std::make_shared<const SilhouetteEngine>(std::move(s.points),
+                                                         std::move(s.umbrellas), engine_options);
+  dataset->SetReady(std::move(engine), stats, s.preprocess_seconds);
+  spdlog::info("dataset {}: loaded from {} in {:.2f} s ({} points)", dataset->name(), path,
+               SecondsSince(t0), stats.points);
+}
+
+void Registry::AddDemo(std::size_t points) {
+  std::shared_ptr<Dataset> dataset;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (datasets_.count("demo")) {
+      spdlog::info("a stored dataset named demo exists; not generating the built-in one");
+      return;
+    }
+    dataset = std::make_shared<Dataset>("demo", UmbrellaOptions{}, true);
+    dataset->Update([](DatasetStatus& s) { s.state = DatasetState::kPreprocessing; }, false);
+    datasets_["demo"] = dataset;
+  }
+  Schedule(dataset, [this, dataset, points] { BuildDemo(dataset, points); });
+}
+
+void Registry::BuildDemo(const std::shared_ptr<Dataset>& dataset, std::size_t points) {
+  SyntheticOptions o;
+  o.n = points;
+  o.seed = 1;
+  SyntheticCloud cloud = MakeDemoSolid(o);
+  spdlog::info("demo: generated {} points", cloud.points.size());
+  Preprocess(dataset, std::move(cloud.points), /*persist=*/false);
+}
+
+std::shared_ptr<Dataset> Registry::BeginIngest(const std::string& name,
+                                               const UmbrellaOptions& options) {
+  ValidateName(name);
+  ValidateOptions(options);
+  std::lock_guard<std::mutex> lock(mu_);
+  if (shut_down_) throw StatusError(grpc::StatusCode::UNAVAILABLE, "server is shutting down");
+  if (datasets_.count(name)) {
+    throw StatusError(grpc::StatusCode::ALREADY_EXISTS,
+                      "dataset '" + name + "' already exists (delete it first)");
+  }
+  if (datasets_.size() >= options_.max_datasets) {
+    throw Error(ErrorCode::kResourceExhausted, "the server holds " +
+                                                   std::to_string(datasets_.size()) +
+                                                   " datasets, the limit (delete one first)");
+  }
+  auto dataset = std::make_shared<Dataset>(name, options, false);
+  datasets_[name] = dataset;
+  return dataset;
+}
+
+void Registry::AbortIngest(const std::shared_ptr<Dataset>& dataset) {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = datasets_.find(dataset->name());
+  if (it != datasets_.end() && it->second == dataset) datasets_.erase(it);
+  dataset->Cancel();
+  dataset->Update([](DatasetStatus& s) { s.deleted = true; }, false);
+}
+
+void Registry::CommitIngest(const std::shared_ptr<Dataset>& dataset, Points points,
+                            std::function<void(const grpc::Status&)> done) {
+  const std::size_t n = points.size();
+  const Bounds bounds = ComputeBounds(points);
+  dataset->Update([&](DatasetStatus& s) {
+    s.state = DatasetState::kPreprocessing;
+    s.points = n;
+    s.bounds = bounds;
+    s.resident_bytes = n * sizeof(Eigen::Vector3d);
+  });
+  auto held = std::make_shared<Points>(std::move(points));
+  auto job = [this, dataset, held, done] {
+    const grpc::Status status = Guard([&] { PersistPoints(dataset, held.get()); });
+    if (!status.ok()) {
+      spdlog::error("dataset {}: upload not stored: {}", dataset->name(), status.error_message());
+      AbortIngest(dataset);
+      done(status);
+      return;
+    }
+    done(grpc::Status::OK);
+    Schedule(dataset, [this, dataset, held] { Preprocess(dataset, std::move(*held), true); });
+  };
+  if (!io_pool_.Submit(job)) {
+    AbortIngest(dataset);
+    done(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
+  }
+}
+
+void Registry::PersistPoints(const std::shared_ptr<Dataset>& dataset, Points* points) {
+  Snapshot s;
+  s.name = dataset->name();
+  s.options = dataset->status().options;
+  s.points = std::move(*points);
+  struct Restore {  // give the points back even if the write throws
+    Snapshot& s;
+    Points* points;
+    ~Restore() { *points = std::move(s.points); }
+  } restore{s, points};
+  std::lock_guard<std::mutex> lock(PersistMutex());
+  if (!Registered(dataset)) throw Error(ErrorCode::kCancelled, "upload cancelled");
+  WriteSnapshot(SnapshotPath(dataset->name()), s);
+}
+
+// `persist`: the points are already stored; store the umbrellas with them when done.
+void Registry::Preprocess(const std::shared_ptr<Dataset>& dataset, Points points, bool persist) {
+  if (dataset->cancelled()) return;
+  if (options_.before_preprocess) options_.before_preprocess(dataset->name());
+  const auto t0 = std::chrono::steady_clock::now();
+  UmbrellaOptions options = dataset->status().options;
+  options.threads = options_.threads;
+  const std::string path = SnapshotPath(dataset->name());
+  // Writes under the persist lock, and only while the dataset is alive (see Delete).
+  auto persist_now = [&](Snapshot& s) {
+    std::lock_guard<std::mutex> lock(PersistMutex());
+    if (!Registered(dataset)) throw Error(ErrorCode::kCancelled, "dataset deleted");
+    WriteSnapshot(path, s);
+  };
+  try {
+    auto stage = [&](double from, double to) -> ProgressFn {
+      return [&dataset, from, to](double f) {
+        dataset->SetProgress(from + f * (to - from));
+        return !dataset->cancelled();
+      };
+    };
+    KnnOptions knn_options;
+    knn_options.k = options.k;
+    knn_options.threads = options_.threads;
+    KnnGraph knn = ComputeKnn(points, knn_options, stage(0.0, 0.3));
+    Umbrellas umbrellas = BuildUmbrellas(points, knn, options, stage(0.3, 0.9));
+    knn = KnnGraph();
+    if (dataset->cancelled()) throw Error(ErrorCode::kCancelled, "preprocessing cancelled");
+    const UmbrellaStats stats = ComputeStats(umbrellas);
+    const double umbrella_seconds = SecondsSince(t0);
+    if (persist) {
+      Snapshot s;
+      s.name = dataset->name();
+      s.options = options;
+      s.points = std::move(points);
+      s.has_umbrellas = true;
+      s.umbrellas = std::move(umbrellas);
+      s.preprocess_seconds = umbrella_seconds;
+      persist_now(s);
+      points = std::move(s.points);
+      umbrellas = std::move(s.umbrellas);
+    }
+    dataset->SetProgress(0.95);
+    SilhouetteOptions engine_options;
+    engine_options.threads = options_.threads;
+    auto engine = std::make_shared<const SilhouetteEngine>(std::move(points), std::move(umbrellas),
+                                                           engine_options);
+    const double seconds = SecondsSince(t0);
+    dataset->SetReady(std::move(engine), stats, seconds);
+    spdlog::info(
+        "dataset {}: READY in {:.2f} s ({} points, {} umbrellas, {} boundary, {} "
+        "multi-umbrella)",
+        dataset->name(), seconds, stats.points, stats.umbrellas, stats.boundary,
+        stats.multi_umbrella);
+  } catch (const Error& e) {
+    if (e.code() == ErrorCode::kCancelled) {
+      spdlog::info("dataset {}: preprocessing cancelled", dataset->name());
+      dataset->SetFailed("preprocessing cancelled (dataset deleted or server shutting down)");
+      return;
+    }
+    spdlog::error("dataset {}: preprocessing failed: {}", dataset->name(), e.what());
+    dataset->SetFailed(std::string("preprocessing failed: ") + e.what());
+  }
+}
+
+std::shared_ptr<Dataset> Registry::Get(const std::string& name) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = datasets_.find(name);
+  if (it == datasets_.end()) {
+    throw Error(ErrorCode::kNotFound, "dataset '" + name + "' not found");
+  }
+  return it->second;
+}
+
+std::vector<std::shared_ptr<Dataset>> Registry::List() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  std::vector<std::shared_ptr<Dataset>> out;
+  for (const auto& [name, d] : datasets_) out.push_back(d);
+  return out;
+}
+
+void Registry::Delete(const std::string& name) {
+  std::shared_ptr<Dataset> dataset;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = datasets_.find(name);
+    if (it == datasets_.end()) {
+      throw Error(ErrorCode::kNotFound, "dataset '" + name + "' not found");
+    }
+    dataset = it->second;
+    datasets_.erase(it);
+  }
+  dataset->Cancel();
+  {
+    std::lock_guard<std::mutex> lock(PersistMutex());
+    std::error_code ec;
+    if (!dataset->builtin()) fs::remove(SnapshotPath(name), ec);
+    if (ec) spdlog::error("dataset {}: cannot remove its snapshot: {}", name, ec.message());
+  }
+  dataset->Update([](DatasetStatus& s) { s.deleted = true; });
+  spdlog::info("dataset {}: deleted", name);
+}
+
+bool Registry::Registered(const std::shared_ptr<Dataset>& dataset) const {
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = datasets_.find(dataset->name());
+  return it != datasets_.end() && it->second == dataset;
+}
+
+void Registry::CancelPreprocessing() {
+  std::vector<std::shared_ptr<Dataset>> all;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    shut_down_ = true;
+    for (const auto& [name, d] : datasets_) all.push_back(d);
+  }
+  for (const auto& d : all) {
+    if (d->status().state == DatasetState::kPreprocessing) d->Cancel();
+  }
+}
+
+void Registry::Shutdown() {
+  CancelPreprocessing();
+  pool_.Stop();
+  io_pool_.Stop();
+}
+
+}  // namespace ptsil::server

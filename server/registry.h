@@ -1,0 +1,161 @@
+#pragma once
+
+// The server's one registry of resident datasets: it owns them, runs their preprocessing on a
+// worker pool, persists them under the data directory and hands out shared read-only handles.
+
+#include <atomic>
+#include <cstddef>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <vector>
+
+#include <grpcpp/support/status.h>
+#include "ptsil/cloud.h"
+#include "ptsil/silhouette.h"
+#include "ptsil/umbrella.h"
+#include "worker_pool.h"
+
+namespace ptsil::server {
+
+enum class DatasetState { kIngesting, kPreprocessing, kReady, kFailed };
+
+/// "INGESTING", "PREPROCESSING", "READY", "FAILED".
+const char* StateName(DatasetState state);
+
+/// A copy of a dataset's mutable state, taken under its lock.
+struct DatasetStatus {
+  DatasetState state = DatasetState::kIngesting;
+  double progress = 0;         // [0, 1]
+  std::string failure_reason;  // when kFailed
+  bool deleted = false;        // removed from the registry
+  UmbrellaOptions options;
+  std::size_t points = 0;
+  UmbrellaStats stats;  // filled when READY
+  double preprocess_seconds = 0;
+  std::size_t resident_bytes = 0;
+  Bounds bounds;
+};
+
+/// One dataset. Its engine is immutable once READY and shared by every stream through
+/// std::shared_ptr<const SilhouetteEngine>; the rest is guarded by the dataset's mutex.
+class Dataset {
+ public:
+  Dataset(std::string name, UmbrellaOptions options, bool builtin);
+
+  const std::string& name() const { return name_; }
+  /// True for the built-in demo, which is generated at start and never persisted.
+  bool builtin() const { return builtin_; }
+  DatasetStatus status() const;
+  /// The engine when READY, else null.
+  std::shared_ptr<const SilhouetteEngine> engine() const;
+
+  /// Registers f to be called (on some thread, without locks held) after every state change and
+  /// every progress step of at least 1%; returns an id for RemoveListener.
+  int AddListener(std::function<void()> f);
+  void RemoveListener(int id);
+
+  /// Asks running preprocessing to stop at its next progress report.
+  void Cancel() { cancelled_ = true; }
+  bool cancelled() const { return cancelled_; }
+
+ private:
+  friend class Registry;
+  void Update(const std::function<void(DatasetStatus&)>& change, bool notify = true);
+  void SetProgress(double progress);
+  void SetReady(std::shared_ptr<const SilhouetteEngine> engine, const UmbrellaStats& stats,
+                double seconds);
+  void SetFailed(const std::string& reason);
+  void Notify();
+
+  const std::string name_;
+  const bool builtin_;
+  std::atomic<bool> cancelled_{false};
+  mutable std::mutex mu_;
+  DatasetStatus status_;
+  double notified_progress_ = -1;
+  std::shared_ptr<const SilhouetteEngine> engine_;
+  int next_listener_ = 0;
+  std::map<int, std::function<void()>> listeners_;
+};
+
+struct RegistryOptions {
+  std::string data_dir = "./ptsil-data";  // snapshots live here, one <name>.snap per dataset
+  int threads = 0;                        // threads for preprocessing and index builds, 0 = all
+  std::size_t max_points = 10'000'000;    // per dataset
+  std::size_t max_datasets = 64;
+  /// Test hook: runs on the preprocessing thread before a dataset's preprocessing starts
+  /// (e.g. to hold a dataset in PREPROCESSING).
+  std::function<void(const std::string& name)> before_preprocess;
+};
+
+/// Datasets by name. Thread-safe.
+class Registry {
+ public:
+  /// Creates the data directory if needed. Throws Error(kInternal) if it cannot.
+  explicit Registry(RegistryOptions options);
+  /// Shutdown().
+  ~Registry();
+  Registry(const Registry&) = delete;
+  Registry& operator=(const Registry&) = delete;
+
+  /// Registers every <name>.snap of the data directory and loads each on the preprocessing
+  /// pool: with umbrellas it becomes READY without recomputing them; with points only it is
+  /// preprocessed again; a corrupted file makes the dataset FAILED with the reason (never served).
+  void LoadStored();
+  /// Adds the built-in `demo` dataset (MakeDemoSolid with about `points` points), unless a stored
+  /// dataset of that name was loaded.
+  void AddDemo(std::size_t points);
+
+  /// Reserves `name` for an upload (state INGESTING). Throws StatusError(ALREADY_EXISTS),
+  /// Error(kInvalidArgument) for a bad name or options, Error(kResourceExhausted) when full.
+  std::shared_ptr<Dataset> BeginIngest(const std::string& name, const UmbrellaOptions& options);
+  /// Ends an upload: the dataset goes to PREPROCESSING, its points are written to disk (off the
+  /// caller's thread), then `done` is called with OK once they are durable (or the error, after
+  /// which the dataset is gone), and preprocessing is queued.
+  void CommitIngest(const std::shared_ptr<Dataset>& dataset, Points points,
+                    std::function<void(const grpc::Status&)> done);
+  /// Drops a reserved upload that failed or was aborted; nothing is left behind.
+  void AbortIngest(const std::shared_ptr<Dataset>& dataset);
+
+  /// Throws Error(kNotFound) naming the dataset.
+  std::shared_ptr<Dataset> Get(const std::string& name) const;
+  /// Every dataset, sorted by name.
+  std::vector<std::shared_ptr<Dataset>> List() const;
+  /// Removes a dataset from memory and disk, cancelling its preprocessing. Throws kNotFound.
+  void Delete(const std::string& name);
+
+  /// Refuses new uploads and cancels preprocessing that has not finished (it resumes from the
+  /// stored points after a restart). Streams and READY datasets are unaffected.
+  void CancelPreprocessing();
+  /// CancelPreprocessing(), then lets queued jobs end and joins the pools. Idempotent.
+  void Shutdown();
+
+  const RegistryOptions& options() const { return options_; }
+  std::size_t max_points() const { return options_.max_points; }
+
+  /// Throws Error(kInvalidArgument) unless name matches [A-Za-z0-9._-]{1,64} and does not start
+  /// with '.' (names are file names in the data directory).
+  static void ValidateName(const std::string& name);
+
+ private:
+  std::string SnapshotPath(const std::string& name) const;
+  void Preprocess(const std::shared_ptr<Dataset>& dataset, Points points, bool persist);
+  void PersistPoints(const std::shared_ptr<Dataset>& dataset, Points* points);
+  void LoadOne(const std::shared_ptr<Dataset>& dataset);
+  void BuildDemo(const std::shared_ptr<Dataset>& dataset, std::size_t points);
+  bool Registered(const std::shared_ptr<Dataset>& dataset) const;
+  void Schedule(const std::shared_ptr<Dataset>& dataset, std::function<void()> job);
+
+  const RegistryOptions options_;
+  mutable std::mutex mu_;
+  std::map<std::string, std::shared_ptr<Dataset>> datasets_;
+  WorkerPool pool_;  // preprocessing: one job at a time; each job is itself parallel
+  WorkerPool
+      io_pool_;  // persisting uploads, so that acknowledging one never waits for preprocessing
+  bool shut_down_ = false;
+};
+
+}  // namespace ptsil::server

@@ -1,0 +1,60 @@
+#pragma once
+
+// ptsil-server assembled: options → registry + service + gRPC server. Used by main.cc and, in
+// process, by the service tests and benchmarks.
+
+#include <cstddef>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "registry.h"
+
+namespace grpc {
+class Server;
+}
+
+namespace ptsil::server {
+
+struct ServerOptions {
+  std::string listen = "127.0.0.1:50051";  // HOST:PORT; port 0 picks a free one (see port())
+  std::string data_dir = "./ptsil-data";
+  bool demo = true;                     // generate the built-in `demo` dataset
+  std::size_t demo_points = 100000;     // its approximate size
+  int threads = 0;                      // preprocessing and stream workers, 0 = all cores
+  std::size_t max_points = 10'000'000;  // per dataset
+  std::size_t max_datasets = 64;
+  std::size_t max_receive_bytes = 4 << 20;  // per incoming message (Ingest chunks)
+  std::size_t max_send_bytes = 64 << 20;    // per outgoing message (deltas, silhouettes)
+  /// Test hook, see RegistryOptions::before_preprocess.
+  std::function<void(const std::string&)> before_preprocess;
+};
+
+class Server {
+ public:
+  explicit Server(ServerOptions options);
+  /// Shutdown().
+  ~Server();
+  Server(const Server&) = delete;
+  Server& operator=(const Server&) = delete;
+
+  /// Loads the stored datasets, queues the demo, and starts serving. Throws Error(kInternal)
+  /// if the address cannot be bound.
+  void Start();
+  /// The bound TCP port (after Start).
+  int port() const { return port_; }
+  /// Graceful stop: reports NOT_SERVING, refuses uploads and cancels preprocessing, lets running
+  /// calls end (up to `grace_seconds`, then cancels them), and joins every worker. Idempotent.
+  void Shutdown(double grace_seconds = 5.0);
+  Registry& registry() { return *registry_; }
+
+ private:
+  struct Impl;
+  ServerOptions options_;
+  std::unique_ptr<Registry> registry_;
+  std::unique_ptr<Impl> impl_;
+  int port_ = 0;
+  bool running_ = false;
+};
+
+}  // namespace ptsil::server

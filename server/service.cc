@@ -1,0 +1,770 @@
+#include "service.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <optional>
+#include <string>
+
+#include <spdlog/spdlog.h>
+
+#include "ptsil/error.h"
+#include "status.h"
+
+namespace ptsil::server {
+namespace {
+
+constexpr double kDegree = kPi / 180.0;
+constexpr double kDefaultThreshold = 0.1;
+constexpr std::uint32_t kDefaultExportChunk = 16384;
+constexpr std::uint32_t kMaxExportChunk = 65536;
+constexpr std::size_t kMinPoints = 4;
+
+double MillisecondsSince(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+}
+
+v1::Vec3 ToProto(const Eigen::Vector3d& v) {
+  v1::Vec3 out;
+  out.set_x(v.x());
+  out.set_y(v.y());
+  out.set_z(v.z());
+  return out;
+}
+
+v1::DatasetState ToProto(DatasetState s) {
+  switch (s) {
+    case DatasetState::kIngesting:
+      return v1::DATASET_STATE_INGESTING;
+    case DatasetState::kPreprocessing:
+      return v1::DATASET_STATE_PREPROCESSING;
+    case DatasetState::kReady:
+      return v1::DATASET_STATE_READY;
+    case DatasetState::kFailed:
+      return v1::DATASET_STATE_FAILED;
+  }
+  return v1::DATASET_STATE_UNSPECIFIED;
+}
+
+[[noreturn]] void Invalid(const std::string& message) {
+  throw Error(ErrorCode::kInvalidArgument, message);
+}
+
+// The engine of a READY dataset; NOT_FOUND or FAILED_PRECONDITION otherwise.
+std::shared_ptr<const SilhouetteEngine> ReadyEngine(const Registry& registry,
+                                                    const std::string& name) {
+  if (name.empty()) Invalid("field 'dataset' is empty: name the dataset to view");
+  const auto dataset = registry.Get(name);
+  const DatasetStatus s = dataset->status();
+  if (s.state == DatasetState::kFailed) {
+    throw Error(ErrorCode::kFailedPrecondition,
+                "dataset '" + name + "' is FAILED: " + s.failure_reason);
+  }
+  auto engine = dataset->engine();
+  if (!engine) {
+    throw Error(ErrorCode::kFailedPrecondition,
+                "dataset '" + name + "' is " + StateName(s.state) + " (" +
+                    std::to_string(static_cast<int>(s.progress * 100)) + "%), not READY");
+  }
+  return engine;
+}
+
+// A validated view: what a tracker or a one-off extraction needs.
+struct ViewSpec {
+  Eigen::Vector3d eye = Eigen::Vector3d::Zero();
+  SilhouetteMethod method = SilhouetteMethod::kSgs;
+  double threshold = kDefaultThreshold;
+  bool arcs = false;
+
+  bool SameConfig(const ViewSpec& o) const {
+    return method == o.method && threshold == o.threshold && arcs == o.arcs;
+  }
+};
+
+ViewSpec ParseView(const std::string& where, bool has_eye, const v1::Vec3& eye, int method,
+                   bool has_threshold, double threshold, bool arcs) {
+  ViewSpec v;
+  if (!has_eye) Invalid(where + "field 'eye' is missing");
+  v.eye = Eigen::Vector3d(eye.x(), eye.y(), eye.z());
+  const char* axes[] = {"x", "y", "z"};
+  for (int i = 0; i < 3; ++i) {
+    if (!std::isfinite(v.eye[i])) Invalid(where + "field 'eye." + axes[i] + "' is not finite");
+  }
+  switch (method) {
+    case v1::METHOD_UNSPECIFIED:
+    case v1::METHOD_SGS:
+      v.method = SilhouetteMethod::kSgs;
+      break;
+    case v1::METHOD_THRESHOLD:
+      v.method = SilhouetteMethod::kThreshold;
+      break;
+    default:
+      Invalid(where + "field 'method' has unknown value " + std::to_string(method));
+  }
+  if (has_threshold) {
+    if (!(threshold > 0 && threshold < 1)) {
+      Invalid(where + "field 'threshold' is " + std::to_string(threshold) + ", must be in (0, 1)");
+    }
+    v.threshold = threshold;
+  }
+  v.arcs = arcs;
+  return v;
+}
+
+void AppendArcs(const std::vector<Arc>& arcs, google::protobuf::RepeatedField<std::uint32_t>* out) {
+  out->Reserve(static_cast<int>(2 * arcs.size()));
+  for (const Arc& a : arcs) {
+    out->Add(a[0]);
+    out->Add(a[1]);
+  }
+}
+
+// Ingest: reads the header, then appends chunks as they come; the next read starts only after
+// the current chunk is appended, so HTTP/2 flow control throttles a fast client.
+class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
+ public:
+  IngestReactor(Registry* registry, grpc::CallbackServerContext* context,
+                v1::IngestResponse* response)
+      : registry_(registry), context_(context), response_(response) {
+    StartRead(&request_);
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {
+      Complete();
+      return;
+    }
+    const grpc::Status status = Guard([this] { Consume(); });
+    if (!status.ok()) {
+      Fail(status);
+      return;
+    }
+    ++message_index_;
+    StartRead(&request_);
+  }
+
+  void OnDone() override {
+    if (dataset_ && !committed_) registry_->AbortIngest(dataset_);
+    delete this;
+  }
+
+ private:
+  std::string Where() const { return "message " + std::to_string(message_index_) + ": "; }
+
+  void Consume() {
+    if (!dataset_) {
+      if (!request_.has_header()) {
+        Invalid(Where() + "the first Ingest message must carry 'header' (name and parameters)");
+      }
+      const v1::IngestHeader& h = request_.header();
+      const UmbrellaOptions options = OptionsFromProto(h.parameters());
+      if (h.expected_points() > registry_->max_points()) {
+        throw Error(ErrorCode::kResourceExhausted,
+                    "header.expected_points is " + std::to_string(h.expected_points()) +
+                        ", above the server's limit of " + std::to_string(registry_->max_points()) +
+                        " points");
+      }
+      dataset_ = registry_->BeginIngest(h.name(), options);
+      expected_points_ = h.expected_points();
+      points_.reserve(expected_points_);
+      spdlog::info("dataset {}: upload started", h.name());
+      return;
+    }
+    if (request_.has_header()) Invalid(Where() + "a second 'header'; only chunks may follow");
+    if (!request_.has_chunk()) Invalid(Where() + "neither 'header' nor 'chunk' is set");
+    const auto& xyz = request_.chunk().xyz();
+    if (xyz.size() % 3 != 0) {
+      Invalid(Where() + "chunk.xyz has " + std::to_string(xyz.size()) +
+              " values, not a multiple of 3");
+    }
+    const std::size_t first = points_.size();
+    const std::size_t count = static_cast<std::size_t>(xyz.size()) / 3;
+    if (first + count > registry_->max_points()) {
+      throw Error(ErrorCode::kResourceExhausted, "the upload exceeds the server's limit of " +
+                                                     std::to_string(registry_->max_points()) +
+                                                     " points");
+    }
+    for (int j = 0; j < xyz.size(); ++j) {
+      if (!std::isfinite(xyz[j])) {
+        const char* axis[] = {"x", "y", "z"};
+        Invalid(Where() + "point " + std::to_string(first + j / 3) + " has a non-finite " +
+                axis[j % 3] + " coordinate (" + std::to_string(xyz[j]) + ")");
+      }
+    }
+    points_.resize(first + count);
+    std::memcpy(static_cast<void*>(points_[first].data()), xyz.data(), count * 3 * sizeof(double));
+  }
+
+  void Complete() {
+    if (context_->IsCancelled()) {
+      Fail(grpc::Status(grpc::StatusCode::CANCELLED, "upload cancelled by the client"));
+      return;
+    }
+    if (!dataset_) {
+      Fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "the Ingest stream ended before its header"));
+      return;
+    }
+    const std::size_t n = points_.size();
+    if (expected_points_ != 0 && n != expected_points_) {
+      Fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "header.expected_points is " + std::to_string(expected_points_) + " but " +
+                            std::to_string(n) + " points were received"));
+      return;
+    }
+    if (n < kMinPoints) {
+      Fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                        "the cloud has " + std::to_string(n) + " points; at least " +
+                            std::to_string(kMinPoints) + " are needed"));
+      return;
+    }
+    committed_ = true;
+    const std::uint64_t bytes = n * 3 * sizeof(double);
+    std::shared_ptr<Dataset> dataset = dataset_;
+    registry_->CommitIngest(
+        dataset, std::move(points_), [this, dataset, bytes](const grpc::Status& status) {
+          if (status.ok()) {
+            *response_->mutable_dataset() = DatasetToProto(*dataset);
+            response_->set_bytes_received(bytes);
+            spdlog::info("dataset {}: upload stored ({} bytes)", dataset->name(), bytes);
+          }
+          Finish(status);
+        });
+  }
+
+  void Fail(const grpc::Status& status) {
+    if (dataset_ && !committed_) {
+      registry_->AbortIngest(dataset_);
+      spdlog::warn("dataset {}: upload rejected: {}", dataset_->name(), status.error_message());
+    }
+    dataset_.reset();
+    Finish(status);
+  }
+
+  Registry* registry_;
+  grpc::CallbackServerContext* context_;
+  v1::IngestResponse* response_;
+  v1::IngestRequest request_;
+  std::shared_ptr<Dataset> dataset_;
+  std::size_t expected_points_ = 0;
+  std::size_t message_index_ = 0;
+  Points points_;
+  bool committed_ = false;
+};
+
+// WatchDataset: the latest state wins; at most one write in flight. Owned by a shared_ptr to
+// itself (dropped in OnDone) so the dataset's listener can never call into a deleted reactor.
+class WatchReactor : public grpc::ServerWriteReactor<v1::Dataset>,
+                     public std::enable_shared_from_this<WatchReactor> {
+ public:
+  static WatchReactor* Start(Registry* registry, const std::string& name) {
+    auto reactor = std::shared_ptr<WatchReactor>(new WatchReactor());
+    reactor->self_ = reactor;
+    try {
+      reactor->dataset_ = registry->Get(name);
+    } catch (...) {
+      reactor->Finish(ToStatus(std::current_exception()));
+      return reactor.get();
+    }
+    std::weak_ptr<WatchReactor> weak = reactor;
+    reactor->listener_ = reactor->dataset_->AddListener([weak] {
+      if (auto r = weak.lock()) r->OnChange();
+    });
+    reactor->OnChange();
+    return reactor.get();
+  }
+
+  void OnWriteDone(bool ok) override {
+    std::unique_lock<std::mutex> lock(mu_);
+    write_in_flight_ = false;
+    if (!ok) {
+      FinishUnlocking(lock, grpc::Status(grpc::StatusCode::CANCELLED, "watcher gone"));
+    } else if (final_sent_) {
+      FinishUnlocking(lock, grpc::Status::OK);
+    } else {
+      lock.unlock();
+      OnChange();
+    }
+  }
+
+  void OnDone() override {
+    if (dataset_) dataset_->RemoveListener(listener_);
+    std::shared_ptr<WatchReactor> keep;
+    std::lock_guard<std::mutex> lock(mu_);
+    done_ = true;
+    keep = std::move(self_);
+  }
+
+ private:
+  WatchReactor() = default;
+
+  // Decides under mu_, then calls into gRPC without holding it.
+  void OnChange() {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (done_ || finished_ || write_in_flight_ || final_sent_) return;
+    const DatasetStatus s = dataset_->status();
+    if (s.deleted) {
+      FinishUnlocking(lock, grpc::Status(grpc::StatusCode::NOT_FOUND,
+                                         "dataset '" + dataset_->name() + "' was deleted"));
+      return;
+    }
+    message_ = DatasetToProto(*dataset_);
+    if (message_.state() == last_state_ && message_.progress() == last_progress_) return;
+    last_state_ = message_.state();
+    last_progress_ = message_.progress();
+    final_sent_ = s.state == DatasetState::kReady || s.state == DatasetState::kFailed;
+    write_in_flight_ = true;
+    lock.unlock();
+    StartWrite(&message_);
+  }
+
+  void FinishUnlocking(std::unique_lock<std::mutex>& lock, const grpc::Status& status) {
+    if (finished_) return;
+    finished_ = true;
+    lock.unlock();
+    Finish(status);
+  }
+
+  std::mutex mu_;
+  std::shared_ptr<WatchReactor> self_;
+  std::shared_ptr<Dataset> dataset_;
+  int listener_ = -1;
+  v1::Dataset message_;
+  v1::DatasetState last_state_ = v1::DATASET_STATE_UNSPECIFIED;
+  double last_progress_ = -1;
+  bool write_in_flight_ = false;
+  bool final_sent_ = false;
+  bool finished_ = false;
+  bool done_ = false;
+};
+
+// Export: one chunk in flight; the next is built when the previous write completes.
+class ExportReactor : public grpc::ServerWriteReactor<v1::ExportChunk> {
+ public:
+  ExportReactor(Registry* registry, const v1::ExportRequest& request) {
+    const grpc::Status status = Guard([&] {
+      engine_ = ReadyEngine(*registry, request.name());
+      if (request.points_per_chunk() > kMaxExportChunk) {
+        Invalid("field 'points_per_chunk' is " + std::to_string(request.points_per_chunk()) +
+                ", at most " + std::to_string(kMaxExportChunk));
+      }
+    });
+    if (!status.ok()) {
+      Finish(status);
+      return;
+    }
+    chunk_points_ = request.points_per_chunk() ? request.points_per_chunk() : kDefaultExportChunk;
+    umbrellas_ = request.include_umbrellas();
+    WriteNext();
+  }
+
+  void OnWriteDone(bool ok) override {
+    if (!ok) {
+      Finish(grpc::Status(grpc::StatusCode::CANCELLED, "export receiver gone"));
+      return;
+    }
+    WriteNext();
+  }
+
+  void OnDone() override { delete this; }
+
+ private:
+  void WriteNext() {
+    const Points& points = engine_->points();
+    const Umbrellas& u = engine_->umbrellas();
+    const auto& feature = engine_->feature_weights();
+    if (next_ >= points.size()) {
+      Finish(grpc::Status::OK);
+      return;
+    }
+    const std::size_t end = std::min(points.size(), next_ + chunk_points_);
+    chunk_.Clear();
+    chunk_.set_first_id(static_cast<std::uint32_t>(next_));
+    const int n = static_cast<int>(end - next_);
+    chunk_.mutable_xyz()->Reserve(3 * n);
+    chunk_.mutable_normal()->Reserve(3 * n);
+    for (std::size_t p = next_; p < end; ++p) {
+      for (int a = 0; a < 3; ++a) chunk_.add_xyz(points[p][a]);
+      for (int a = 0; a < 3; ++a) chunk_.add_normal(u.normals[p][a]);
+      chunk_.add_flags(u.flags[p]);
+      chunk_.add_feature(p < feature.size() ? feature[p] : 0.0f);
+      chunk_.add_umbrella_count(u.umbrella_count[p]);
+      if (!umbrellas_) continue;
+      for (std::uint32_t k = 0; k < u.umbrella_count[p]; ++k) {
+        const std::size_t um = u.first_umbrella[p] + k;
+        chunk_.add_ring_lengths(static_cast<std::uint32_t>(u.RingSize(um)));
+        for (std::uint32_t j = u.ring_begin[um]; j < u.ring_begin[um + 1]; ++j) {
+          chunk_.add_ring(u.ring[j]);
+          chunk_.add_open(u.open[j] != 0);
+        }
+      }
+    }
+    next_ = end;
+    StartWrite(&chunk_);
+  }
+
+  std::shared_ptr<const SilhouetteEngine> engine_;
+  std::size_t chunk_points_ = kDefaultExportChunk;
+  bool umbrellas_ = false;
+  std::size_t next_ = 0;
+  v1::ExportChunk chunk_;
+};
+
+// StreamSilhouettes. Reads never stop (they are cheap): each view replaces the pending one (the
+// newest wins, so at most one view waits). A worker computes the delta against the set this
+// stream last sent, off the reactor thread; one write is in flight at a time, and the next
+// computation starts when it completes. Owned by a shared_ptr to itself, dropped in OnDone, so
+// worker jobs keep it alive.
+class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>,
+                          public std::enable_shared_from_this<ViewStreamReactor> {
+ public:
+  static ViewStreamReactor* Start(Registry* registry, WorkerPool* pool, std::size_t max_bytes) {
+    auto reactor = std::shared_ptr<ViewStreamReactor>(new ViewStreamReactor(registry, pool));
+    reactor->max_bytes_ = max_bytes;
+    reactor->self_ = reactor;
+    reactor->StartRead(&reactor->request_);
+    return reactor.get();
+  }
+
+  void OnReadDone(bool ok) override {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (!ok) {
+      reads_done_ = true;
+      Advance(lock);
+      return;
+    }
+    if (error_ || finished_) return;  // stop reading after an error
+    const grpc::Status status = Guard([this] { Accept(); });
+    if (!status.ok()) {
+      error_ = status;
+      pending_.reset();
+      Advance(lock);
+      return;
+    }
+    lock.unlock();
+    StartRead(&request_);
+    lock.lock();
+    Advance(lock);
+  }
+
+  void OnWriteDone(bool ok) override {
+    std::unique_lock<std::mutex> lock(mu_);
+    write_in_flight_ = false;
+    if (!ok && !error_) error_ = grpc::Status(grpc::StatusCode::CANCELLED, "viewer gone");
+    Advance(lock);
+  }
+
+  void OnCancel() override {
+    std::unique_lock<std::mutex> lock(mu_);
+    if (!error_) error_ = grpc::Status(grpc::StatusCode::CANCELLED, "stream cancelled");
+    pending_.reset();
+    Advance(lock);
+  }
+
+  void OnDone() override {
+    std::shared_ptr<ViewStreamReactor> keep;
+    std::lock_guard<std::mutex> lock(mu_);
+    keep = std::move(self_);
+  }
+
+ private:
+  struct Pending {
+    std::uint64_t seq = 0;
+    ViewSpec view;
+    bool resync = false;
+  };
+
+  ViewStreamReactor(Registry* registry, WorkerPool* pool) : registry_(registry), pool_(pool) {}
+
+  // Validates request_ (under mu_) and makes it the pending view.
+  void Accept() {
+    const v1::ViewRequest& r = request_;
+    const std::string where = "view seq " + std::to_string(r.seq()) + ": ";
+    if (!engine_) {
+      dataset_ = r.dataset();
+      engine_ = ReadyEngine(*registry_, dataset_);
+    } else if (!r.dataset().empty() && r.dataset() != dataset_) {
+      Invalid(where + "field 'dataset' is '" + r.dataset() + "', but this stream views '" +
+              dataset_ + "'");
+    }
+    Pending p;
+    p.seq = r.seq();
+    p.view = ParseView(where, r.has_eye(), r.eye(), r.method(), r.has_threshold(), r.threshold(),
+                       r.arcs());
+    p.resync = r.resync();
+    if (pending_) {
+      ++coalesced_;
+      p.resync = p.resync || pending_->resync;  // a skipped view's resync request still holds
+    }
+    pending_ = p;
+  }
+
+  // Starts the next step that the state allows: a computation, or Finish. Called under mu_.
+  void Advance(std::unique_lock<std::mutex>& lock) {
+    if (finished_ || computing_ || write_in_flight_) return;
+    if (!error_ && pending_) {
+      computing_ = true;
+      Pending p = *pending_;
+      pending_.reset();
+      const std::uint32_t coalesced = coalesced_;
+      coalesced_ = 0;
+      auto self = shared_from_this();
+      lock.unlock();
+      const bool queued = pool_->Submit([self, p, coalesced] { self->Compute(p, coalesced); });
+      lock.lock();
+      if (!queued) {
+        computing_ = false;
+        error_ = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down");
+      } else {
+        return;
+      }
+    }
+    if (error_ || reads_done_) {
+      finished_ = true;
+      const grpc::Status status = error_ ? *error_ : grpc::Status::OK;
+      lock.unlock();
+      Finish(status);
+      lock.lock();
+    }
+  }
+
+  // On a worker: only one runs at a time per stream (computing_), so the tracker needs no lock.
+  void Compute(const Pending& p, std::uint32_t coalesced) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const grpc::Status status = Guard([&] {
+      bool resync = p.resync;
+      if (!tracker_ || !config_.SameConfig(p.view)) {
+        tracker_ = std::make_unique<SilhouetteTracker>(engine_, p.view.method, p.view.threshold,
+                                                       p.view.arcs);
+        config_ = p.view;
+        resync = true;
+      } else if (resync) {
+        tracker_->Reset();
+      }
+      const SilhouetteDelta delta = tracker_->Update(p.view.eye);
+      response_.Clear();
+      response_.set_seq(p.seq);
+      response_.mutable_added()->Add(delta.added.begin(), delta.added.end());
+      response_.mutable_removed()->Add(delta.removed.begin(), delta.removed.end());
+      AppendArcs(delta.arcs_added, response_.mutable_arcs_added());
+      AppendArcs(delta.arcs_removed, response_.mutable_arcs_removed());
+      response_.set_size(tracker_->silhouette().size());
+      response_.set_arcs_size(tracker_->arcs().size());
+      response_.set_coalesced(coalesced);
+      response_.set_resync(resync);
+      response_.set_server_ms(MillisecondsSince(t0));
+      if (response_.ByteSizeLong() > max_bytes_) {
+        tracker_.reset();  // what was sent is unknown to the client: force a resync next time
+        throw Error(ErrorCode::kResourceExhausted,
+                    "view seq " + std::to_string(p.seq) + ": the delta needs " +
+                        std::to_string(response_.ByteSizeLong()) + " bytes, above the limit of " +
+                        std::to_string(max_bytes_));
+      }
+    });
+    std::unique_lock<std::mutex> lock(mu_);
+    computing_ = false;
+    if (!status.ok()) {
+      if (!error_) error_ = status;
+      Advance(lock);
+      return;
+    }
+    if (error_) {  // cancelled meanwhile: do not write
+      Advance(lock);
+      return;
+    }
+    write_in_flight_ = true;
+    lock.unlock();
+    StartWrite(&response_);
+  }
+
+  Registry* registry_;
+  WorkerPool* pool_;
+  std::size_t max_bytes_ = 0;
+  std::mutex mu_;
+  std::shared_ptr<ViewStreamReactor> self_;
+  v1::ViewRequest request_;
+  std::string dataset_;
+  std::shared_ptr<const SilhouetteEngine> engine_;
+  std::optional<Pending> pending_;
+  std::uint32_t coalesced_ = 0;
+  bool computing_ = false;
+  bool write_in_flight_ = false;
+  bool reads_done_ = false;
+  bool finished_ = false;
+  std::optional<grpc::Status> error_;
+  // Owned by whichever worker runs Compute.
+  std::unique_ptr<SilhouetteTracker> tracker_;
+  ViewSpec config_;
+  v1::SilhouetteDelta response_;
+};
+
+}  // namespace
+
+UmbrellaOptions OptionsFromProto(const v1::UmbrellaParameters& p) {
+  UmbrellaOptions o;
+  if (p.has_k()) {
+    if (p.k() < 3 || p.k() > 64) {
+      Invalid("field 'parameters.k' is " + std::to_string(p.k()) + ", must be in [3, 64]");
+    }
+    o.k = static_cast<int>(p.k());
+  }
+  auto angle = [](bool has, double deg, double lo, double hi, bool hi_inclusive, const char* name,
+                  double* out) {
+    if (!has) return;
+    const bool ok = std::isfinite(deg) && deg > lo && (hi_inclusive ? deg <= hi : deg < hi);
+    if (!ok) {
+      Invalid(std::string("field 'parameters.") + name + "' is " + std::to_string(deg) +
+              ", must be in (" + std::to_string(static_cast<int>(lo)) + ", " +
+              std::to_string(static_cast<int>(hi)) + (hi_inclusive ? "]" : ")"));
+    }
+    *out = deg * kDegree;
+  };
+  angle(p.has_omega_deg(), p.omega_deg(), 0, 90, false, "omega_deg", &o.omega);
+  if (p.has_omega_t_deg()) {
+    const double d = p.omega_t_deg();
+    if (!std::isfinite(d) || d < 0 || d * kDegree >= o.omega) {
+      Invalid("field 'parameters.omega_t_deg' is " + std::to_string(d) +
+              ", must be in [0, omega_deg)");
+    }
+    o.omega_t = d * kDegree;
+  }
+  angle(p.has_phi_deg(), p.phi_deg(), 0, 180, true, "phi_deg", &o.phi);
+  if (p.has_gamma()) {
+    if (!std::isfinite(p.gamma()) || p.gamma() <= 1) {
+      Invalid("field 'parameters.gamma' is " + std::to_string(p.gamma()) + ", must be > 1");
+    }
+    o.gamma = p.gamma();
+  }
+  ValidateOptions(o);
+  return o;
+}
+
+v1::UmbrellaParameters OptionsToProto(const UmbrellaOptions& o) {
+  v1::UmbrellaParameters p;
+  p.set_k(static_cast<std::uint32_t>(o.k));
+  p.set_omega_deg(o.omega / kDegree);
+  p.set_omega_t_deg(o.omega_t / kDegree);
+  p.set_phi_deg(o.phi / kDegree);
+  p.set_gamma(o.gamma);
+  return p;
+}
+
+v1::Dataset DatasetToProto(const Dataset& dataset) {
+  const DatasetStatus s = dataset.status();
+  v1::Dataset d;
+  d.set_name(dataset.name());
+  d.set_state(ToProto(s.state));
+  d.set_progress(s.progress);
+  d.set_failure_reason(s.failure_reason);
+  *d.mutable_parameters() = OptionsToProto(s.options);
+  v1::DatasetStats* st = d.mutable_stats();
+  st->set_points(s.points);
+  st->set_umbrellas(s.stats.umbrellas);
+  st->set_faces(s.stats.faces);
+  st->set_boundary_points(s.stats.boundary);
+  st->set_multi_umbrella_points(s.stats.multi_umbrella);
+  st->set_points_without_umbrella(s.stats.without_umbrella);
+  st->set_trusted_points(s.stats.trusted);
+  st->set_preprocessing_seconds(s.preprocess_seconds);
+  st->set_resident_bytes(s.resident_bytes);
+  *st->mutable_bounds_min() = ToProto(s.bounds.min);
+  *st->mutable_bounds_max() = ToProto(s.bounds.max);
+  return d;
+}
+
+SilhouettesService::SilhouettesService(Registry* registry, WorkerPool* compute,
+                                       std::size_t max_message_bytes)
+    : registry_(registry), compute_(compute), max_message_bytes_(max_message_bytes) {}
+
+grpc::ServerReadReactor<v1::IngestRequest>* SilhouettesService::Ingest(
+    grpc::CallbackServerContext* context, v1::IngestResponse* response) {
+  return new IngestReactor(registry_, context, response);
+}
+
+grpc::ServerUnaryReactor* SilhouettesService::GetDataset(grpc::CallbackServerContext* context,
+                                                         const v1::GetDatasetRequest* request,
+                                                         v1::Dataset* response) {
+  auto* reactor = context->DefaultReactor();
+  reactor->Finish(Guard([&] { *response = DatasetToProto(*registry_->Get(request->name())); }));
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* SilhouettesService::ListDatasets(grpc::CallbackServerContext* context,
+                                                           const v1::ListDatasetsRequest*,
+                                                           v1::ListDatasetsResponse* response) {
+  auto* reactor = context->DefaultReactor();
+  reactor->Finish(Guard([&] {
+    for (const auto& d : registry_->List()) *response->add_datasets() = DatasetToProto(*d);
+  }));
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* SilhouettesService::DeleteDataset(grpc::CallbackServerContext* context,
+                                                            const v1::DeleteDatasetRequest* request,
+                                                            v1::DeleteDatasetResponse*) {
+  auto* reactor = context->DefaultReactor();
+  // Deleting may wait for a snapshot write to end: keep it off the reactor thread.
+  const std::string name = request->name();
+  Registry* registry = registry_;
+  if (!compute_->Submit(
+          [reactor, name, registry] { reactor->Finish(Guard([&] { registry->Delete(name); })); })) {
+    reactor->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
+  }
+  return reactor;
+}
+
+grpc::ServerWriteReactor<v1::Dataset>* SilhouettesService::WatchDataset(
+    grpc::CallbackServerContext*, const v1::WatchDatasetRequest* request) {
+  return WatchReactor::Start(registry_, request->name());
+}
+
+grpc::ServerWriteReactor<v1::ExportChunk>* SilhouettesService::Export(
+    grpc::CallbackServerContext*, const v1::ExportRequest* request) {
+  return new ExportReactor(registry_, *request);
+}
+
+grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>*
+SilhouettesService::StreamSilhouettes(grpc::CallbackServerContext*) {
+  return ViewStreamReactor::Start(registry_, compute_, max_message_bytes_);
+}
+
+grpc::ServerUnaryReactor* SilhouettesService::GetSilhouette(grpc::CallbackServerContext* context,
+                                                            const v1::GetSilhouetteRequest* request,
+                                                            v1::GetSilhouetteResponse* response) {
+  auto* reactor = context->DefaultReactor();
+  std::shared_ptr<const SilhouetteEngine> engine;
+  ViewSpec view;
+  const grpc::Status status = Guard([&] {
+    engine = ReadyEngine(*registry_, request->dataset());
+    view = ParseView("", request->has_eye(), request->eye(), request->method(),
+                     request->has_threshold(), request->threshold(), request->arcs());
+  });
+  if (!status.ok()) {
+    reactor->Finish(status);
+    return reactor;
+  }
+  const std::size_t max_bytes = max_message_bytes_;
+  const bool queued = compute_->Submit([reactor, response, engine, view, max_bytes] {
+    const auto t0 = std::chrono::steady_clock::now();
+    reactor->Finish(Guard([&] {
+      const std::vector<PointId> s = view.method == SilhouetteMethod::kSgs
+                                         ? engine->Extract(view.eye)
+                                         : engine->Threshold(view.eye, view.threshold);
+      response->mutable_silhouette()->Add(s.begin(), s.end());
+      if (view.arcs) AppendArcs(engine->ConsensusArcs(s, view.eye), response->mutable_arcs());
+      response->set_server_ms(MillisecondsSince(t0));
+      if (response->ByteSizeLong() > max_bytes) {
+        throw Error(ErrorCode::kResourceExhausted,
+                    "the silhouette needs " + std::to_string(response->ByteSizeLong()) +
+                        " bytes, above the limit of " + std::to_string(max_bytes));
+      }
+    }));
+  });
+  if (!queued) {
+    reactor->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
+  }
+  return reactor;
+}
+
+}  // namespace ptsil::server

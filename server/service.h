@@ -1,0 +1,55 @@
+#pragma once
+
+// The gRPC service: stateless shells over the Registry. Every handler uses the callback API;
+// anything that blocks or computes runs on a WorkerPool, never on gRPC's reactor threads.
+
+#include <cstddef>
+
+#include "ptsil/umbrella.h"
+#include "ptsil/v1/ptsil.grpc.pb.h"
+#include "registry.h"
+#include "worker_pool.h"
+
+namespace ptsil::server {
+
+/// Umbrella options from the wire parameters: unset fields take the defaults, angles are
+/// converted from degrees. Throws Error(kInvalidArgument) naming the field (`parameters.k`, ...).
+UmbrellaOptions OptionsFromProto(const v1::UmbrellaParameters& parameters);
+/// The wire form of options, every field set.
+v1::UmbrellaParameters OptionsToProto(const UmbrellaOptions& options);
+/// The wire form of a dataset's name, state and statistics.
+v1::Dataset DatasetToProto(const Dataset& dataset);
+
+class SilhouettesService final : public v1::Silhouettes::CallbackService {
+ public:
+  /// `compute` runs silhouette updates and exports; `max_message_bytes` caps each response.
+  SilhouettesService(Registry* registry, WorkerPool* compute, std::size_t max_message_bytes);
+
+  grpc::ServerReadReactor<v1::IngestRequest>* Ingest(grpc::CallbackServerContext* context,
+                                                     v1::IngestResponse* response) override;
+  grpc::ServerUnaryReactor* GetDataset(grpc::CallbackServerContext* context,
+                                       const v1::GetDatasetRequest* request,
+                                       v1::Dataset* response) override;
+  grpc::ServerUnaryReactor* ListDatasets(grpc::CallbackServerContext* context,
+                                         const v1::ListDatasetsRequest* request,
+                                         v1::ListDatasetsResponse* response) override;
+  grpc::ServerUnaryReactor* DeleteDataset(grpc::CallbackServerContext* context,
+                                          const v1::DeleteDatasetRequest* request,
+                                          v1::DeleteDatasetResponse* response) override;
+  grpc::ServerWriteReactor<v1::Dataset>* WatchDataset(
+      grpc::CallbackServerContext* context, const v1::WatchDatasetRequest* request) override;
+  grpc::ServerWriteReactor<v1::ExportChunk>* Export(grpc::CallbackServerContext* context,
+                                                    const v1::ExportRequest* request) override;
+  grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>* StreamSilhouettes(
+      grpc::CallbackServerContext* context) override;
+  grpc::ServerUnaryReactor* GetSilhouette(grpc::CallbackServerContext* context,
+                                          const v1::GetSilhouetteRequest* request,
+                                          v1::GetSilhouetteResponse* response) override;
+
+ private:
+  Registry* registry_;
+  WorkerPool* compute_;
+  std::size_t max_message_bytes_;
+};
+
+}  // namespace ptsil::server
