@@ -1,0 +1,71 @@
+#pragma once
+
+// Silhouette-generating sets of umbrella-reconstructed points (paper §3): the exact facing
+// predicate, the per-point SGS test and the brute-force reference classifier.
+//
+// Boundary edges (§3). A partial umbrella has boundary edges whose silhouette status must be
+// chosen explicitly. ptsil's default is BoundaryMode::kAlwaysOn: a point with a boundary edge is
+// always on the silhouette. The umbrellas are unoriented (each point's faces are oriented
+// consistently with each other, not with the neighbours' faces), so "front-facing" in
+// BoundaryMode::kFrontFacing refers to an arbitrary per-point orientation and can light up half of
+// a boundary curve; always-on is deterministic, view-independent and draws open boundaries as
+// contours, the usual convention for open surfaces. kFrontFacing uses the umbrella's own
+// orientation: the face (p, q_j, q_{j+1}) is front-facing iff (e − p)·((q_j − p)×(q_{j+1} − p)) >
+// 0.
+
+#include <cstddef>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "ptsil/cloud.h"
+#include "ptsil/silhouette.h"
+#include "ptsil/umbrella.h"
+
+namespace ptsil {
+
+/// Exact sign of the triple product (e − p)·((a − p)×(b − p)) of double inputs: +1, 0 or −1.
+/// A floating-point filter (Shewchuk's orient3d error bound) decides almost every call; the rest
+/// are evaluated exactly with floating-point expansions. Exact unless a product of three
+/// coordinates underflows (coordinates below ~1e-100 in magnitude, other than zero).
+int OrientSign(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+               const Eigen::Vector3d& e);
+
+/// The same sign computed with expansion arithmetic only (no filter); for tests and reference.
+int OrientSignExact(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+                    const Eigen::Vector3d& e);
+
+/// Whether face (p, a, b) is front-facing for eye e: OrientSign(p, a, b, e) > 0. A face whose
+/// plane contains e (or a degenerate face) counts as back-facing.
+inline bool FrontFacing(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
+                        const Eigen::Vector3d& b, const Eigen::Vector3d& e) {
+  return OrientSign(p, a, b, e) > 0;
+}
+
+/// Whether the radial edge p–ring[j] of umbrella u is a boundary edge (slot j or slot j−1 open).
+bool IsBoundaryEdge(const Umbrellas& umbrellas, std::size_t u, std::size_t j);
+
+/// Whether point p has a boundary edge in any of its umbrellas.
+bool HasBoundaryEdge(const Umbrellas& umbrellas, PointId p);
+
+/// The SGS test for point p and eye e (§3): p is on the silhouette iff, over the faces of all its
+/// umbrellas, one is front-facing and one back-facing; or, per `mode`, it has a boundary edge
+/// (kAlwaysOn) or a boundary edge whose face is front-facing (kFrontFacing). A point without
+/// umbrellas is never on the silhouette.
+bool IsSgsSilhouette(const Points& points, const Umbrellas& umbrellas, PointId p,
+                     const Eigen::Vector3d& eye, BoundaryMode mode);
+
+/// Sorted ids of every point passing IsSgsSilhouette for `eye`, testing all points (the
+/// reference classifier) on `threads` threads (0 = all cores).
+std::vector<PointId> BruteForceSilhouette(const Points& points, const Umbrellas& umbrellas,
+                                          const Eigen::Vector3d& eye, BoundaryMode mode,
+                                          int threads = 1);
+
+/// Number of points without any umbrella (never silhouettes; reported by the service).
+std::size_t CountWithoutUmbrella(const Umbrellas& umbrellas);
+
+/// Throws Error(kInvalidArgument) naming the first inconsistency between `umbrellas` and a cloud
+/// of `num_points` points (array sizes, ring ranges, ids out of range, umbrella owners).
+void ValidateUmbrellas(const Umbrellas& umbrellas, std::size_t num_points);
+
+}  // namespace ptsil

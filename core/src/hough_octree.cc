@@ -1,0 +1,489 @@
+#include "ptsil/hough_octree.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+#include <string>
+
+#include "ptsil/error.h"
+#include "ptsil/parallel.h"
+#include "ptsil/sgs.h"
+
+namespace ptsil {
+namespace {
+
+constexpr std::uint32_t kIdMask = (1u << 29) - 1;
+constexpr std::uint32_t kConstant = 1u << 29;  // status never changes (boundary, kAlwaysOn)
+constexpr std::uint32_t kSigma = 1u << 30;     // the group's faces have the origin on their
+                                               // positive side (d < 0)
+constexpr std::uint32_t kExact = 1u << 31;     // decide with the exact predicate when reached
+
+// Faces whose angle at p has a sine below this have a poorly defined plane: tested exactly.
+constexpr double kMinSine = 1e-5;
+constexpr int kMortonLevels = 10;
+
+std::uint32_t Spread(std::uint32_t x) {
+  x &= 0x3ff;
+  x = (x | (x << 16)) & 0x30000ff;
+  x = (x | (x << 8)) & 0x300f00f;
+  x = (x | (x << 4)) & 0x30c30c3;
+  x = (x | (x << 2)) & 0x9249249;
+  return x;
+}
+
+// f_v(h) = h·v − |h|², positive iff h is strictly inside the ball with diameter [0, v].
+inline double Power(const Eigen::Vector3f& h, const Eigen::Vector3d& v) {
+  const double x = h.x(), y = h.y(), z = h.z();
+  return x * (v.x() - x) + y * (v.y() - y) + z * (v.z() - z);
+}
+
+void CheckEye(const Eigen::Vector3d& eye) {
+  if (!eye.allFinite() || eye.cwiseAbs().maxCoeff() > 1e100) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "eye: coordinates must be finite and at most 1e100 in magnitude");
+  }
+}
+
+enum PointKind : std::uint8_t { kNoFaces, kIndexed, kIllConditioned };
+
+}  // namespace
+
+struct HoughOctree::Query {
+  Eigen::Vector3d v;  // eye − origin
+  double margin;      // |f_v| below this cannot be trusted
+};
+
+HoughOctree::Query HoughOctree::MakeQuery(const Eigen::Vector3d& eye) const {
+  CheckEye(eye);
+  Query q;
+  q.v = eye - origin_;
+  const double vn = q.v.norm(), h = max_h_;
+  // Moving h by δ changes f_v by at most δ·|v − h − h′| ≤ δ(|v| + 2H + δ); the rest covers the
+  // rounding of v and of evaluating f_v in double.
+  q.margin = delta_h_ * (vn + 2 * h + delta_h_) + 1e-13 * (h * vn + h * h) +
+             std::numeric_limits<double>::min();
+  return q;
+}
+
+HoughOctree::Side HoughOctree::Classify(const Node& node, const Query& q) const {
+  // f_v is separable and concave per coordinate: its minimum over a box is at a corner, its
+  // maximum at v/2 clamped into the box.
+  double fmin = 0, fmax = 0;
+  for (int i = 0; i < 3; ++i) {
+    const double lo = node.lo[i], hi = node.hi[i], v = q.v[i];
+    fmin += std::min(lo * (v - lo), hi * (v - hi));
+    const double c = std::clamp(0.5 * v, lo, hi);
+    fmax += c * (v - c);
+  }
+  if (fmin > q.margin) return Side::kInside;
+  if (fmax < -q.margin) return Side::kOutside;
+  return Side::kStraddle;
+}
+
+template <typename Visit>
+void HoughOctree::Traverse(const Query& q0, const Query* q1, Visit&& visit) const {
+  if (nodes_.empty()) return;
+  std::uint32_t stack[8 * kMortonLevels + 16];
+  int top = 0;
+  stack[top++] = 0;
+  while (top > 0) {
+    const Node& node = nodes_[stack[--top]];
+    const Side s0 = Classify(node, q0);
+    if (q1 == nullptr) {
+      if (s0 != Side::kStraddle) continue;
+    } else if (s0 != Side::kStraddle && Classify(node, *q1) == s0) {
+      continue;  // every dual below is inside both balls or outside both: nothing changes
+    }
+    if (node.child_count == 0) {
+      visit(node.group_begin, node.group_end);
+    } else {
+      for (std::uint32_t c = 0; c < node.child_count; ++c) stack[top++] = node.child_begin + c;
+    }
+  }
+}
+
+HoughOctree::HoughOctree(const Points& points, const Umbrellas& umbrellas,
+                         const HoughOctreeOptions& options)
+    : points_(&points), umbrellas_(&umbrellas), mode_(options.boundary_mode) {
+  ValidateUmbrellas(umbrellas, points.size());
+  if (points.size() > kIdMask) {
+    throw Error(ErrorCode::kResourceExhausted, "Hough index: " + std::to_string(points.size()) +
+                                                   " points exceed the limit of " +
+                                                   std::to_string(kIdMask));
+  }
+  if (options.leaf_size < 1) {
+    throw Error(ErrorCode::kInvalidArgument, "Hough index: leaf_size must be at least 1");
+  }
+  Build(options);
+}
+
+void HoughOctree::Build(const HoughOctreeOptions& options) {
+  const Points& points = *points_;
+  const Umbrellas& um = *umbrellas_;
+  const std::size_t n = points.size();
+  const int threads = options.threads;
+
+  // The origin: the centre, unless many planes pass near it (then a shifted candidate).
+  const Bounds bounds = ComputeBounds(points);
+  double diag = bounds.Diagonal();
+  if (!(diag > 0)) diag = 1;
+  {
+    std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> sample;  // (point, unit normal)
+    const std::size_t stride = std::max<std::size_t>(1, n / 20000);
+    for (std::size_t p = 0; p < n; p += stride) {
+      if (um.umbrella_count[p] == 0) continue;
+      bool found = false;
+      ForEachFace(um, um.first_umbrella[p], [&](PointId o, PointId a, PointId b) {
+        if (found) return;
+        const Eigen::Vector3d nn = (points[a] - points[o]).cross(points[b] - points[o]);
+        if (nn.norm() > 0) {
+          sample.emplace_back(points[o], nn.normalized());
+          found = true;
+        }
+      });
+    }
+    std::vector<Eigen::Vector3d> candidates{bounds.Center()};
+    for (int axis = 0; axis < 3; ++axis) {
+      for (double s : {0.25, -0.25}) {
+        candidates.push_back(bounds.Center() + s * diag * Eigen::Vector3d::Unit(axis));
+      }
+    }
+    std::size_t best = std::numeric_limits<std::size_t>::max();
+    for (const Eigen::Vector3d& c : candidates) {
+      std::size_t near = 0;
+      for (const auto& [p, nn] : sample) near += std::abs(nn.dot(p - c)) < 0.01 * diag;
+      if (near < best) {
+        best = near;
+        origin_ = c;
+      }
+    }
+  }
+  double radius = 0;
+  for (const auto& p : points) radius = std::max(radius, (p - origin_).norm());
+  const double tau_d = 1e-8 * std::max(radius, 1e-300);
+
+  // Faces per point, then their duals (parallel over points).
+  std::vector<std::uint32_t> offset(n + 1, 0);
+  for (std::size_t p = 0; p < n; ++p) {
+    std::uint32_t count = 0;
+    for (std::size_t u = um.first_umbrella[p]; u < um.first_umbrella[p] + um.umbrella_count[p];
+         ++u) {
+      for (std::uint32_t s = um.ring_begin[u]; s < um.ring_begin[u + 1]; ++s) count += !um.open[s];
+    }
+    offset[p + 1] = offset[p] + count;
+  }
+  std::vector<Eigen::Vector3f> duals(offset[n]);
+  std::vector<std::uint8_t> sigma(offset[n]);
+  std::vector<std::uint8_t> kind(n, kNoFaces);
+  std::vector<std::uint32_t> sigma_count(n, 0);
+  ParallelFor(n, threads, 2048, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t p = begin; p < end; ++p) {
+      if (offset[p] == offset[p + 1]) continue;
+      std::uint32_t i = offset[p];
+      bool ill = false;
+      const Eigen::Vector3d pr = points[p] - origin_;
+      for (std::size_t u = um.first_umbrella[p]; u < um.first_umbrella[p] + um.umbrella_count[p];
+           ++u) {
+        ForEachFace(um, u, [&](PointId o, PointId a, PointId b) {
+          const Eigen::Vector3d da = points[a] - points[o], db = points[b] - points[o];
+          const Eigen::Vector3d nn = da.cross(db);
+          const double len = nn.norm();
+          double d = 0;
+          Eigen::Vector3d unit = Eigen::Vector3d::Zero();
+          if (len == 0 || len < kMinSine * da.norm() * db.norm()) {
+            ill = true;
+          } else {
+            unit = nn / len;
+            d = unit.dot(pr);
+            if (std::abs(d) < tau_d) ill = true;
+          }
+          duals[i] = (d * unit).cast<float>();
+          sigma[i] = d < 0;
+          ++i;
+        });
+      }
+      kind[p] = ill ? kIllConditioned : kIndexed;
+      // σ = 0 faces first, so a mixed point's two groups are contiguous ranges.
+      std::uint32_t zeros = offset[p];
+      for (std::uint32_t f = offset[p]; f < offset[p + 1]; ++f) {
+        if (!sigma[f]) {
+          std::swap(duals[f], duals[zeros]);
+          std::swap(sigma[f], sigma[zeros]);
+          ++zeros;
+        }
+      }
+      sigma_count[p] = offset[p + 1] - zeros;
+    }
+  });
+
+  // Groups and the exact lists.
+  struct Pending {
+    std::uint32_t point_flags, face_begin, face_end;
+  };
+  std::vector<Pending> pending;
+  pending.reserve(n);
+  for (std::size_t p = 0; p < n; ++p) {
+    if (um.umbrella_count[p] == 0) {
+      ++stats_.without_umbrella;
+      continue;
+    }
+    const bool boundary = HasBoundaryEdge(um, static_cast<PointId>(p));
+    const bool constant = boundary && mode_ == BoundaryMode::kAlwaysOn;
+    if (constant) constant_.push_back(static_cast<PointId>(p));
+    if (kind[p] == kNoFaces) continue;
+    if (kind[p] == kIllConditioned) {
+      always_exact_.push_back(static_cast<PointId>(p));
+      continue;
+    }
+    const std::uint32_t nf = offset[p + 1] - offset[p], s1 = sigma_count[p];
+    const bool mixed = s1 > 0 && s1 < nf;
+    std::uint32_t flags = static_cast<std::uint32_t>(p);
+    if (constant) {
+      flags |= kConstant;
+    } else if (mixed || (boundary && mode_ == BoundaryMode::kFrontFacing)) {
+      flags |= kExact;
+      exact_on_visit_.push_back(static_cast<PointId>(p));
+    }
+    const std::uint32_t split = offset[p + 1] - s1;
+    if (split > offset[p]) pending.push_back({flags, offset[p], split});
+    if (s1 > 0) pending.push_back({flags | kSigma, split, offset[p + 1]});
+  }
+
+  // Morton order of the groups' mean duals over the duals' bounding box.
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::max());
+  Eigen::Vector3d hi = -lo;
+  std::vector<Eigen::Vector3d> mean(pending.size());
+  for (std::size_t g = 0; g < pending.size(); ++g) {
+    Eigen::Vector3d s = Eigen::Vector3d::Zero();
+    for (std::uint32_t f = pending[g].face_begin; f < pending[g].face_end; ++f) {
+      s += duals[f].cast<double>();
+      max_h_ = std::max(max_h_, static_cast<double>(duals[f].norm()));
+    }
+    mean[g] = s / (pending[g].face_end - pending[g].face_begin);
+    lo = lo.cwiseMin(mean[g]);
+    hi = hi.cwiseMax(mean[g]);
+  }
+  std::vector<std::uint32_t> code(pending.size());
+  const Eigen::Vector3d extent = (hi - lo).cwiseMax(1e-300);
+  for (std::size_t g = 0; g < pending.size(); ++g) {
+    std::uint32_t c[3];
+    for (int a = 0; a < 3; ++a) {
+      const double t = (mean[g][a] - lo[a]) / extent[a];
+      c[a] = static_cast<std::uint32_t>(std::clamp(t * 1024.0, 0.0, 1023.0));
+    }
+    code[g] = Spread(c[0]) | (Spread(c[1]) << 1) | (Spread(c[2]) << 2);
+  }
+  std::vector<std::uint32_t> order(pending.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
+    return code[a] != code[b] ? code[a] < code[b] : a < b;
+  });
+  faces_.reserve(duals.size());
+  groups_.reserve(pending.size() + 1);
+  std::vector<std::uint32_t> sorted_code(pending.size());
+  for (std::size_t i = 0; i < order.size(); ++i) {
+    const Pending& g = pending[order[i]];
+    groups_.push_back({g.point_flags, static_cast<std::uint32_t>(faces_.size())});
+    faces_.insert(faces_.end(), duals.begin() + g.face_begin, duals.begin() + g.face_end);
+    sorted_code[i] = code[order[i]];
+  }
+  groups_.push_back({0, static_cast<std::uint32_t>(faces_.size())});
+  std::vector<Eigen::Vector3f>().swap(duals);
+
+  // The linear octree: split sorted ranges by successive octal digits of the Morton code.
+  const std::uint32_t num_groups = static_cast<std::uint32_t>(pending.size());
+  const std::uint32_t leaf = static_cast<std::uint32_t>(options.leaf_size);
+  if (num_groups > 0) {
+    struct Task {
+      std::uint32_t node, begin, end;
+      int level;
+    };
+    auto digit = [&](std::uint32_t g, int level) {
+      return (sorted_code[g] >> (3 * (kMortonLevels - 1 - level))) & 7u;
+    };
+    std::vector<Task> tasks{{0, 0, num_groups, 0}};
+    nodes_.push_back(Node{});
+    for (std::size_t t = 0; t < tasks.size(); ++t) {
+      Task task = tasks[t];
+      while (task.end - task.begin > leaf && task.level < kMortonLevels &&
+             digit(task.begin, task.level) == digit(task.end - 1, task.level)) {
+        ++task.level;  // a single occupied child: no node for it
+      }
+      Node& node = nodes_[task.node];
+      node.group_begin = task.begin;
+      node.group_end = task.end;
+      node.child_count = 0;
+      if (task.end - task.begin <= leaf || task.level >= kMortonLevels) continue;
+      const std::uint32_t child_begin = static_cast<std::uint32_t>(nodes_.size());
+      std::uint32_t children = 0;
+      for (std::uint32_t i = task.begin; i < task.end;) {
+        std::uint32_t j = i;
+        while (j < task.end && digit(j, task.level) == digit(i, task.level)) ++j;
+        tasks.push_back({static_cast<std::uint32_t>(nodes_.size()), i, j, task.level + 1});
+        nodes_.push_back(Node{});
+        ++children;
+        i = j;
+      }
+      nodes_[task.node].child_begin = child_begin;
+      nodes_[task.node].child_count = children;
+    }
+    // Tight boxes, leaves from their duals, then parents (children always follow parents).
+    for (std::size_t k = nodes_.size(); k-- > 0;) {
+      Node& node = nodes_[k];
+      for (int a = 0; a < 3; ++a) {
+        node.lo[a] = std::numeric_limits<float>::max();
+        node.hi[a] = -std::numeric_limits<float>::max();
+      }
+      auto extend = [&](const float* l, const float* h) {
+        for (int a = 0; a < 3; ++a) {
+          node.lo[a] = std::min(node.lo[a], l[a]);
+          node.hi[a] = std::max(node.hi[a], h[a]);
+        }
+      };
+      if (node.child_count == 0) {
+        for (std::uint32_t f = groups_[node.group_begin].face_begin;
+             f < groups_[node.group_end].face_begin; ++f) {
+          extend(faces_[f].data(), faces_[f].data());
+        }
+      } else {
+        for (std::uint32_t c = 0; c < node.child_count; ++c) {
+          extend(nodes_[node.child_begin + c].lo, nodes_[node.child_begin + c].hi);
+        }
+      }
+    }
+  }
+  // Stored duals differ from the exact ones by float rounding (≤ 2^-24·√3·|h|) and by the
+  // double evaluation of the plane (≤ ~10ε/sine·radius with sine ≥ kMinSine): both covered.
+  delta_h_ = 2e-7 * max_h_ + 1e-9 * radius;
+
+  stats_.groups = num_groups;
+  stats_.faces = faces_.size();
+  stats_.nodes = nodes_.size();
+  stats_.always_exact = always_exact_.size();
+  stats_.exact_on_visit = exact_on_visit_.size();
+  stats_.constant = constant_.size();
+}
+
+std::vector<PointId> HoughOctree::Extract(const Eigen::Vector3d& eye) const {
+  const Query q = MakeQuery(eye);
+  std::vector<PointId> result, exact;
+  Traverse(q, nullptr, [&](std::uint32_t gb, std::uint32_t ge) {
+    for (std::uint32_t g = gb; g < ge; ++g) {
+      const std::uint32_t flags = groups_[g].point_flags;
+      if (flags & (kConstant | kExact)) continue;  // from the lists below
+      const std::uint32_t fb = groups_[g].face_begin, fe = groups_[g + 1].face_begin;
+      std::uint32_t inside = 0;
+      bool ambiguous = false;
+      for (std::uint32_t f = fb; f < fe; ++f) {
+        const double p = Power(faces_[f], q.v);
+        if (std::abs(p) <= q.margin) {
+          ambiguous = true;
+          break;
+        }
+        inside += p > 0;
+      }
+      if (ambiguous) {
+        exact.push_back(flags & kIdMask);
+      } else if (inside > 0 && inside < fe - fb) {
+        result.push_back(flags & kIdMask);  // σ is uniform: mixed inside-ness is mixed facing
+      }
+    }
+  });
+  exact.insert(exact.end(), always_exact_.begin(), always_exact_.end());
+  exact.insert(exact.end(), exact_on_visit_.begin(), exact_on_visit_.end());
+  std::sort(exact.begin(), exact.end());
+  exact.erase(std::unique(exact.begin(), exact.end()), exact.end());
+  for (PointId p : exact) {
+    if (IsSgsSilhouette(*points_, *umbrellas_, p, eye, mode_)) result.push_back(p);
+  }
+  result.insert(result.end(), constant_.begin(), constant_.end());
+  std::sort(result.begin(), result.end());
+  result.erase(std::unique(result.begin(), result.end()), result.end());
+  return result;
+}
+
+HoughChange HoughOctree::Update(const Eigen::Vector3d& from, const Eigen::Vector3d& to,
+                                bool want_touched) const {
+  const Query q0 = MakeQuery(from), q1 = MakeQuery(to);
+  HoughChange out;
+  std::vector<PointId> exact;
+  Traverse(q0, &q1, [&](std::uint32_t gb, std::uint32_t ge) {
+    for (std::uint32_t g = gb; g < ge; ++g) {
+      const std::uint32_t fb = groups_[g].face_begin, fe = groups_[g + 1].face_begin;
+      std::uint32_t in0 = 0, in1 = 0;
+      bool ambiguous = false, changes = false;
+      for (std::uint32_t f = fb; f < fe; ++f) {
+        const double p0 = Power(faces_[f], q0.v), p1 = Power(faces_[f], q1.v);
+        if (std::abs(p0) <= q0.margin || std::abs(p1) <= q1.margin) {
+          ambiguous = true;
+          break;
+        }
+        in0 += p0 > 0;
+        in1 += p1 > 0;
+        changes |= (p0 > 0) != (p1 > 0);
+      }
+      if (!ambiguous && !changes) continue;
+      const std::uint32_t flags = groups_[g].point_flags;
+      const PointId id = flags & kIdMask;
+      if (want_touched) out.touched.push_back(id);
+      if (flags & kConstant) continue;
+      if (ambiguous || (flags & kExact)) {
+        exact.push_back(id);
+        continue;
+      }
+      const std::uint32_t nf = fe - fb;
+      const bool was = in0 > 0 && in0<nf, is = in1> 0 && in1 < nf;
+      if (was != is) (is ? out.entered : out.left).push_back(id);
+    }
+  });
+  exact.insert(exact.end(), always_exact_.begin(), always_exact_.end());
+  std::sort(exact.begin(), exact.end());
+  exact.erase(std::unique(exact.begin(), exact.end()), exact.end());
+  for (PointId p : exact) {
+    const bool was = IsSgsSilhouette(*points_, *umbrellas_, p, from, mode_);
+    const bool is = IsSgsSilhouette(*points_, *umbrellas_, p, to, mode_);
+    if (was != is) (is ? out.entered : out.left).push_back(p);
+  }
+  std::sort(out.entered.begin(), out.entered.end());
+  std::sort(out.left.begin(), out.left.end());
+  if (want_touched) {
+    out.touched.insert(out.touched.end(), always_exact_.begin(), always_exact_.end());
+    std::sort(out.touched.begin(), out.touched.end());
+    out.touched.erase(std::unique(out.touched.begin(), out.touched.end()), out.touched.end());
+  }
+  return out;
+}
+
+std::vector<PointId> HoughOctree::Candidates(const Eigen::Vector3d& from,
+                                             const Eigen::Vector3d& to) const {
+  const Query q0 = MakeQuery(from), q1 = MakeQuery(to);
+  std::vector<PointId> out;
+  Traverse(q0, &q1, [&](std::uint32_t gb, std::uint32_t ge) {
+    for (std::uint32_t g = gb; g < ge; ++g) {
+      const std::uint32_t flags = groups_[g].point_flags;
+      if (flags & kConstant) continue;
+      for (std::uint32_t f = groups_[g].face_begin; f < groups_[g + 1].face_begin; ++f) {
+        const double p0 = Power(faces_[f], q0.v), p1 = Power(faces_[f], q1.v);
+        if (std::abs(p0) <= q0.margin || std::abs(p1) <= q1.margin || (p0 > 0) != (p1 > 0)) {
+          out.push_back(flags & kIdMask);
+          break;
+        }
+      }
+    }
+  });
+  out.insert(out.end(), always_exact_.begin(), always_exact_.end());
+  std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
+  return out;
+}
+
+std::size_t HoughOctree::MemoryBytes() const {
+  return sizeof(*this) + faces_.capacity() * sizeof(Eigen::Vector3f) +
+         groups_.capacity() * sizeof(Group) + nodes_.capacity() * sizeof(Node) +
+         (always_exact_.capacity() + exact_on_visit_.capacity() + constant_.capacity()) *
+             sizeof(PointId);
+}
+
+}  // namespace ptsil

@@ -1,0 +1,211 @@
+#include "ptsil/silhouette.h"
+
+#include <algorithm>
+#include <iterator>
+#include <string>
+#include <utility>
+
+#include "ptsil/arcs.h"
+#include "ptsil/error.h"
+#include "ptsil/features.h"
+#include "ptsil/hough_octree.h"
+#include "ptsil/sgs.h"
+#include "ptsil/threshold.h"
+
+namespace ptsil {
+
+struct SilhouetteEngine::Impl {
+  Impl(Points p, Umbrellas u, const SilhouetteOptions& o)
+      : points(std::move(p)), umbrellas(std::move(u)), options(o) {}
+  Points points;
+  Umbrellas umbrellas;
+  SilhouetteOptions options;
+  std::vector<Eigen::Vector3f> normals;  // umbrella normals, zero where missing
+  std::vector<float> features;
+  std::vector<Arc> boundary_arcs;
+  std::unique_ptr<HoughOctree> index;  // points to `points` and `umbrellas` above
+};
+
+SilhouetteEngine::SilhouetteEngine(Points points, Umbrellas umbrellas,
+                                   const SilhouetteOptions& options)
+    : impl_(std::make_unique<Impl>(std::move(points), std::move(umbrellas), options)) {
+  Impl& m = *impl_;
+  ValidatePoints(m.points);
+  ValidateUmbrellas(m.umbrellas, m.points.size());
+  m.normals = m.umbrellas.normals;
+  if (m.normals.size() != m.points.size())
+    m.normals.assign(m.points.size(), Eigen::Vector3f::Zero());
+  HoughOctreeOptions index_options;
+  index_options.boundary_mode = options.boundary_mode;
+  index_options.threads = options.threads;
+  m.index = std::make_unique<HoughOctree>(m.points, m.umbrellas, index_options);
+  m.features = FeatureWeights(m.points, m.umbrellas, options.threads);
+  m.boundary_arcs = BoundaryArcs(m.umbrellas);
+}
+
+SilhouetteEngine::~SilhouetteEngine() = default;
+
+const Points& SilhouetteEngine::points() const { return impl_->points; }
+const Umbrellas& SilhouetteEngine::umbrellas() const { return impl_->umbrellas; }
+const std::vector<float>& SilhouetteEngine::feature_weights() const { return impl_->features; }
+const std::vector<Arc>& SilhouetteEngine::boundary_arcs() const { return impl_->boundary_arcs; }
+std::size_t SilhouetteEngine::IndexBytes() const { return impl_->index->MemoryBytes(); }
+BoundaryMode SilhouetteEngine::boundary_mode() const { return impl_->options.boundary_mode; }
+std::size_t SilhouetteEngine::points_without_umbrella() const {
+  return impl_->index->stats().without_umbrella;
+}
+const HoughOctreeStats& SilhouetteEngine::index_stats() const { return impl_->index->stats(); }
+
+namespace {
+void CheckEye(const Eigen::Vector3d& eye) {
+  if (!eye.allFinite() || eye.cwiseAbs().maxCoeff() > 1e100) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "eye: coordinates must be finite and at most 1e100 in magnitude");
+  }
+}
+}  // namespace
+
+bool SilhouetteEngine::IsSilhouette(PointId p, const Eigen::Vector3d& eye) const {
+  if (p >= impl_->points.size()) {
+    throw Error(ErrorCode::kInvalidArgument, "point id " + std::to_string(p) + " out of range (" +
+                                                 std::to_string(impl_->points.size()) + " points)");
+  }
+  CheckEye(eye);
+  return IsSgsSilhouette(impl_->points, impl_->umbrellas, p, eye, impl_->options.boundary_mode);
+}
+
+std::vector<PointId> SilhouetteEngine::BruteForce(const Eigen::Vector3d& eye) const {
+  CheckEye(eye);
+  return BruteForceSilhouette(impl_->points, impl_->umbrellas, eye, impl_->options.boundary_mode,
+                              1);
+}
+
+std::vector<PointId> SilhouetteEngine::Extract(const Eigen::Vector3d& eye) const {
+  return impl_->index->Extract(eye);
+}
+
+std::vector<PointId> SilhouetteEngine::Candidates(const Eigen::Vector3d& from,
+                                                  const Eigen::Vector3d& to) const {
+  return impl_->index->Candidates(from, to);
+}
+
+void SilhouetteEngine::Changes(const Eigen::Vector3d& from, const Eigen::Vector3d& to,
+                               std::vector<PointId>* entered, std::vector<PointId>* left,
+                               std::vector<PointId>* touched) const {
+  HoughChange change = impl_->index->Update(from, to, touched != nullptr);
+  *entered = std::move(change.entered);
+  *left = std::move(change.left);
+  if (touched != nullptr) *touched = std::move(change.touched);
+}
+
+std::vector<PointId> SilhouetteEngine::Threshold(const Eigen::Vector3d& eye, double t) const {
+  CheckEye(eye);
+  return ThresholdSilhouette(impl_->points, impl_->normals, eye, t, 1);
+}
+
+std::vector<Arc> SilhouetteEngine::ConsensusArcs(const std::vector<PointId>& silhouette,
+                                                 const Eigen::Vector3d& eye) const {
+  CheckEye(eye);
+  return ptsil::ConsensusArcs(impl_->points, impl_->umbrellas, silhouette, eye,
+                              impl_->options.boundary_mode);
+}
+
+std::vector<Arc> SilhouetteEngine::ConsensusArcsAt(const std::vector<PointId>& at,
+                                                   const std::vector<PointId>& silhouette,
+                                                   const Eigen::Vector3d& eye) const {
+  CheckEye(eye);
+  return ptsil::ConsensusArcsAt(impl_->points, impl_->umbrellas, at, silhouette, eye,
+                                impl_->options.boundary_mode);
+}
+
+SilhouetteTracker::SilhouetteTracker(std::shared_ptr<const SilhouetteEngine> engine,
+                                     SilhouetteMethod method, double threshold, bool track_arcs)
+    : engine_(std::move(engine)), method_(method), threshold_(threshold), track_arcs_(track_arcs) {
+  if (!engine_) throw Error(ErrorCode::kInvalidArgument, "tracker: no engine");
+  if (method_ == SilhouetteMethod::kThreshold && !(threshold_ >= 0 && threshold_ <= 1)) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "tracker: threshold " + std::to_string(threshold_) + " is not in [0, 1]");
+  }
+}
+
+namespace {
+
+template <typename T>
+std::vector<T> Difference(const std::vector<T>& a, const std::vector<T>& b) {
+  std::vector<T> out;
+  std::set_difference(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(out));
+  return out;
+}
+
+// (set \ removed) ∪ added, all sorted, removed ⊆ set, added ∩ set = ∅.
+template <typename T>
+void Apply(std::vector<T>* set, const std::vector<T>& added, const std::vector<T>& removed) {
+  std::vector<T> kept = Difference(*set, removed);
+  set->clear();
+  set->reserve(kept.size() + added.size());
+  std::merge(kept.begin(), kept.end(), added.begin(), added.end(), std::back_inserter(*set));
+}
+
+bool Touches(const Arc& a, const std::vector<PointId>& sorted) {
+  return std::binary_search(sorted.begin(), sorted.end(), a[0]) ||
+         std::binary_search(sorted.begin(), sorted.end(), a[1]);
+}
+
+}  // namespace
+
+SilhouetteDelta SilhouetteTracker::Update(const Eigen::Vector3d& eye) {
+  CheckEye(eye);
+  const SilhouetteEngine& engine = *engine_;
+  SilhouetteDelta delta;
+  if (method_ == SilhouetteMethod::kThreshold) {
+    std::vector<PointId> now = engine.Threshold(eye, threshold_);
+    delta.added = Difference(now, silhouette_);
+    delta.removed = Difference(silhouette_, now);
+    silhouette_ = std::move(now);
+    if (track_arcs_) {
+      std::vector<Arc> arcs = MutualEdgeArcs(engine.umbrellas(), silhouette_);
+      delta.arcs_added = Difference(arcs, arcs_);
+      delta.arcs_removed = Difference(arcs_, arcs);
+      arcs_ = std::move(arcs);
+    }
+  } else if (!has_eye_) {
+    silhouette_ = engine.Extract(eye);
+    delta.added = silhouette_;
+    delta.removed.clear();
+    if (track_arcs_) {
+      arcs_ = engine.ConsensusArcs(silhouette_, eye);
+      delta.arcs_added = arcs_;
+    }
+  } else {
+    std::vector<PointId> touched;
+    engine.Changes(eye_, eye, &delta.added, &delta.removed, track_arcs_ ? &touched : nullptr);
+    Apply(&silhouette_, delta.added, delta.removed);
+    if (track_arcs_) {
+      std::vector<Arc> before;
+      for (const Arc& a : arcs_) {
+        if (Touches(a, touched)) before.push_back(a);
+      }
+      const std::vector<Arc> after = engine.ConsensusArcsAt(touched, silhouette_, eye);
+      delta.arcs_added = Difference(after, before);
+      delta.arcs_removed = Difference(before, after);
+      Apply(&arcs_, delta.arcs_added, delta.arcs_removed);
+    }
+  }
+  has_eye_ = true;
+  eye_ = eye;
+  return delta;
+}
+
+void SilhouetteTracker::Reset() {
+  has_eye_ = false;
+  silhouette_.clear();
+  silhouette_.shrink_to_fit();
+  arcs_.clear();
+  arcs_.shrink_to_fit();
+}
+
+std::size_t SilhouetteTracker::MemoryBytes() const {
+  return sizeof(*this) + silhouette_.capacity() * sizeof(PointId) + arcs_.capacity() * sizeof(Arc);
+}
+
+}  // namespace ptsil
