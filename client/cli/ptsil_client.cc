@@ -1,0 +1,501 @@
+// ptsil-client: the command line over ptsil::Client, as ../shared/CONTRACT.md specifies it.
+// Exit status: 0 success, 1 failure (bad input file, server error, dataset FAILED), 2 usage.
+
+#include <unistd.h>
+
+#include <charconv>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "ptsil/client.h"
+#include "ptsil/error.h"
+#include "ptsil/io.h"
+
+namespace {
+
+constexpr char kUsage[] = R"(usage: ptsil-client [--server HOST:PORT] COMMAND [options]
+
+  ingest FILE [--name NAME] [--k 16] [--omega-deg 30] [--omega-t-deg 5] [--phi-deg 150]
+              [--gamma 2]
+      Upload a PLY, XYZ or OFF cloud, wait until it is READY, print a summary.
+      NAME defaults to the file name without its extension.
+  list                      List the datasets.
+  info NAME                 Show one dataset's state, parameters and statistics.
+  delete NAME               Delete a dataset (from memory and disk).
+  export NAME --out FILE.ply [--faces]
+      Write one vertex per point (x y z nx ny nz boundary feature umbrellas); with --faces
+      also every umbrella triangle.
+  --stream-views FILE [--dataset demo] [--method sgs|threshold] [--threshold T] [--full]
+                 [--arcs] [--out FILE.jsonl]
+      Send each view of FILE (lines "ex ey ez [tx ty tz [ux uy uz [fov_deg]]]") on one
+      stream and write one JSON object per view.
+
+--server defaults to $PTSIL_SERVER, else 127.0.0.1:50051.
+Exit status: 0 success, 1 failure, 2 usage error.
+)";
+
+// A failure reported as "ptsil-client: <message>" with exit status 1.
+struct Failure {
+  std::string message;
+};
+
+[[noreturn]] void UsageError(const std::string& message) {
+  std::cerr << "ptsil-client: " << message << "\n(see ptsil-client --help)\n";
+  std::exit(2);
+}
+
+// Arguments after the command: options with values, flags and positionals.
+class Args {
+ public:
+  Args(std::vector<std::string> args, const std::vector<std::string>& value_options,
+       const std::vector<std::string>& flags) {
+    for (std::size_t i = 0; i < args.size(); ++i) {
+      const std::string& a = args[i];
+      if (a.rfind("--", 0) != 0) {
+        positional_.push_back(a);
+        continue;
+      }
+      if (std::find(flags.begin(), flags.end(), a) != flags.end()) {
+        flags_[a] = true;
+      } else if (std::find(value_options.begin(), value_options.end(), a) != value_options.end()) {
+        if (i + 1 >= args.size()) UsageError("option " + a + " needs a value");
+        values_[a] = args[++i];
+      } else {
+        UsageError("unknown option '" + a + "'");
+      }
+    }
+  }
+  const std::vector<std::string>& positional() const { return positional_; }
+  bool flag(const std::string& f) const { return flags_.count(f) > 0; }
+  std::optional<std::string> value(const std::string& o) const {
+    auto it = values_.find(o);
+    if (it == values_.end()) return std::nullopt;
+    return it->second;
+  }
+  std::optional<double> number(const std::string& o) const {
+    const auto v = value(o);
+    if (!v) return std::nullopt;
+    double d = 0;
+    const auto [end, ec] = std::from_chars(v->data(), v->data() + v->size(), d);
+    if (ec != std::errc() || end != v->data() + v->size() || !std::isfinite(d)) {
+      UsageError(o + " must be a number, got '" + *v + "'");
+    }
+    return d;
+  }
+
+ private:
+  std::vector<std::string> positional_;
+  std::map<std::string, std::string> values_;
+  std::map<std::string, bool> flags_;
+};
+
+// "[#####.....]  42% label" on stderr, redrawn in place; only on a terminal.
+class ProgressBar {
+ public:
+  ProgressBar() : enabled_(::isatty(STDERR_FILENO) == 1) {}
+  ~ProgressBar() { Done(); }
+  void Show(const std::string& label, double fraction) {
+    if (!enabled_) return;
+    const int width = 30;
+    const int filled = static_cast<int>(std::clamp(fraction, 0.0, 1.0) * width + 0.5);
+    std::fprintf(stderr, "\r%-14s [%s%s] %3d%%", label.c_str(), std::string(filled, '#').c_str(),
+                 std::string(width - filled, '.').c_str(), static_cast<int>(fraction * 100));
+    std::fflush(stderr);
+    shown_ = true;
+  }
+  void Done() {
+    if (shown_) std::fputc('\n', stderr);
+    shown_ = false;
+  }
+
+ private:
+  bool enabled_;
+  bool shown_ = false;
+};
+
+std::string HumanBytes(double bytes) {
+  const char* units[] = {"B", "KiB", "MiB", "GiB", "TiB"};
+  int u = 0;
+  while (bytes >= 1024 && u < 4) {
+    bytes /= 1024;
+    ++u;
+  }
+  char buf[32];
+  std::snprintf(buf, sizeof buf, u == 0 ? "%.0f %s" : "%.1f %s", bytes, units[u]);
+  return buf;
+}
+
+const char* StateName(ptsil::v1::DatasetState s) {
+  switch (s) {
+    case ptsil::v1::DATASET_STATE_INGESTING:
+      return "INGESTING";
+    case ptsil::v1::DATASET_STATE_PREPROCESSING:
+      return "PREPROCESSING";
+    case ptsil::v1::DATASET_STATE_READY:
+      return "READY";
+    case ptsil::v1::DATASET_STATE_FAILED:
+      return "FAILED";
+    default:
+      return "UNSPECIFIED";
+  }
+}
+
+void PrintDataset(const ptsil::v1::Dataset& d, bool parameters) {
+  const auto& s = d.stats();
+  std::printf("dataset %s: %s", d.name().c_str(), StateName(d.state()));
+  if (d.state() == ptsil::v1::DATASET_STATE_PREPROCESSING) {
+    std::printf(" (%.0f%%)", d.progress() * 100);
+  }
+  std::printf("\n");
+  if (d.state() == ptsil::v1::DATASET_STATE_FAILED) {
+    std::printf("  reason            %s\n", d.failure_reason().c_str());
+  }
+  std::printf("  points            %llu\n", static_cast<unsigned long long>(s.points()));
+  if (d.state() == ptsil::v1::DATASET_STATE_READY) {
+    std::printf("  umbrellas         %llu (%llu faces)\n",
+                static_cast<unsigned long long>(s.umbrellas()),
+                static_cast<unsigned long long>(s.faces()));
+    std::printf("  boundary points   %llu\n", static_cast<unsigned long long>(s.boundary_points()));
+    std::printf("  multi-umbrella    %llu\n",
+                static_cast<unsigned long long>(s.multi_umbrella_points()));
+    std::printf("  without umbrella  %llu\n",
+                static_cast<unsigned long long>(s.points_without_umbrella()));
+    std::printf("  preprocessing     %.2f s\n", s.preprocessing_seconds());
+    std::printf("  resident          %s\n", HumanBytes(s.resident_bytes()).c_str());
+  }
+  if (parameters) {
+    const auto& p = d.parameters();
+    std::printf("  parameters        k=%u omega=%g° omega_t=%g° phi=%g° gamma=%g\n", p.k(),
+                p.omega_deg(), p.omega_t_deg(), p.phi_deg(), p.gamma());
+    const auto &lo = s.bounds_min(), &hi = s.bounds_max();
+    std::printf("  bounds            [%g, %g, %g] .. [%g, %g, %g]\n", lo.x(), lo.y(), lo.z(),
+                hi.x(), hi.y(), hi.z());
+  }
+}
+
+std::string DefaultName(const std::string& path) {
+  std::string base = path.substr(path.find_last_of('/') + 1);
+  const std::size_t dot = base.find_last_of('.');
+  if (dot != std::string::npos && dot > 0) base = base.substr(0, dot);
+  for (char& c : base) {
+    const bool ok = std::isalnum(static_cast<unsigned char>(c)) || c == '.' || c == '_' || c == '-';
+    if (!ok) c = '_';
+  }
+  if (base.empty() || base[0] == '.') base = "cloud" + base;
+  return base.substr(0, 64);
+}
+
+int Ingest(ptsil::Client& client, const std::vector<std::string>& argv) {
+  const Args args(argv, {"--name", "--k", "--omega-deg", "--omega-t-deg", "--phi-deg", "--gamma"},
+                  {});
+  if (args.positional().size() != 1) UsageError("ingest needs exactly one FILE");
+  const std::string file = args.positional()[0];
+  ptsil::v1::UmbrellaParameters p;
+  if (auto k = args.number("--k")) {
+    if (*k != std::floor(*k) || *k < 1) UsageError("--k must be a positive integer");
+    p.set_k(static_cast<std::uint32_t>(*k));
+  }
+  if (auto v = args.number("--omega-deg")) p.set_omega_deg(*v);
+  if (auto v = args.number("--omega-t-deg")) p.set_omega_t_deg(*v);
+  if (auto v = args.number("--phi-deg")) p.set_phi_deg(*v);
+  if (auto v = args.number("--gamma")) p.set_gamma(*v);
+  const std::string name = args.value("--name").value_or(DefaultName(file));
+
+  const ptsil::Points points = ptsil::ReadPointCloud(file);  // throws with file and line
+  ProgressBar bar;
+  client.Ingest(name, points, p, [&](double f) { bar.Show("uploading", f); });
+  const ptsil::v1::Dataset final_state = client.Watch(name, [&](const ptsil::v1::Dataset& d) {
+    if (d.state() == ptsil::v1::DATASET_STATE_PREPROCESSING)
+      bar.Show("preprocessing", d.progress());
+  });
+  bar.Done();
+  if (final_state.state() != ptsil::v1::DATASET_STATE_READY) {
+    throw Failure{"dataset '" + name + "' " + StateName(final_state.state()) + ": " +
+                  final_state.failure_reason()};
+  }
+  PrintDataset(final_state, false);
+  return 0;
+}
+
+int List(ptsil::Client& client, const std::vector<std::string>& argv) {
+  const Args args(argv, {}, {});
+  if (!args.positional().empty()) UsageError("list takes no arguments");
+  const auto datasets = client.ListDatasets();
+  std::printf("%-24s %-14s %10s %10s %9s\n", "NAME", "STATE", "POINTS", "UMBRELLAS", "PROGRESS");
+  for (const auto& d : datasets) {
+    std::printf("%-24s %-14s %10llu %10llu %8.0f%%\n", d.name().c_str(), StateName(d.state()),
+                static_cast<unsigned long long>(d.stats().points()),
+                static_cast<unsigned long long>(d.stats().umbrellas()), d.progress() * 100);
+  }
+  return 0;
+}
+
+int Info(ptsil::Client& client, const std::vector<std::string>& argv) {
+  const Args args(argv, {}, {});
+  if (args.positional().size() != 1) UsageError("info needs exactly one NAME");
+  PrintDataset(client.GetDataset(args.positional()[0]), true);
+  return 0;
+}
+
+int Delete(ptsil::Client& client, const std::vector<std::string>& argv) {
+  const Args args(argv, {}, {});
+  if (args.positional().size() != 1) UsageError("delete needs exactly one NAME");
+  client.DeleteDataset(args.positional()[0]);
+  std::printf("deleted %s\n", args.positional()[0].c_str());
+  return 0;
+}
+
+int Export(ptsil::Client& client, const std::vector<std::string>& argv) {
+  const Args args(argv, {"--out"}, {"--faces"});
+  if (args.positional().size() != 1) UsageError("export needs exactly one NAME");
+  const auto out = args.value("--out");
+  if (!out) UsageError("export needs --out FILE.ply");
+  const bool faces = args.flag("--faces");
+  const ptsil::ExportedDataset e = client.Export(args.positional()[0], faces);
+  const std::size_t n = e.points.size();
+  using Type = ptsil::PlyProperty::Type;
+  std::vector<ptsil::PlyProperty> props = {
+      {"nx", Type::kFloat, {}},      {"ny", Type::kFloat, {}},
+      {"nz", Type::kFloat, {}},      {"boundary", Type::kUChar, {}},
+      {"feature", Type::kFloat, {}}, {"umbrellas", Type::kUChar, {}}};
+  for (auto& p : props) p.values.reserve(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    for (int a = 0; a < 3; ++a) props[a].values.push_back(e.umbrellas.normals[i][a]);
+    props[3].values.push_back((e.umbrellas.flags[i] & ptsil::kBoundary) ? 1 : 0);
+    props[4].values.push_back(e.feature[i]);
+    props[5].values.push_back(e.umbrellas.umbrella_count[i]);
+  }
+  std::vector<std::array<ptsil::PointId, 3>> triangles;
+  if (faces) {
+    for (std::size_t u = 0; u < e.umbrellas.num_umbrellas(); ++u) {
+      ptsil::ForEachFace(e.umbrellas, u, [&](ptsil::PointId p, ptsil::PointId a, ptsil::PointId b) {
+        triangles.push_back({p, a, b});
+      });
+    }
+  }
+  ptsil::WritePly(*out, e.points, props, triangles);
+  std::printf("wrote %s: %zu vertices, %zu faces\n", out->c_str(), n, triangles.size());
+  return 0;
+}
+
+// One view line: the eye, the rest only matters for pictures.
+struct View {
+  Eigen::Vector3d eye;
+};
+
+std::vector<View> ReadViews(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw Failure{"cannot open views file " + path};
+  std::vector<View> views;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    const std::size_t hash = line.find('#');
+    if (hash != std::string::npos) line.resize(hash);
+    std::istringstream tokens(line);
+    std::vector<double> values;
+    std::string token;
+    while (tokens >> token) {
+      double v = 0;
+      const auto [end, ec] = std::from_chars(token.data(), token.data() + token.size(), v);
+      if (ec != std::errc() || end != token.data() + token.size()) {
+        throw Failure{path + ":" + std::to_string(number) + ": '" + token + "' is not a number"};
+      }
+      if (!std::isfinite(v)) {
+        throw Failure{path + ":" + std::to_string(number) + ": '" + token + "' is not finite"};
+      }
+      values.push_back(v);
+    }
+    if (values.empty()) continue;
+    const std::size_t c = values.size();
+    if (c != 3 && c != 6 && c != 9 && c != 10) {
+      throw Failure{path + ":" + std::to_string(number) + ": expected 3, 6, 9 or 10 numbers " +
+                    "(ex ey ez [tx ty tz [ux uy uz [fov_deg]]]), got " + std::to_string(c)};
+    }
+    if (c == 10 && !(values[9] > 0 && values[9] < 180)) {
+      throw Failure{path + ":" + std::to_string(number) + ": fov_deg " + token +
+                    " is not in (0, 180)"};
+    }
+    views.push_back({Eigen::Vector3d(values[0], values[1], values[2])});
+  }
+  if (views.empty()) throw Failure{path + ": no views (every line is blank or a comment)"};
+  return views;
+}
+
+void AppendNumber(std::string* out, double v) {
+  char buf[32];
+  const auto [end, ec] = std::to_chars(buf, buf + sizeof buf, v);
+  out->append(buf, ec == std::errc() ? end : buf);
+}
+
+template <typename Ids>
+void AppendIds(std::string* out, const Ids& ids) {
+  out->push_back('[');
+  bool first = true;
+  for (const auto id : ids) {
+    if (!first) out->append(", ");
+    first = false;
+    out->append(std::to_string(id));
+  }
+  out->push_back(']');
+}
+
+void AppendArcs(std::string* out, const std::vector<ptsil::Arc>& arcs) {
+  out->push_back('[');
+  for (std::size_t i = 0; i < arcs.size(); ++i) {
+    if (i) out->append(", ");
+    out->append("[" + std::to_string(arcs[i][0]) + ", " + std::to_string(arcs[i][1]) + "]");
+  }
+  out->push_back(']');
+}
+
+template <typename T>
+std::vector<T> Minus(const std::vector<T>& a, const std::vector<T>& b) {
+  std::vector<T> out;
+  std::set_difference(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(out));
+  return out;
+}
+
+int StreamViews(ptsil::Client& client, const std::string& views_file,
+                const std::vector<std::string>& argv) {
+  const Args args(argv, {"--dataset", "--method", "--threshold", "--out"}, {"--full", "--arcs"});
+  if (!args.positional().empty()) {
+    UsageError("unexpected argument '" + args.positional()[0] + "' with --stream-views");
+  }
+  ptsil::ViewOptions options;
+  const std::string method = args.value("--method").value_or("sgs");
+  if (method == "sgs") {
+    options.method = ptsil::SilhouetteMethod::kSgs;
+  } else if (method == "threshold") {
+    options.method = ptsil::SilhouetteMethod::kThreshold;
+  } else {
+    UsageError("--method must be sgs or threshold, got '" + method + "'");
+  }
+  if (auto t = args.number("--threshold")) {
+    if (!(*t > 0 && *t < 1)) UsageError("--threshold must be in (0, 1)");
+    options.threshold = *t;
+  }
+  options.arcs = args.flag("--arcs");
+  const bool full = args.flag("--full");
+  const std::string dataset = args.value("--dataset").value_or("demo");
+
+  const std::vector<View> views = ReadViews(views_file);  // all errors before connecting
+  std::ofstream file;
+  const auto out_path = args.value("--out");
+  if (out_path) {
+    file.open(*out_path, std::ios::trunc);
+    if (!file) throw Failure{"cannot create " + *out_path};
+  }
+  std::ostream& out = out_path ? static_cast<std::ostream&>(file) : std::cout;
+
+  auto stream = client.OpenViewStream(dataset, options);
+  std::vector<ptsil::PointId> previous;
+  std::vector<ptsil::Arc> previous_arcs;
+  std::string line;
+  for (std::size_t seq = 0; seq < views.size(); ++seq) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const ptsil::v1::SilhouetteDelta delta = stream->Update(views[seq].eye, seq);
+    const double latency_ms =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    if (delta.seq() != seq) {
+      throw Failure{"the server answered view " + std::to_string(seq) + " with seq " +
+                    std::to_string(delta.seq())};
+    }
+    line.clear();
+    line += "{\"seq\": " + std::to_string(seq) + ", \"eye\": [";
+    for (int a = 0; a < 3; ++a) {
+      if (a) line += ", ";
+      AppendNumber(&line, views[seq].eye[a]);
+    }
+    line += "], \"added\": ";
+    // A resync delta is relative to the empty set; report it relative to the previous view.
+    if (delta.resync()) {
+      AppendIds(&line, Minus(stream->silhouette(), previous));
+      line += ", \"removed\": ";
+      AppendIds(&line, Minus(previous, stream->silhouette()));
+    } else {
+      AppendIds(&line, delta.added());
+      line += ", \"removed\": ";
+      AppendIds(&line, delta.removed());
+    }
+    line += ", \"size\": " + std::to_string(stream->silhouette().size());
+    line += ", \"latency_ms\": ";
+    AppendNumber(&line, std::round(latency_ms * 1000) / 1000);
+    line += ", \"server_ms\": ";
+    AppendNumber(&line, std::round(delta.server_ms() * 1000) / 1000);
+    if (full) {
+      line += ", \"silhouette\": ";
+      AppendIds(&line, stream->silhouette());
+    }
+    if (options.arcs) {
+      line += ", \"arcs_added\": ";
+      AppendArcs(&line, Minus(stream->arcs(), previous_arcs));
+      line += ", \"arcs_removed\": ";
+      AppendArcs(&line, Minus(previous_arcs, stream->arcs()));
+    }
+    line += "}\n";
+    out << line;
+    previous = stream->silhouette();
+    previous_arcs = stream->arcs();
+  }
+  stream->Close();
+  out.flush();
+  if (!out) throw Failure{"cannot write " + out_path.value_or("stdout")};
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const char* env = std::getenv("PTSIL_SERVER");
+  std::string server = env && *env ? env : "127.0.0.1:50051";
+  std::vector<std::string> rest;
+  std::optional<std::string> views_file;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      std::cout << kUsage;
+      return 0;
+    } else if (a == "--server") {
+      if (i + 1 >= argc) UsageError("--server needs HOST:PORT");
+      server = argv[++i];
+    } else if (a == "--stream-views") {
+      if (i + 1 >= argc) UsageError("--stream-views needs FILE");
+      views_file = argv[++i];
+    } else {
+      rest.push_back(a);
+    }
+  }
+  try {
+    ptsil::Client client(server);
+    if (views_file) return StreamViews(client, *views_file, rest);
+    if (rest.empty()) UsageError("no command given");
+    const std::string command = rest[0];
+    rest.erase(rest.begin());
+    if (command == "ingest") return Ingest(client, rest);
+    if (command == "list") return List(client, rest);
+    if (command == "info") return Info(client, rest);
+    if (command == "delete") return Delete(client, rest);
+    if (command == "export") return Export(client, rest);
+    UsageError("unknown command '" + command + "'");
+  } catch (const Failure& f) {
+    std::cerr << "ptsil-client: " << f.message << "\n";
+  } catch (const ptsil::ClientError& e) {
+    std::cerr << "ptsil-client: " << e.code_name() << ": " << e.what();
+    if (e.code() == 14) std::cerr << " (is ptsil-server running at " << server << "?)";
+    std::cerr << "\n";
+  } catch (const ptsil::Error& e) {
+    std::cerr << "ptsil-client: " << e.what() << "\n";
+  } catch (const std::exception& e) {
+    std::cerr << "ptsil-client: " << e.what() << "\n";
+  }
+  return 1;
+}

@@ -1,0 +1,337 @@
+#include "ptsil/client.h"
+
+#include <algorithm>
+#include <iterator>
+
+#include <grpcpp/grpcpp.h>
+
+namespace ptsil {
+namespace {
+
+constexpr int kMaxReceiveBytes = 64 << 20;  // matches the server's send cap
+
+[[noreturn]] void Throw(const grpc::Status& status) {
+  throw ClientError(status.error_code(), status.error_message());
+}
+
+void Check(const grpc::Status& status) {
+  if (!status.ok()) Throw(status);
+}
+
+v1::Vec3 ToProto(const Eigen::Vector3d& v) {
+  v1::Vec3 out;
+  out.set_x(v.x());
+  out.set_y(v.y());
+  out.set_z(v.z());
+  return out;
+}
+
+v1::Method ToProto(SilhouetteMethod m) {
+  return m == SilhouetteMethod::kThreshold ? v1::METHOD_THRESHOLD : v1::METHOD_SGS;
+}
+
+std::vector<Arc> ArcsFromFlat(const google::protobuf::RepeatedField<std::uint32_t>& flat) {
+  if (flat.size() % 2 != 0) {
+    throw ClientError(grpc::StatusCode::INTERNAL, "the server sent an odd-length arc list");
+  }
+  std::vector<Arc> arcs(flat.size() / 2);
+  for (std::size_t i = 0; i < arcs.size(); ++i) arcs[i] = {flat[2 * i], flat[2 * i + 1]};
+  return arcs;
+}
+
+// held := (held − removed) ∪ added, checking that the delta applies exactly.
+template <typename T>
+void ApplySorted(std::vector<T>* held, std::vector<T> added, std::vector<T> removed,
+                 const char* what) {
+  std::sort(added.begin(), added.end());
+  std::sort(removed.begin(), removed.end());
+  std::vector<T> kept;
+  kept.reserve(held->size());
+  std::set_difference(held->begin(), held->end(), removed.begin(), removed.end(),
+                      std::back_inserter(kept));
+  if (kept.size() + removed.size() != held->size()) {
+    throw ClientError(grpc::StatusCode::INTERNAL,
+                      std::string("the delta removes ") + what + " this stream does not hold");
+  }
+  std::vector<T> next;
+  next.reserve(kept.size() + added.size());
+  std::set_union(kept.begin(), kept.end(), added.begin(), added.end(), std::back_inserter(next));
+  if (next.size() != kept.size() + added.size()) {
+    throw ClientError(grpc::StatusCode::INTERNAL,
+                      std::string("the delta adds ") + what + " this stream already holds");
+  }
+  *held = std::move(next);
+}
+
+}  // namespace
+
+const char* StatusCodeName(int code) {
+  switch (code) {
+    case grpc::StatusCode::OK:
+      return "OK";
+    case grpc::StatusCode::CANCELLED:
+      return "CANCELLED";
+    case grpc::StatusCode::UNKNOWN:
+      return "UNKNOWN";
+    case grpc::StatusCode::INVALID_ARGUMENT:
+      return "INVALID_ARGUMENT";
+    case grpc::StatusCode::DEADLINE_EXCEEDED:
+      return "DEADLINE_EXCEEDED";
+    case grpc::StatusCode::NOT_FOUND:
+      return "NOT_FOUND";
+    case grpc::StatusCode::ALREADY_EXISTS:
+      return "ALREADY_EXISTS";
+    case grpc::StatusCode::PERMISSION_DENIED:
+      return "PERMISSION_DENIED";
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
+      return "RESOURCE_EXHAUSTED";
+    case grpc::StatusCode::FAILED_PRECONDITION:
+      return "FAILED_PRECONDITION";
+    case grpc::StatusCode::ABORTED:
+      return "ABORTED";
+    case grpc::StatusCode::OUT_OF_RANGE:
+      return "OUT_OF_RANGE";
+    case grpc::StatusCode::UNIMPLEMENTED:
+      return "UNIMPLEMENTED";
+    case grpc::StatusCode::INTERNAL:
+      return "INTERNAL";
+    case grpc::StatusCode::UNAVAILABLE:
+      return "UNAVAILABLE";
+    case grpc::StatusCode::DATA_LOSS:
+      return "DATA_LOSS";
+    case grpc::StatusCode::UNAUTHENTICATED:
+      return "UNAUTHENTICATED";
+    default:
+      return "UNKNOWN_CODE";
+  }
+}
+
+ClientError::ClientError(int code, const std::string& message)
+    : std::runtime_error(message), code_(code) {}
+
+const char* ClientError::code_name() const { return StatusCodeName(code_); }
+
+// ---------------------------------------------------------------------------------------------
+// ViewStream
+
+ViewStream::ViewStream(v1::Silhouettes::Stub* stub, const std::string& dataset,
+                       const ViewOptions& options)
+    : context_(std::make_unique<grpc::ClientContext>()), dataset_(dataset), options_(options) {
+  stream_ = stub->StreamSilhouettes(context_.get());
+}
+
+ViewStream::~ViewStream() {
+  if (!closed_) {
+    context_->TryCancel();
+    stream_->Finish();
+  }
+}
+
+bool ViewStream::Send(const Eigen::Vector3d& eye, std::uint64_t seq, bool resync) {
+  v1::ViewRequest request;
+  if (first_) request.set_dataset(dataset_);
+  first_ = false;
+  request.set_seq(seq);
+  *request.mutable_eye() = ToProto(eye);
+  request.set_method(ToProto(options_.method));
+  if (options_.threshold) request.set_threshold(*options_.threshold);
+  request.set_arcs(options_.arcs);
+  request.set_resync(resync);
+  return stream_->Write(request);
+}
+
+void ViewStream::Apply(const v1::SilhouetteDelta& delta) {
+  if (delta.resync()) {
+    silhouette_.clear();
+    arcs_.clear();
+  }
+  ApplySorted(&silhouette_, std::vector<PointId>(delta.added().begin(), delta.added().end()),
+              std::vector<PointId>(delta.removed().begin(), delta.removed().end()), "ids");
+  ApplySorted(&arcs_, ArcsFromFlat(delta.arcs_added()), ArcsFromFlat(delta.arcs_removed()), "arcs");
+  if (silhouette_.size() != delta.size() || arcs_.size() != delta.arcs_size()) {
+    throw ClientError(grpc::StatusCode::INTERNAL,
+                      "after view seq " + std::to_string(delta.seq()) + " the stream holds " +
+                          std::to_string(silhouette_.size()) + " ids, the server says " +
+                          std::to_string(delta.size()));
+  }
+}
+
+bool ViewStream::Receive(v1::SilhouetteDelta* delta) {
+  if (closed_ || !stream_->Read(delta)) return false;
+  Apply(*delta);
+  return true;
+}
+
+v1::SilhouetteDelta ViewStream::Update(const Eigen::Vector3d& eye, std::uint64_t seq, bool resync) {
+  v1::SilhouetteDelta delta;
+  if (!Send(eye, seq, resync) || !Receive(&delta)) {
+    Close();  // throws the server's reason
+    throw ClientError(grpc::StatusCode::UNAVAILABLE, "the view stream ended unexpectedly");
+  }
+  return delta;
+}
+
+void ViewStream::Close() {
+  if (closed_) return;
+  if (!writes_done_) {
+    stream_->WritesDone();
+    writes_done_ = true;
+  }
+  v1::SilhouetteDelta delta;
+  while (stream_->Read(&delta)) Apply(delta);
+  closed_ = true;
+  Check(stream_->Finish());
+}
+
+// ---------------------------------------------------------------------------------------------
+// Client
+
+Client::Client(const std::string& target) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(kMaxReceiveBytes);
+  channel_ = grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+  stub_ = v1::Silhouettes::NewStub(channel_);
+}
+
+Client::~Client() = default;
+
+v1::Dataset Client::Ingest(const std::string& name, const Points& points,
+                           const v1::UmbrellaParameters& parameters,
+                           const std::function<void(double)>& progress, std::size_t chunk_points) {
+  grpc::ClientContext context;
+  v1::IngestResponse response;
+  auto writer = stub_->Ingest(&context, &response);
+  v1::IngestRequest request;
+  v1::IngestHeader* header = request.mutable_header();
+  header->set_name(name);
+  *header->mutable_parameters() = parameters;
+  header->set_expected_points(points.size());
+  bool ok = writer->Write(request);
+  chunk_points = std::max<std::size_t>(chunk_points, 1);
+  v1::IngestRequest chunk;
+  auto* xyz = chunk.mutable_chunk()->mutable_xyz();
+  for (std::size_t begin = 0; ok && begin < points.size(); begin += chunk_points) {
+    const std::size_t end = std::min(points.size(), begin + chunk_points);
+    xyz->Resize(static_cast<int>(3 * (end - begin)), 0.0);
+    std::copy_n(points[begin].data(), 3 * (end - begin), xyz->mutable_data());
+    ok = writer->Write(chunk);
+    if (ok && progress) progress(static_cast<double>(end) / points.size());
+  }
+  if (ok) writer->WritesDone();
+  Check(writer->Finish());
+  return response.dataset();
+}
+
+v1::Dataset Client::Watch(const std::string& name,
+                          const std::function<void(const v1::Dataset&)>& on_update) {
+  grpc::ClientContext context;
+  v1::WatchDatasetRequest request;
+  request.set_name(name);
+  auto reader = stub_->WatchDataset(&context, request);
+  v1::Dataset dataset, last;
+  bool any = false;
+  while (reader->Read(&dataset)) {
+    any = true;
+    last = dataset;
+    if (on_update) on_update(dataset);
+  }
+  Check(reader->Finish());
+  if (!any) throw ClientError(grpc::StatusCode::INTERNAL, "WatchDataset sent no state");
+  return last;
+}
+
+v1::Dataset Client::GetDataset(const std::string& name) {
+  grpc::ClientContext context;
+  v1::GetDatasetRequest request;
+  request.set_name(name);
+  v1::Dataset dataset;
+  Check(stub_->GetDataset(&context, request, &dataset));
+  return dataset;
+}
+
+std::vector<v1::Dataset> Client::ListDatasets() {
+  grpc::ClientContext context;
+  v1::ListDatasetsResponse response;
+  Check(stub_->ListDatasets(&context, v1::ListDatasetsRequest(), &response));
+  return {response.datasets().begin(), response.datasets().end()};
+}
+
+void Client::DeleteDataset(const std::string& name) {
+  grpc::ClientContext context;
+  v1::DeleteDatasetRequest request;
+  request.set_name(name);
+  v1::DeleteDatasetResponse response;
+  Check(stub_->DeleteDataset(&context, request, &response));
+}
+
+ExportedDataset Client::Export(const std::string& name, bool include_umbrellas) {
+  grpc::ClientContext context;
+  v1::ExportRequest request;
+  request.set_name(name);
+  request.set_include_umbrellas(include_umbrellas);
+  auto reader = stub_->Export(&context, request);
+  ExportedDataset out;
+  Umbrellas& u = out.umbrellas;
+  u.ring_begin.push_back(0);
+  v1::ExportChunk chunk;
+  auto bad = [](const std::string& what) {
+    throw ClientError(grpc::StatusCode::INTERNAL, "malformed export chunk: " + what);
+  };
+  while (reader->Read(&chunk)) {
+    const std::size_t n = chunk.xyz().size() / 3;
+    if (chunk.first_id() != out.points.size()) bad("chunk does not continue the previous one");
+    if (chunk.xyz().size() % 3 || chunk.normal().size() != static_cast<int>(3 * n) ||
+        chunk.flags().size() != static_cast<int>(n) ||
+        chunk.feature().size() != static_cast<int>(n) ||
+        chunk.umbrella_count().size() != static_cast<int>(n)) {
+      bad("per-point arrays differ in length");
+    }
+    int ring_index = 0, slot = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const PointId p = static_cast<PointId>(out.points.size());
+      out.points.emplace_back(chunk.xyz(3 * i), chunk.xyz(3 * i + 1), chunk.xyz(3 * i + 2));
+      u.normals.emplace_back(chunk.normal(3 * i), chunk.normal(3 * i + 1), chunk.normal(3 * i + 2));
+      u.flags.push_back(static_cast<std::uint8_t>(chunk.flags(i)));
+      out.feature.push_back(chunk.feature(i));
+      const std::uint32_t count = chunk.umbrella_count(i);
+      u.umbrella_count.push_back(static_cast<std::uint8_t>(count));
+      u.first_umbrella.push_back(static_cast<std::uint32_t>(u.owner.size()));
+      if (!include_umbrellas) continue;
+      for (std::uint32_t k = 0; k < count; ++k) {
+        if (ring_index >= chunk.ring_lengths().size()) bad("too few ring_lengths");
+        const int m = static_cast<int>(chunk.ring_lengths(ring_index++));
+        if (slot + m > chunk.ring().size() || slot + m > chunk.open().size()) bad("short ring");
+        for (int j = 0; j < m; ++j, ++slot) {
+          u.ring.push_back(chunk.ring(slot));
+          u.open.push_back(chunk.open(slot) ? 1 : 0);
+        }
+        u.owner.push_back(p);
+        u.ring_begin.push_back(static_cast<std::uint32_t>(u.ring.size()));
+      }
+    }
+  }
+  Check(reader->Finish());
+  return out;
+}
+
+std::vector<PointId> Client::GetSilhouette(const std::string& dataset, const Eigen::Vector3d& eye,
+                                           const ViewOptions& options, std::vector<Arc>* arcs) {
+  grpc::ClientContext context;
+  v1::GetSilhouetteRequest request;
+  request.set_dataset(dataset);
+  *request.mutable_eye() = ToProto(eye);
+  request.set_method(ToProto(options.method));
+  if (options.threshold) request.set_threshold(*options.threshold);
+  request.set_arcs(arcs != nullptr);
+  v1::GetSilhouetteResponse response;
+  Check(stub_->GetSilhouette(&context, request, &response));
+  if (arcs) *arcs = ArcsFromFlat(response.arcs());
+  return {response.silhouette().begin(), response.silhouette().end()};
+}
+
+std::unique_ptr<ViewStream> Client::OpenViewStream(const std::string& dataset,
+                                                   const ViewOptions& options) {
+  return std::unique_ptr<ViewStream>(new ViewStream(stub_.get(), dataset, options));
+}
+
+}  // namespace ptsil
