@@ -138,7 +138,7 @@ class ArcLength {
 // A uniform grid over a fixed point set for radius and nearest-neighbour queries.
 class Grid {
  public:
-  Grid(const Points& points, double cell) : points_(points) {
+  Grid(const Points& points, double cell) {
     const Bounds b = ComputeBounds(points);
     lo_ = b.min;
     const Vector3d extent = b.max - b.min;
@@ -160,12 +160,18 @@ class Grid {
     for (std::size_t i = 0; i < points.size(); ++i) {
       ids_[fill[cell_of[i]]++] = static_cast<std::uint32_t>(i);
     }
+    // A copy in cell order: queries then read memory sequentially.
+    sorted_.resize(points.size());
+    for (std::size_t k = 0; k < ids_.size(); ++k) sorted_[k] = points[ids_[k]];
   }
+
+  // The point ids in cell order.
+  const std::vector<std::uint32_t>& order() const { return ids_; }
 
   // Calls f(id, squared distance) for every point within distance r of q.
   template <typename F>
   void ForEachWithin(const Vector3d& q, double r, F&& f) const {
-    if (points_.empty()) return;
+    if (sorted_.empty()) return;
     int lo[3], hi[3];
     for (int a = 0; a < 3; ++a) {
       lo[a] = std::clamp(static_cast<int>(std::floor((q[a] - r - lo_[a]) * inv_cell_)), 0,
@@ -179,9 +185,8 @@ class Grid {
         for (int x = lo[0]; x <= hi[0]; ++x) {
           const std::size_t c = (std::size_t(z) * dims_[1] + y) * dims_[0] + x;
           for (std::uint32_t k = start_[c]; k < start_[c + 1]; ++k) {
-            const std::uint32_t id = ids_[k];
-            const double d2 = (points_[id] - q).squaredNorm();
-            if (d2 <= r2) f(id, d2);
+            const double d2 = (sorted_[k] - q).squaredNorm();
+            if (d2 <= r2) f(ids_[k], d2);
           }
         }
       }
@@ -216,7 +221,7 @@ class Grid {
     return (c[2] * dims_[1] + c[1]) * dims_[0] + c[0];
   }
 
-  const Points& points_;
+  Points sorted_;
   Vector3d lo_;
   double inv_cell_ = 1;
   int dims_[3] = {1, 1, 1};
@@ -224,53 +229,58 @@ class Grid {
   std::vector<std::uint32_t> ids_;
 };
 
-// A binary max-heap over ids keyed by (weight, id), with decrease-key: sample elimination lowers
-// the weights of a removed sample's neighbours.
+// A binary max-heap over ids ordered by (weight, id) for sample elimination, where weights only
+// decrease. Decreases are lazy: a heap key may overestimate its weight; when the top's key is
+// stale it is refreshed and sifted down, so the id popped is always the true maximum (the same
+// order as an eager decrease-key heap, at a fraction of the sifts).
 class EliminationHeap {
  public:
   explicit EliminationHeap(const std::vector<double>& weight)
-      : weight_(weight), heap_(weight.size()), pos_(weight.size()) {
-    for (std::size_t i = 0; i < heap_.size(); ++i) heap_[i] = pos_[i] = std::uint32_t(i);
+      : weight_(weight), heap_(weight.size()), removed_(weight.size(), 0) {
+    for (std::size_t i = 0; i < heap_.size(); ++i) heap_[i] = {weight[i], std::uint32_t(i)};
     for (std::size_t i = heap_.size() / 2; i-- > 0;) SiftDown(i);
   }
-  bool empty() const { return heap_.empty(); }
+  // Removes and returns the id of largest (weight, id); the heap must not be empty.
   std::uint32_t Pop() {
-    const std::uint32_t top = heap_[0];
-    Move(heap_.back(), 0);
-    heap_.pop_back();
-    pos_[top] = kGone;
-    if (!heap_.empty()) SiftDown(0);
-    return top;
+    for (;;) {
+      Entry& top = heap_[0];
+      if (weight_[top.id] < top.key) {
+        top.key = weight_[top.id];
+        SiftDown(0);
+        continue;
+      }
+      const std::uint32_t id = top.id;
+      heap_[0] = heap_.back();
+      heap_.pop_back();
+      if (!heap_.empty()) SiftDown(0);
+      removed_[id] = 1;
+      return id;
+    }
   }
-  bool Contains(std::uint32_t id) const { return pos_[id] != kGone; }
-  // Call after weight[id] decreased.
-  void Decreased(std::uint32_t id) { SiftDown(pos_[id]); }
+  bool Contains(std::uint32_t id) const { return !removed_[id]; }
 
  private:
-  static constexpr std::uint32_t kGone = std::numeric_limits<std::uint32_t>::max();
-  bool Above(std::uint32_t a, std::uint32_t b) const {
-    return weight_[a] > weight_[b] || (weight_[a] == weight_[b] && a > b);
-  }
-  void Move(std::uint32_t id, std::size_t slot) {
-    heap_[slot] = id;
-    pos_[id] = static_cast<std::uint32_t>(slot);
-  }
+  struct Entry {
+    double key;  // >= weight_[id]
+    std::uint32_t id;
+    bool operator>(const Entry& o) const { return key > o.key || (key == o.key && id > o.id); }
+  };
   void SiftDown(std::size_t slot) {
-    const std::uint32_t id = heap_[slot];
+    const Entry e = heap_[slot];
     for (;;) {
       std::size_t child = 2 * slot + 1;
       if (child >= heap_.size()) break;
-      if (child + 1 < heap_.size() && Above(heap_[child + 1], heap_[child])) ++child;
-      if (!Above(heap_[child], id)) break;
-      Move(heap_[child], slot);
+      if (child + 1 < heap_.size() && heap_[child + 1] > heap_[child]) ++child;
+      if (!(heap_[child] > e)) break;
+      heap_[slot] = heap_[child];
       slot = child;
     }
-    Move(id, slot);
+    heap_[slot] = e;
   }
 
   const std::vector<double>& weight_;
-  std::vector<std::uint32_t> heap_;
-  std::vector<std::uint32_t> pos_;
+  std::vector<Entry> heap_;
+  std::vector<std::uint8_t> removed_;
 };
 
 // Largest spacing of `count` samples over `area` in a hexagonal packing: Yuksel's 2 * r_max.
@@ -298,25 +308,29 @@ std::vector<std::uint32_t> EliminateSamples(const Points& candidates, std::size_
     x *= x;
     return x * x;
   };
-  const Grid grid(candidates, d_max);
+  // Work in grid-cell order, so neighbours are close in memory; map back at the end.
+  const std::vector<std::uint32_t> order = Grid(candidates, d_max).order();
+  Points sorted(m);
+  for (std::size_t k = 0; k < m; ++k) sorted[k] = candidates[order[k]];
+  const Grid grid(sorted, d_max);
   std::vector<double> weight(m, 0.0);
   for (std::size_t i = 0; i < m; ++i) {
-    grid.ForEachWithin(candidates[i], d_max, [&](std::uint32_t j, double d2) {
+    grid.ForEachWithin(sorted[i], d_max, [&](std::uint32_t j, double d2) {
       if (j != i) weight[i] += weight_of(d2);
     });
   }
   EliminationHeap heap(weight);
   for (std::size_t remaining = m; remaining > target; --remaining) {
     const std::uint32_t i = heap.Pop();
-    grid.ForEachWithin(candidates[i], d_max, [&](std::uint32_t j, double d2) {
+    grid.ForEachWithin(sorted[i], d_max, [&](std::uint32_t j, double d2) {
       if (j == i || !heap.Contains(j)) return;
       weight[j] -= weight_of(d2);
-      heap.Decreased(j);
     });
   }
-  for (std::size_t i = 0; i < m; ++i) {
-    if (heap.Contains(std::uint32_t(i))) kept.push_back(std::uint32_t(i));
+  for (std::size_t k = 0; k < m; ++k) {
+    if (heap.Contains(std::uint32_t(k))) kept.push_back(order[k]);
   }
+  std::sort(kept.begin(), kept.end());
   return kept;
 }
 
