@@ -1,0 +1,15 @@
+# Service tests (label `service`): a real gRPC server in process on 127.0.0.1 with a free port;
+# the CLI tests run the real ptsil-client binary against it.
+file(GLOB PTSIL_SERVICE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
+foreach(src ${PTSIL_SERVICE_TESTS})
+  get_filename_component(name ${src} NAME_WE)
+  set(target service_${name})
+  add_executable(${target} ${src})
+  target_link_libraries(${target} PRIVATE ptsil::server ptsil::client
+    GTest::gtest GTest::gtest_main ptsil_build_flags)
+  target_compile_definitions(${target} PRIVATE
+    PTSIL_CLIENT_BINARY="$<TARGET_FILE:ptsil-client>"
+    PTSIL_SERVER_BINARY="$<TARGET_FILE:ptsil-server>")
+  add_dependencies(${target} ptsil-client ptsil-server)
+  gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service TIMEOUT 300)
+endforeach()
