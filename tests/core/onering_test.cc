@@ -1,0 +1,169 @@
+#include "ptsil/onering.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <set>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <Eigen/Geometry>
+
+namespace ptsil {
+namespace {
+
+std::vector<PointId> AllBut0(const Points& pts) {
+  std::vector<PointId> ids;
+  for (PointId i = 1; i < pts.size(); ++i) ids.push_back(i);
+  return ids;
+}
+
+// Brute force: q is a Delaunay neighbour of p (point 0, in the plane z = 0, surrounded by the
+// others) iff some triangle (p, q, r) has a circumcircle with no other point strictly inside.
+std::set<PointId> DelaunayNeighbours(const Points& pts) {
+  std::set<PointId> result;
+  const int n = static_cast<int>(pts.size());
+  for (int q = 1; q < n; ++q) {
+    for (int r = 1; r < n && !result.count(q); ++r) {
+      if (r == q) continue;
+      const Eigen::Vector2d a = pts[0].head<2>(), b = pts[q].head<2>(), c = pts[r].head<2>();
+      const double d =
+          2 * (a.x() * (b.y() - c.y()) + b.x() * (c.y() - a.y()) + c.x() * (a.y() - b.y()));
+      if (std::abs(d) < 1e-12) continue;
+      const Eigen::Vector2d centre(
+          (a.squaredNorm() * (b.y() - c.y()) + b.squaredNorm() * (c.y() - a.y()) +
+           c.squaredNorm() * (a.y() - b.y())) /
+              d,
+          (a.squaredNorm() * (c.x() - b.x()) + b.squaredNorm() * (a.x() - c.x()) +
+           c.squaredNorm() * (b.x() - a.x())) /
+              d);
+      const double radius = (a - centre).norm();
+      bool empty = true;
+      for (int s = 1; s < n && empty; ++s)
+        if (s != q && s != r && (pts[s].head<2>() - centre).norm() < radius - 1e-12) empty = false;
+      if (empty) result.insert(q);
+    }
+  }
+  return result;
+}
+
+TEST(OneringTest, FlipsReachTheDelaunayOneRingOnAPlane) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> jitter(-0.35, 0.35);
+  UmbrellaOptions o;
+  o.gamma = 1e6;  // no circumradius boundaries: this test is about the flips
+  for (int trial = 0; trial < 100; ++trial) {
+    // p at the origin inside a jittered 5x5 grid: a well-spread planar neighbourhood.
+    Points pts = {Eigen::Vector3d::Zero()};
+    for (int i = -2; i <= 2; ++i)
+      for (int j = -2; j <= 2; ++j)
+        if (i != 0 || j != 0) pts.emplace_back(i + jitter(rng), j + jitter(rng), 0.0);
+    const std::vector<PointId> cands = AllBut0(pts);
+    const Onering ring = BuildOnering(pts, 0, cands.data(), static_cast<int>(cands.size()),
+                                      Eigen::Vector3d::UnitZ(), 1.0, o);
+    ASSERT_TRUE(ring.IsComplete()) << trial;
+    const std::set<PointId> got(ring.ids, ring.ids + ring.size);
+    EXPECT_EQ(got, DelaunayNeighbours(pts)) << trial;
+    // Counter-clockwise about +z.
+    for (int j = 0; j < ring.size; ++j) {
+      const Eigen::Vector3d a = pts[ring.ids[j]], b = pts[ring.ids[(j + 1) % ring.size]];
+      EXPECT_GT(a.cross(b).z(), 0) << trial;
+    }
+  }
+}
+
+TEST(OneringTest, HalfPlaneGivesOnePartialFanEndingInItsOpenSlot) {
+  Points pts = {Eigen::Vector3d::Zero()};
+  for (int i = 0; i <= 8; ++i) {
+    const double a = kPi * i / 8;
+    pts.emplace_back(std::cos(a), std::sin(a), 0.0);
+  }
+  const std::vector<PointId> cands = AllBut0(pts);
+  const Onering ring = BuildOnering(pts, 0, cands.data(), static_cast<int>(cands.size()),
+                                    Eigen::Vector3d::UnitZ(), 0.5, UmbrellaOptions());
+  ASSERT_FALSE(ring.empty());
+  EXPECT_FALSE(ring.IsComplete());
+  EXPECT_EQ(ring.size, 9);
+  EXPECT_EQ(ring.NumFaces(), 8);
+  EXPECT_EQ(ring.open[ring.size - 1], 1);
+  EXPECT_EQ(ring.ids[0], 1u);  // angle 0
+  EXPECT_EQ(ring.ids[8], 9u);  // angle π
+  EXPECT_TRUE(ring.IsBoundaryVertex(0));
+  EXPECT_TRUE(ring.IsBoundaryVertex(8));
+  EXPECT_FALSE(ring.IsBoundaryVertex(4));
+}
+
+TEST(OneringTest, LargeCircumradiusOpensAndEnlargesTheBoundary) {
+  // A fan over a quarter disc of radius 1 plus one far sample: its triangles are huge compared
+  // with r_tG, so the far sample is dropped (boundary enlargement, Figure 9d).
+  Points pts = {Eigen::Vector3d::Zero()};
+  for (int i = 0; i <= 6; ++i) {
+    const double a = 0.5 * kPi * i / 6;
+    pts.emplace_back(std::cos(a), std::sin(a), 0.0);
+  }
+  pts.emplace_back(-3.0, -3.0, 0.0);
+  const std::vector<PointId> cands = AllBut0(pts);
+  const Onering ring = BuildOnering(pts, 0, cands.data(), static_cast<int>(cands.size()),
+                                    Eigen::Vector3d::UnitZ(), 0.5, UmbrellaOptions());
+  EXPECT_FALSE(ring.IsComplete());
+  EXPECT_LT(ring.Find(8), 0);
+  EXPECT_EQ(ring.NumFaces(), 6);
+}
+
+TEST(OneringTest, SharpEdgeKeepsOnlyTheGabrielSide) {
+  // p on the edge between the plane z = 0 (y ≥ 0) and the plane y = 0 (z ≤ 0), a right angle.
+  Points pts = {Eigen::Vector3d::Zero()};
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(0.2, 1.0), s(-1.0, 1.0);
+  for (int i = 0; i < 10; ++i) pts.emplace_back(s(rng), u(rng), 0.0);   // face A
+  for (int i = 0; i < 10; ++i) pts.emplace_back(s(rng), 0.0, -u(rng));  // face B
+  pts.emplace_back(-0.5, 0.0, 0.0);                                     // on the edge
+  pts.emplace_back(0.5, 0.0, 0.0);
+  std::vector<PointId> nbrs = AllBut0(pts);
+  PointId kept[kMaxRing];
+  UmbrellaOptions o;
+  const int count = FilterNeighbours(pts, 0, nbrs.data(), static_cast<int>(nbrs.size()),
+                                     Eigen::Vector3d::UnitZ(), 0.3, o, kept);
+  const Onering ring = BuildOnering(pts, 0, kept, count, Eigen::Vector3d::UnitZ(), 0.3, o);
+  ASSERT_FALSE(ring.empty());
+  EXPECT_FALSE(ring.IsComplete());
+  for (int j = 0; j < ring.size; ++j) EXPECT_NEAR(pts[ring.ids[j]].z(), 0.0, 1e-12) << j;
+}
+
+TEST(OneringTest, FilterUsesOmegaAndTheMarginalBand) {
+  // Neighbours at known elevations above the plane z = 0, at distance 1 (far) or 0.1 (near).
+  UmbrellaOptions o;  // ω = 30°, ω_t = 5°, γ = 2
+  auto at = [](double deg, double len) {
+    const double a = deg * kPi / 180;
+    return Eigen::Vector3d(len * std::cos(a), 0, len * std::sin(a));
+  };
+  Points pts = {Eigen::Vector3d::Zero(),
+                at(10, 1),
+                at(27, 1),
+                at(33, 1),
+                at(40, 1),
+                at(27, 0.1),
+                at(33, 0.1),
+                at(40, 0.1)};
+  std::vector<PointId> nbrs = AllBut0(pts);
+  PointId kept[kMaxRing];
+  const double r_tg = 0.1;  // γ·r_tG = 0.2: only the near ones pass the marginal test
+  const int count =
+      FilterNeighbours(pts, 0, nbrs.data(), 7, Eigen::Vector3d::UnitZ(), r_tg, o, kept);
+  EXPECT_EQ(std::vector<PointId>(kept, kept + count), (std::vector<PointId>{1, 5, 6}));
+}
+
+TEST(OneringTest, CircumradiusOfKnownTriangles) {
+  EXPECT_NEAR(
+      Circumradius(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(3, 0, 0), Eigen::Vector3d(0, 4, 0)),
+      2.5, 1e-12);
+  const double s = 2.0;  // equilateral: R = s / √3
+  EXPECT_NEAR(Circumradius(Eigen::Vector3d(0, 0, 1), Eigen::Vector3d(s, 0, 1),
+                           Eigen::Vector3d(s / 2, s * std::sqrt(3.0) / 2, 1)),
+              s / std::sqrt(3.0), 1e-12);
+  EXPECT_TRUE(std::isinf(
+      Circumradius(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 0, 0), Eigen::Vector3d(2, 0, 0))));
+}
+
+}  // namespace
+}  // namespace ptsil

@@ -1,0 +1,201 @@
+#include "ptsil/umbrella.h"
+
+#include <cmath>
+#include <random>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <Eigen/Geometry>
+
+#include "ptsil/error.h"
+#include "ptsil/knn.h"
+
+namespace ptsil {
+namespace {
+
+// Points on the unit sphere from a Fibonacci spiral: evenly spread, deterministic.
+Points FibonacciSphere(int n) {
+  Points pts;
+  const double golden = kPi * (3 - std::sqrt(5.0));
+  for (int i = 0; i < n; ++i) {
+    const double z = 1 - 2 * (i + 0.5) / n, r = std::sqrt(1 - z * z);
+    pts.emplace_back(r * std::cos(golden * i), r * std::sin(golden * i), z);
+  }
+  return pts;
+}
+
+// A cube surface [-1, 1]^3 sampled on a regular grid of m x m cells per face, edges included.
+Points GridCube(int m) {
+  Points pts;
+  for (int i = 0; i <= m; ++i)
+    for (int j = 0; j <= m; ++j)
+      for (int k = 0; k <= m; ++k) {
+        if (i != 0 && i != m && j != 0 && j != m && k != 0 && k != m) continue;
+        pts.emplace_back(-1 + 2.0 * i / m, -1 + 2.0 * j / m, -1 + 2.0 * k / m);
+      }
+  return pts;
+}
+
+Umbrellas Build(const Points& pts, int threads = 0) {
+  KnnOptions ko;
+  ko.threads = threads;
+  UmbrellaOptions uo;
+  uo.threads = threads;
+  return BuildUmbrellas(pts, ComputeKnn(pts, ko), uo);
+}
+
+// Faces of all of p's umbrellas, as consistently oriented normals.
+std::vector<Eigen::Vector3d> FaceNormals(const Points& pts, const Umbrellas& u, PointId p) {
+  std::vector<Eigen::Vector3d> normals;
+  for (std::size_t a = 0; a < u.umbrella_count[p]; ++a) {
+    ForEachFace(u, u.first_umbrella[p] + a, [&](PointId o, PointId x, PointId y) {
+      normals.push_back((pts[x] - pts[o]).cross(pts[y] - pts[o]).normalized());
+    });
+  }
+  return normals;
+}
+
+TEST(UmbrellaTest, SphereHasOneCompleteUmbrellaPerPointAndAccurateNormals) {
+  const Points pts = FibonacciSphere(3000);
+  const Umbrellas u = Build(pts);
+  ASSERT_EQ(u.num_points(), pts.size());
+  for (PointId p = 0; p < pts.size(); ++p) {
+    ASSERT_EQ(u.umbrella_count[p], 1) << p;
+    EXPECT_TRUE(u.IsComplete(u.first_umbrella[p])) << p;
+    EXPECT_EQ(u.flags[p] & (kBoundary | kMultiUmbrella), 0) << p;
+    EXPECT_GT(std::abs(u.normals[p].cast<double>().dot(pts[p])), std::cos(3 * kPi / 180)) << p;
+    // A Delaunay one-ring of an even sampling has 5 to 7 vertices, mostly 6.
+    EXPECT_GE(u.RingSize(u.first_umbrella[p]), 4u);
+    EXPECT_LE(u.RingSize(u.first_umbrella[p]), 9u);
+  }
+  const UmbrellaStats s = ComputeStats(u);
+  EXPECT_EQ(s.umbrellas, pts.size());
+  EXPECT_EQ(s.boundary, 0u);
+}
+
+TEST(UmbrellaTest, GridCubeEdgesGetTwoUmbrellasCornersThreeAllOriented) {
+  const int m = 16;
+  const Points pts = GridCube(m);
+  const Umbrellas u = Build(pts);
+  int edge = 0, edge_two = 0, corner = 0, corner_three = 0;
+  for (PointId p = 0; p < pts.size(); ++p) {
+    const Eigen::Vector3d& P = pts[p];
+    const int on = (std::abs(std::abs(P.x()) - 1) < 1e-12) +
+                   (std::abs(std::abs(P.y()) - 1) < 1e-12) +
+                   (std::abs(std::abs(P.z()) - 1) < 1e-12);
+    if (on == 2) {
+      ++edge;
+      edge_two += u.umbrella_count[p] == 2;
+    }
+    if (on == 3) {
+      ++corner;
+      corner_three += u.umbrella_count[p] == 3;
+    }
+    if (on == 1) {
+      EXPECT_EQ(u.umbrella_count[p], 1) << p;
+    }
+    // No face spans a sharp edge: its normal is an axis. And a point's faces are oriented
+    // consistently: all outward or all inward.
+    int outward = 0, inward = 0;
+    for (const Eigen::Vector3d& n : FaceNormals(pts, u, p)) {
+      EXPECT_GT(n.cwiseAbs().maxCoeff(), 1 - 1e-9) << p;
+      // The outward normal of the face containing this triangle is the axis it points along.
+      const Eigen::Vector3d c = pts[p];
+      Eigen::Index axis;
+      n.cwiseAbs().maxCoeff(&axis);
+      if (n[axis] * c[axis] > 0) {
+        ++outward;
+      } else {
+        ++inward;
+      }
+    }
+    EXPECT_TRUE(outward == 0 || inward == 0) << p << " " << outward << " " << inward;
+  }
+  EXPECT_EQ(edge, 12 * (m - 1));
+  EXPECT_EQ(corner, 8);
+  EXPECT_EQ(edge_two, edge);
+  EXPECT_EQ(corner_three, corner);
+}
+
+TEST(UmbrellaTest, SameResultForAnyThreadCount) {
+  std::mt19937 rng(1);
+  std::normal_distribution<double> g;
+  Points pts;
+  for (int i = 0; i < 20000; ++i)
+    pts.push_back(Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized());
+  const Umbrellas a = Build(pts, 1), b = Build(pts, 2);
+  EXPECT_EQ(a.first_umbrella, b.first_umbrella);
+  EXPECT_EQ(a.umbrella_count, b.umbrella_count);
+  EXPECT_EQ(a.flags, b.flags);
+  EXPECT_EQ(a.ring_begin, b.ring_begin);
+  EXPECT_EQ(a.owner, b.owner);
+  EXPECT_EQ(a.ring, b.ring);
+  EXPECT_EQ(a.open, b.open);
+  ASSERT_EQ(a.normals.size(), b.normals.size());
+  for (std::size_t i = 0; i < a.normals.size(); ++i) EXPECT_EQ(a.normals[i], b.normals[i]);
+}
+
+TEST(UmbrellaTest, DuplicatesAndTinyCloudsNeitherCrashNorMakeNaNs) {
+  Points pts = FibonacciSphere(500);
+  for (PointId i = 0; i < 500; i += 3) pts.push_back(pts[i]);  // exact duplicates
+  for (int i = 0; i < 20; ++i) pts.push_back(pts[7]);          // a pile of coincident points
+  const Umbrellas u = Build(pts);
+  for (PointId p = 0; p < pts.size(); ++p) {
+    EXPECT_TRUE(u.normals[p].allFinite()) << p;
+    for (std::size_t a = 0; a < u.umbrella_count[p]; ++a) {
+      const std::size_t id = u.first_umbrella[p] + a;
+      for (std::uint32_t j = u.ring_begin[id]; j < u.ring_begin[id + 1]; ++j) {
+        EXPECT_LT(u.ring[j], pts.size());
+        EXPECT_NE(u.ring[j], p);
+        EXPECT_GT((pts[u.ring[j]] - pts[p]).norm(), 0) << "a coincident point in a ring";
+      }
+    }
+  }
+  const Points five = FibonacciSphere(5);
+  for (int n : {0, 1, 2, 3, 4}) {
+    const Points tiny(five.begin(), five.begin() + n);
+    const Umbrellas t = Build(tiny);
+    EXPECT_EQ(t.num_points(), static_cast<std::size_t>(n));
+  }
+  Points same(30, Eigen::Vector3d(1, 2, 3));
+  const Umbrellas s = Build(same);
+  EXPECT_EQ(ComputeStats(s).umbrellas, 0u);
+}
+
+TEST(UmbrellaTest, BadOptionsAndCancellation) {
+  const Points pts = FibonacciSphere(2000);
+  const KnnGraph knn = ComputeKnn(pts);
+  UmbrellaOptions bad;
+  bad.k = 2;
+  EXPECT_THROW(BuildUmbrellas(pts, knn, bad), Error);
+  bad = UmbrellaOptions();
+  bad.omega = -1;
+  try {
+    BuildUmbrellas(pts, knn, bad);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+    EXPECT_NE(std::string(e.what()).find("omega"), std::string::npos);
+  }
+  bad = UmbrellaOptions();
+  bad.k = 32;  // more than the graph has
+  EXPECT_THROW(BuildUmbrellas(pts, knn, bad), Error);
+  double last = 0;
+  bool monotone = true;
+  const Umbrellas u = BuildUmbrellas(pts, knn, {}, [&](double f) {
+    monotone &= f >= last && f <= 1;
+    last = f;
+    return true;
+  });
+  EXPECT_TRUE(monotone);
+  EXPECT_DOUBLE_EQ(last, 1.0);
+  try {
+    BuildUmbrellas(pts, knn, {}, [](double f) { return f < 0.3; });
+    ADD_FAILURE() << "not cancelled";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kCancelled);
+  }
+}
+
+}  // namespace
+}  // namespace ptsil
