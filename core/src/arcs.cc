@@ -33,6 +33,13 @@ void RingNeighbours(const Umbrellas& umbrellas, PointId p, std::vector<PointId>*
 void SilhouetteEdges(const Points& points, const Umbrellas& umbrellas, PointId p,
                      const Eigen::Vector3d& eye, BoundaryMode mode, std::vector<PointId>* out) {
   out->clear();
+  // Every face touching each radial edge p–q, over all umbrellas of p (an edge two partial
+  // umbrellas share has a face in each), and how many umbrellas leave the edge open.
+  struct Touch {
+    PointId q;
+    std::int8_t kind;  // 1 front face, 0 back face, -1 the edge is open in this umbrella
+  };
+  std::vector<Touch> touches;
   std::vector<std::int8_t> facing;  // per slot: 1 front, 0 back, -1 absent (open)
   const std::size_t first = umbrellas.first_umbrella[p];
   for (std::size_t u = first; u < first + umbrellas.umbrella_count[p]; ++u) {
@@ -45,22 +52,31 @@ void SilhouetteEdges(const Points& points, const Umbrellas& umbrellas, PointId p
                               points[umbrellas.ring[begin + (j + 1) % m]], eye);
     }
     for (std::uint32_t j = 0; j < m; ++j) {
-      const int before = facing[(j + m - 1) % m], after = facing[j];
-      bool silhouette;
-      if (before >= 0 && after >= 0) {
-        silhouette = before != after;
-      } else if (mode == BoundaryMode::kAlwaysOn) {
-        silhouette = true;
-      } else if (mode == BoundaryMode::kFrontFacing) {
-        silhouette = before == 1 || after == 1;
-      } else {
-        silhouette = false;
-      }
-      if (silhouette) out->push_back(umbrellas.ring[begin + j]);
+      const PointId q = umbrellas.ring[begin + j];
+      const std::int8_t before = facing[(j + m - 1) % m], after = facing[j];
+      if (before >= 0) touches.push_back({q, before});
+      if (after >= 0) touches.push_back({q, after});
+      if (before < 0 || after < 0) touches.push_back({q, -1});
     }
   }
-  std::sort(out->begin(), out->end());
-  out->erase(std::unique(out->begin(), out->end()), out->end());
+  std::sort(touches.begin(), touches.end(),
+            [](const Touch& a, const Touch& b) { return a.q < b.q; });
+  for (std::size_t i = 0; i < touches.size();) {
+    std::size_t j = i;
+    bool front = false, back = false;
+    int open = 0;
+    for (; j < touches.size() && touches[j].q == touches[i].q; ++j) {
+      front |= touches[j].kind == 1;
+      back |= touches[j].kind == 0;
+      open += touches[j].kind == -1;
+    }
+    const bool boundary = open == 1;  // open in exactly one umbrella: IsBoundaryEdge
+    if ((front && back) || (boundary && (mode == BoundaryMode::kAlwaysOn ||
+                                         (mode == BoundaryMode::kFrontFacing && front)))) {
+      out->push_back(touches[i].q);
+    }
+    i = j;
+  }
 }
 
 std::vector<Arc> ConsensusArcsAt(const Points& points, const Umbrellas& umbrellas,

@@ -98,17 +98,39 @@ int OrientSign(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::
   return OrientSignExact(p, a, b, e);
 }
 
-bool IsBoundaryEdge(const Umbrellas& umbrellas, std::size_t u, std::size_t j) {
+bool IsOpenEdge(const Umbrellas& umbrellas, std::size_t u, std::size_t j) {
   const std::size_t begin = umbrellas.ring_begin[u];
   const std::size_t m = umbrellas.ring_begin[u + 1] - begin;
   return umbrellas.open[begin + j] || umbrellas.open[begin + (j + m - 1) % m];
 }
 
+bool IsBoundaryEdge(const Umbrellas& umbrellas, std::size_t u, std::size_t j) {
+  if (!IsOpenEdge(umbrellas, u, j)) return false;
+  const PointId p = umbrellas.owner[u];
+  if (umbrellas.umbrella_count[p] < 2) return true;
+  const PointId q = umbrellas.ring[umbrellas.ring_begin[u] + j];
+  const std::size_t first = umbrellas.first_umbrella[p];
+  for (std::size_t v = first; v < first + umbrellas.umbrella_count[p]; ++v) {
+    if (v == u) continue;
+    for (std::size_t k = 0; k < umbrellas.RingSize(v); ++k) {
+      if (umbrellas.ring[umbrellas.ring_begin[v] + k] == q && IsOpenEdge(umbrellas, v, k)) {
+        return false;  // shared with another umbrella of p
+      }
+    }
+  }
+  return true;
+}
+
 bool HasBoundaryEdge(const Umbrellas& umbrellas, PointId p) {
   const std::size_t first = umbrellas.first_umbrella[p];
   for (std::size_t u = first; u < first + umbrellas.umbrella_count[p]; ++u) {
-    for (std::uint32_t s = umbrellas.ring_begin[u]; s < umbrellas.ring_begin[u + 1]; ++s) {
-      if (umbrellas.open[s]) return true;
+    const std::uint32_t begin = umbrellas.ring_begin[u], m = umbrellas.ring_begin[u + 1] - begin;
+    for (std::uint32_t j = 0; j < m; ++j) {
+      // Cheap pre-test: an open edge needs an open slot on one side.
+      if ((umbrellas.open[begin + j] || umbrellas.open[begin + (j + m - 1) % m]) &&
+          IsBoundaryEdge(umbrellas, u, j)) {
+        return true;
+      }
     }
   }
   return false;
@@ -127,10 +149,13 @@ bool IsSgsSilhouette(const Points& points, const Umbrellas& umbrellas, PointId p
     const std::uint32_t m = umbrellas.ring_begin[u + 1] - begin;
     for (std::uint32_t j = 0; j < m; ++j) {
       if (umbrellas.open[begin + j]) continue;
+      const std::uint32_t next = (j + 1) % m;
       const bool f = FrontFacing(pp, points[umbrellas.ring[begin + j]],
-                                 points[umbrellas.ring[begin + (j + 1) % m]], eye);
+                                 points[umbrellas.ring[begin + next]], eye);
+      // Face j has radial edges j and j + 1; each is open in u iff the slot beyond it is open.
       if (f && mode == BoundaryMode::kFrontFacing &&
-          (umbrellas.open[begin + (j + m - 1) % m] || umbrellas.open[begin + (j + 1) % m])) {
+          ((umbrellas.open[begin + (j + m - 1) % m] && IsBoundaryEdge(umbrellas, u, j)) ||
+           (umbrellas.open[begin + next] && IsBoundaryEdge(umbrellas, u, next)))) {
         return true;  // a boundary edge of a front-facing face
       }
       (f ? front : back) = true;

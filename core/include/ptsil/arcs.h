@@ -12,10 +12,11 @@
 
 namespace ptsil {
 
-/// Sorted, unique neighbours q such that the radial edge p–q of some umbrella of p is a silhouette
-/// edge for `eye`: its two faces differ in facing; a boundary edge (one or no face) is one under
-/// kAlwaysOn, one with a front-facing face under kFrontFacing, never under kNone. Facing is the
-/// exact predicate of sgs.h. Replaces the contents of *out.
+/// Sorted, unique neighbours q such that the radial edge p–q is a silhouette edge for `eye`: the
+/// faces of p's umbrellas touching it (one on each side; an edge two partial umbrellas share has
+/// one in each) differ in facing; a boundary edge (IsBoundaryEdge in sgs.h) is one under
+/// kAlwaysOn, one with a front-facing face under kFrontFacing, never by itself under kNone. Facing
+/// is the exact predicate of sgs.h. Replaces the contents of *out.
 void SilhouetteEdges(const Points& points, const Umbrellas& umbrellas, PointId p,
                      const Eigen::Vector3d& eye, BoundaryMode mode, std::vector<PointId>* out);
 

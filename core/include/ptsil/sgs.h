@@ -42,16 +42,22 @@ inline bool FrontFacing(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
   return OrientSign(p, a, b, e) > 0;
 }
 
-/// Whether the radial edge p–ring[j] of umbrella u is a boundary edge (slot j or slot j−1 open).
+/// Whether the radial edge p–ring[j] of umbrella u is open in that umbrella (slot j or slot j−1
+/// is open: the edge has at most one face in u).
+bool IsOpenEdge(const Umbrellas& umbrellas, std::size_t u, std::size_t j);
+
+/// Whether the radial edge p–ring[j] of umbrella u (p its owner) is a boundary edge of the point:
+/// open in u and not open in another umbrella of p. An edge two partial umbrellas of p share (at
+/// a sharp feature, §4.4) has a face on each side and is not a boundary.
 bool IsBoundaryEdge(const Umbrellas& umbrellas, std::size_t u, std::size_t j);
 
-/// Whether point p has a boundary edge in any of its umbrellas.
+/// Whether point p has a boundary edge (IsBoundaryEdge) in any of its umbrellas.
 bool HasBoundaryEdge(const Umbrellas& umbrellas, PointId p);
 
 /// The SGS test for point p and eye e (§3): p is on the silhouette iff, over the faces of all its
 /// umbrellas, one is front-facing and one back-facing; or, per `mode`, it has a boundary edge
-/// (kAlwaysOn) or a boundary edge whose face is front-facing (kFrontFacing). A point without
-/// umbrellas is never on the silhouette.
+/// (kAlwaysOn) or a boundary edge whose face is front-facing (kFrontFacing); see IsBoundaryEdge. A
+/// point without umbrellas is never on the silhouette.
 bool IsSgsSilhouette(const Points& points, const Umbrellas& umbrellas, PointId p,
                      const Eigen::Vector3d& eye, BoundaryMode mode);
 
