@@ -327,7 +327,7 @@ class Builder {
       for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
       for (int i = 0; i < num_incoming; ++i)
         if (ring.Find(incoming[i]) < 0 && count < kMaxRing) cands[count++] = incoming[i];
-      Onering fan = SortedFan(points_, p, cands, count, ring.normal);
+      Onering fan = SortedFan(points_, p, cands, count, ring.normal, o_.phi);
       if (fan.size < 3) return;
       // The old gap lies between the old end and start; open the incoming pair around it.
       const int old_end = fan.Find(ring.ids[ring.size - 1]);
@@ -363,7 +363,7 @@ class Builder {
     for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
     for (int i = 0; i < k_ && count < kMaxRing; ++i)
       if (ring.Find(nbrs[i]) < 0 && InRings(s2, nbrs[i], p)) cands[count++] = nbrs[i];
-    Onering filled = SortedFan(points_, p, cands, count, ring.normal);
+    Onering filled = SortedFan(points_, p, cands, count, ring.normal, o_.phi);
     if (filled.NumFaces() >= ring.NumFaces()) ring = filled;
   }
 
