@@ -140,7 +140,7 @@ std::string Lower(std::string_view s) {
 
 class Input {
  public:
-  Input(std::istream& in, const std::string& name) : in_(in), name_(name), buf_(kChunkBytes) {
+  Input(std::istream& in, const std::string& name) : in_(in), name_(name) {
     // The total size, when the stream can tell it, bounds what the header counts may reserve.
     const std::istream::pos_type here = in_.tellg();
     if (here != std::istream::pos_type(-1) && in_.seekg(0, std::ios::end)) {
@@ -151,6 +151,10 @@ class Input {
       in_.seekg(here);
     }
     in_.clear();
+    // A small input gets a small buffer (no megabyte per tiny upload); +1 sees the end at once.
+    capacity_ = size_ ? static_cast<std::size_t>(std::min<std::uint64_t>(kChunkBytes, *size_ + 1))
+                      : kChunkBytes;
+    buf_.reset(new char[capacity_]);  // uninitialised: every byte is read before it is used
   }
 
   const std::string& name() const { return name_; }
@@ -189,14 +193,20 @@ class Input {
   std::size_t Fill(std::size_t n) {
     while (end_ - begin_ < n && !eof_) {
       if (begin_ > 0) {
-        std::memmove(buf_.data(), buf_.data() + begin_, end_ - begin_);
+        std::memmove(buf_.get(), buf_.get() + begin_, end_ - begin_);
         base_ += begin_;
         end_ -= begin_;
         begin_ = 0;
       }
-      if (buf_.size() < n) buf_.resize(n);
-      const std::size_t want = buf_.size() - end_;
-      in_.read(buf_.data() + end_, static_cast<std::streamsize>(want));
+      if (capacity_ < n) {
+        const std::size_t grown = std::max(n, 2 * capacity_);
+        std::unique_ptr<char[]> bigger(new char[grown]);
+        std::memcpy(bigger.get(), buf_.get(), end_);
+        buf_ = std::move(bigger);
+        capacity_ = grown;
+      }
+      const std::size_t want = capacity_ - end_;
+      in_.read(buf_.get() + end_, static_cast<std::streamsize>(want));
       const std::size_t got = static_cast<std::size_t>(in_.gcount());
       end_ += got;
       if (got < want) {
@@ -206,7 +216,7 @@ class Input {
     }
     return end_ - begin_;
   }
-  const char* data() const { return buf_.data() + begin_; }
+  const char* data() const { return buf_.get() + begin_; }
   void Consume(std::size_t n) { begin_ += n; }
 
   // Discards n bytes; returns how many were discarded (fewer only at the end of the input).
@@ -253,7 +263,7 @@ class Input {
   std::size_t FindLine(std::string_view* line) {
     std::size_t scanned = 0;
     for (;;) {
-      const char* start = buf_.data() + begin_;
+      const char* start = buf_.get() + begin_;
       const std::size_t avail = end_ - begin_;
       const void* nl = std::memchr(start + scanned, '\n', avail - scanned);
       std::size_t length = 0;
@@ -280,7 +290,8 @@ class Input {
 
   std::istream& in_;
   const std::string& name_;
-  std::vector<char> buf_;
+  std::unique_ptr<char[]> buf_;
+  std::size_t capacity_ = 0;
   std::size_t begin_ = 0;   // next unread byte in buf_
   std::size_t end_ = 0;     // end of the valid bytes in buf_
   std::uint64_t base_ = 0;  // stream offset of buf_[0]

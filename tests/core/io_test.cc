@@ -648,5 +648,59 @@ TEST_F(IoTest, BinaryListErrors) {
                   {"byte " + std::to_string(bytes.size()), "vertex 0 of 2", "4 more bytes"});
 }
 
+TEST_F(IoTest, CorruptInputOnlyEverThrowsError) {
+  // Every truncation and many random byte changes of small valid files: the reader returns points
+  // or throws ptsil::Error, nothing else (run under the sanitizers, it also must not misbehave).
+  std::string binary =
+      "ply\nformat binary_big_endian 1.0\nelement meta 1\nproperty list uint int v\n"
+      "element vertex 3\nproperty float x\nproperty list uchar uint ids\nproperty double y\n"
+      "property short z\nend_header\n";
+  Put(&binary, std::uint32_t{2}, true);
+  Put(&binary, std::int32_t{5}, true);
+  Put(&binary, std::int32_t{6}, true);
+  for (int i = 0; i < 3; ++i) {
+    Put(&binary, 1.0f * i, true);
+    Put(&binary, static_cast<std::uint8_t>(i), true);
+    for (int k = 0; k < i; ++k) Put(&binary, static_cast<std::uint32_t>(k), true);
+    Put(&binary, 2.0 * i, true);
+    Put(&binary, static_cast<std::int16_t>(-i), true);
+  }
+  const std::vector<std::pair<std::string, std::string>> files = {
+      {"b.ply", binary},
+      {"a.ply", std::string(kXyzHeader) + "1 2 3\n4 5 6\n7 8 9\n"},
+      {"o.off", "COFF\n3 1 0\n0 0 0 1 1 1\n1 0 0 1 1 1\n0 1 0 1 1 1\n3 0 1 2\n"},
+      {"x.xyz", "3\n1,2,3\n# c\n4 5 6 7\n8 9 10\n"}};
+  std::mt19937 rng(8);
+  const char kNasty[] = {'\0', '\n', '\r', ' ', '#', ',', '-', '+', '.', 'e', '9', '\xff', '\x80'};
+  int outcomes[2] = {0, 0};
+  auto read = [&](const std::string& name, const std::string& bytes) {
+    std::istringstream in(bytes);
+    try {
+      ReadPointCloud(in, name, CloudFormat::kAuto);
+      ++outcomes[0];
+    } catch (const Error& e) {
+      ++outcomes[1];
+      EXPECT_EQ(std::string(e.what()).rfind(name + ": ", 0), 0u) << e.what();
+    } catch (const std::exception& e) {
+      ADD_FAILURE() << name << ": unexpected exception " << e.what();
+    }
+  };
+  for (const auto& [name, bytes] : files) {
+    ASSERT_NO_THROW(read(name, bytes));
+    EXPECT_EQ(outcomes[1], 0) << name << " must be valid before it is damaged";
+    for (std::size_t len = 0; len < bytes.size(); ++len) read(name, bytes.substr(0, len));
+    for (int trial = 0; trial < 2000; ++trial) {
+      std::string damaged = bytes;
+      const int edits = 1 + static_cast<int>(rng() % 3);
+      for (int k = 0; k < edits; ++k) {
+        const std::size_t at = rng() % damaged.size();
+        damaged[at] = rng() % 2 ? static_cast<char>(rng()) : kNasty[rng() % sizeof(kNasty)];
+      }
+      read(name, damaged);
+    }
+    outcomes[1] = 0;
+  }
+}
+
 }  // namespace
 }  // namespace ptsil
