@@ -132,7 +132,8 @@ TEST(OneringTest, SharpEdgeKeepsOnlyTheGabrielSide) {
 
 TEST(OneringTest, FilterUsesOmegaAndTheMarginalBand) {
   // Neighbours at known elevations above the plane z = 0, at distance 1 (far) or 0.1 (near).
-  UmbrellaOptions o;  // ω = 30°, ω_t = 5°, γ = 2
+  UmbrellaOptions o;  // ω = 30°, γ = 2
+  o.omega_t = 5 * kPi / 180;
   auto at = [](double deg, double len) {
     const double a = deg * kPi / 180;
     return Eigen::Vector3d(len * std::cos(a), 0, len * std::sin(a));
