@@ -24,7 +24,7 @@ namespace {
 
 constexpr char kUsage[] = R"(usage: ptsil-client [--server HOST:PORT] COMMAND [options]
 
-  ingest FILE [--name NAME] [--k 16] [--omega-deg 30] [--omega-t-deg 5] [--phi-deg 150]
+  ingest FILE [--name NAME] [--k 16] [--omega-deg 30] [--omega-t-deg 10] [--phi-deg 150]
               [--gamma 2]
       Upload a PLY, XYZ or OFF cloud, wait until it is READY, print a summary.
       NAME defaults to the file name without its extension.

@@ -1,0 +1,98 @@
+#!/usr/bin/env bash
+# The README's main-job command: installs what is missing, builds ptsil-server and ptsil-client,
+# starts the server with its built-in demo dataset on a free loopback port (data under ./out/),
+# waits until demo is READY, streams the orbit in deploy/views/orbit.txt with
+# `ptsil-client --stream-views ... --arcs`, exports the demo's umbrellas as a PLY, prints a
+# summary, stops the server and prints where the outputs went. Idempotent: every run rebuilds
+# incrementally and overwrites ./out/demo-*.
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="${PTSIL_BUILD_DIR:-$root/build}"
+out="$root/out"
+views="$root/deploy/views/orbit.txt"
+
+bash "$root/deploy/install-deps.sh"
+cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo
+cmake --build "$build" -j "$(nproc)" --target ptsil-server ptsil-client
+server_bin="$build/server/ptsil-server"
+client_bin="$build/client/ptsil-client"
+
+mkdir -p "$out"
+log="$out/demo-server.log"
+stream="$out/demo-stream.jsonl"
+ply="$out/demo.ply"
+rm -f "$log" "$stream" "$ply"
+
+# Port 0: the server binds a free port and logs it; nothing else on the machine is disturbed.
+"$server_bin" --listen 127.0.0.1:0 --data-dir "$out/demo-data" --log-level info >"$log" 2>&1 &
+server_pid=$!
+stop_server() {
+  if kill -0 "$server_pid" 2>/dev/null; then
+    kill -TERM "$server_pid"
+    wait "$server_pid" || { echo "demo: ptsil-server exited with status $?" >&2; return 1; }
+  fi
+}
+trap 'stop_server || true' EXIT
+
+port=""
+for _ in $(seq 1 300); do
+  port="$(sed -n 's/.*listening on .* (port \([0-9]*\)).*/\1/p' "$log" | head -n 1)"
+  [ -n "$port" ] && break
+  if ! kill -0 "$server_pid" 2>/dev/null; then
+    echo "demo: ptsil-server did not start; its log:" >&2
+    cat "$log" >&2
+    exit 1
+  fi
+  sleep 0.1
+done
+[ -n "$port" ] || { echo "demo: ptsil-server did not report its port (see $log)" >&2; exit 1; }
+export PTSIL_SERVER="127.0.0.1:$port"
+echo "demo: ptsil-server listening on $PTSIL_SERVER (log: $log)"
+
+echo "demo: waiting for the demo dataset to be READY..."
+state=""
+for _ in $(seq 1 1200); do
+  state="$("$client_bin" info demo 2>/dev/null | sed -n 's/^dataset demo: \([A-Z]*\).*/\1/p')"
+  [ "$state" = READY ] && break
+  [ "$state" = FAILED ] && break
+  sleep 0.5
+done
+if [ "$state" != READY ]; then
+  echo "demo: the demo dataset is not READY (state '${state:-unknown}'):" >&2
+  "$client_bin" info demo >&2 || true
+  exit 1
+fi
+"$client_bin" info demo
+
+"$client_bin" --stream-views "$views" --dataset demo --arcs --out "$stream"
+"$client_bin" export demo --out "$ply" --faces
+
+# Summary from the JSONL: views, mean silhouette size, client latency p50/p99, server time p50.
+summary() {
+  sed -n 's/.*"size": \([0-9]*\), "latency_ms": \([0-9.e+-]*\), "server_ms": \([0-9.e+-]*\).*/\1 \2 \3/p' \
+    "$stream" >"$out/.demo-columns"
+  local n mean p50 p99 s50
+  n="$(wc -l <"$out/.demo-columns")"
+  mean="$(awk '{s += $1} END {if (NR) printf "%.1f", s / NR}' "$out/.demo-columns")"
+  pct() {  # pct COLUMN FRACTION: nearest-rank percentile
+    cut -d' ' -f"$1" "$out/.demo-columns" | sort -g |
+      awk -v f="$2" '{v[NR] = $1} END {i = int(f * NR + 0.999999); if (i < 1) i = 1; print v[i]}'
+  }
+  p50="$(pct 2 0.50)"; p99="$(pct 2 0.99)"; s50="$(pct 3 0.50)"
+  rm -f "$out/.demo-columns"
+  echo
+  echo "demo summary"
+  echo "  views streamed        $n"
+  echo "  mean silhouette size  $mean points"
+  echo "  latency p50 / p99     $p50 / $p99 ms (client round trip)"
+  echo "  server time p50       $s50 ms"
+}
+summary
+
+stop_server
+trap - EXIT
+echo
+echo "demo: outputs"
+echo "  $stream   one JSON object per view (deltas, arcs, latency)"
+echo "  $ply             the demo cloud with normals, boundary, feature, umbrella triangles"
+echo "  $log      the server log"
