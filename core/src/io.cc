@@ -1,7 +1,6 @@
 #include "ptsil/io.h"
 
 #include <algorithm>
-#include <cctype>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -15,6 +14,9 @@
 #include <string_view>
 #include <system_error>
 #include <utility>
+
+#include <locale.h>
+#include <stdlib.h>
 
 #include "ptsil/error.h"
 
@@ -107,8 +109,10 @@ const char* ParseNumber(const char* p, const char* end, double* value) {
   if (p != end && *p == '+') ++p;
   auto [ptr, ec] = std::from_chars(p, end, *value);
   if (ec == std::errc::result_out_of_range) {
-    std::string copy(start, ptr);
-    *value = std::strtod(copy.c_str(), nullptr);
+    // strtod in the "C" locale: the process locale may use a decimal comma.
+    static const locale_t c_locale = newlocale(LC_ALL_MASK, "C", locale_t{});
+    const std::string copy(start, ptr);
+    *value = strtod_l(copy.c_str(), nullptr, c_locale);
     return ptr;
   }
   if (ec != std::errc() || (p != start && (*p == '+' || *p == '-'))) return nullptr;
@@ -130,7 +134,9 @@ bool ParseUInt64(std::string_view token, std::uint64_t* value) {
 
 std::string Lower(std::string_view s) {
   std::string out(s);
-  for (char& c : out) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  for (char& c : out) {
+    if (c >= 'A' && c <= 'Z') c = static_cast<char>(c - 'A' + 'a');
+  }
   return out;
 }
 
