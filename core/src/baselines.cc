@@ -31,8 +31,16 @@ PcaResult ComputePca(const Points& points, const KnnGraph& knn, const PcaOptions
   PcaResult result;
   result.normals.resize(n);
   result.surface_variation.resize(n);
+  // Points are visited in the graph's spatial order, so the neighbours' coordinates are mostly
+  // in cache; in input order nearly every neighbour is a cache miss.
+  const bool spatial = knn.spatial_order.size() == n;
   ParallelFor(n, options.threads, kPcaBlock, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) {
+    for (std::size_t s = begin; s < end; ++s) {
+      const std::size_t i = spatial ? knn.spatial_order[s] : s;
+      if (i >= n) {
+        throw Error(ErrorCode::kInvalidArgument, "pca: the kNN graph's spatial order holds id " +
+                                                     std::to_string(i) + " out of range");
+      }
       const PointId* row = knn.Row(static_cast<PointId>(i));
       // Coordinates relative to p keep the covariance accurate far from the origin.
       const Eigen::Vector3d& p = points[i];

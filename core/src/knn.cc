@@ -1,9 +1,13 @@
 #include "ptsil/knn.h"
 
+#include <sys/mman.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <limits>
 #include <mutex>
 #include <string>
@@ -23,6 +27,27 @@ constexpr std::uint32_t kMortonMax = (1u << kMortonBits) - 1;
 // small enough to balance two threads on clouds of a few thousand points.
 constexpr std::size_t kQueryBlock = 2048;
 constexpr std::size_t kMortonBlock = 1 << 16;
+constexpr std::size_t kPrefetchAhead = 8;
+
+// Resizes an empty vector to n value-initialised elements. Large buffers are first marked for
+// transparent huge pages: first-touching the graph's arrays with 4 KiB pages costs more than the
+// queries on some virtual machines, and huge pages also spare TLB misses on the scattered row
+// writes. Only a hint; nothing depends on it being honoured.
+template <typename T>
+void ResizeLarge(std::vector<T>& v, std::size_t n) {
+#ifdef MADV_HUGEPAGE
+  constexpr std::size_t kHugePage = std::size_t(2) << 20;
+  if (v.capacity() == 0 && n * sizeof(T) >= 2 * kHugePage) {
+    v.reserve(n);
+    const auto page = static_cast<std::uintptr_t>(sysconf(_SC_PAGESIZE));
+    const auto start = reinterpret_cast<std::uintptr_t>(v.data());
+    const std::uintptr_t first = (start + page - 1) & ~(page - 1);
+    const std::uintptr_t last = (start + n * sizeof(T)) & ~(page - 1);
+    if (last > first) madvise(reinterpret_cast<void*>(first), last - first, MADV_HUGEPAGE);
+  }
+#endif
+  v.resize(n);
+}
 
 // Spreads the low 21 bits of v so that bit i lands at bit 3i.
 std::uint64_t Spread21(std::uint32_t v) {
@@ -44,15 +69,16 @@ struct MortonKey {
 // Morton order of already validated points. The grid is a cube (one scale for all axes), so a
 // flat cloud is not stretched along its thin axis. Halved coordinates keep max - min finite for
 // any finite input.
-std::vector<PointId> MortonOrderValidated(const Points& points, int threads) {
+std::vector<PointId> MortonOrderValidated(const Points& points, const Bounds& bounds, int threads) {
   const std::size_t n = points.size();
-  std::vector<PointId> order(n);
+  std::vector<PointId> order;
+  ResizeLarge(order, n);
   if (n == 0) return order;
-  const Bounds bounds = ComputeBounds(points);
   const Eigen::Vector3d lo = 0.5 * bounds.min;
   const double half_extent = (0.5 * bounds.max - lo).maxCoeff();
   const double scale = half_extent > 0 ? kMortonMax / half_extent : 0.0;
-  std::vector<MortonKey> keys(n);
+  std::vector<MortonKey> keys;
+  ResizeLarge(keys, n);
   ParallelFor(n, threads, kMortonBlock, [&](std::size_t begin, std::size_t end) {
     for (std::size_t i = begin; i < end; ++i) {
       std::uint64_t code = 0;
@@ -132,24 +158,38 @@ class ExactKnnResult {
   bool addPoint(double d2, std::uint32_t index) {
     if (index == self_) return true;
     const PointId id = ids_[index];
-    if (count_ == k_ && !Before(d2, id, out_d2_[k_ - 1], out_ids_[k_ - 1])) return true;
-    std::size_t i = std::min(count_, k_ - 1);
-    for (; i > 0 && Before(d2, id, out_d2_[i - 1], out_ids_[i - 1]); --i) {
+    std::size_t i = count_;
+    if (i == k_) {
+      // nanoflann compares a whole leaf against the bound it had on entering the leaf, so d2
+      // may be beyond the current k-th entry.
+      const double last = out_d2_[k_ - 1];
+      if (d2 > last || (d2 == last && id > out_ids_[k_ - 1])) return true;
+      --i;  // the current k-th entry drops out
+    } else {
+      ++count_;
+    }
+    for (; i > 0 && out_d2_[i - 1] > d2; --i) {
+      out_d2_[i] = out_d2_[i - 1];
+      out_ids_[i] = out_ids_[i - 1];
+    }
+    for (; i > 0 && out_d2_[i - 1] == d2 && out_ids_[i - 1] > id; --i) {
       out_d2_[i] = out_d2_[i - 1];
       out_ids_[i] = out_ids_[i - 1];
     }
     out_d2_[i] = d2;
     out_ids_[i] = id;
-    if (count_ < k_) ++count_;
-    if (count_ == k_) {
-      worst_ = std::nextafter(out_d2_[k_ - 1], std::numeric_limits<double>::infinity());
-    }
+    if (count_ == k_) worst_ = NextUp(out_d2_[k_ - 1]);
     return true;
   }
 
  private:
-  static bool Before(double d2, PointId id, double other_d2, PointId other_id) {
-    return d2 < other_d2 || (d2 == other_d2 && id < other_id);
+  // The next double above a non-negative x: incrementing the bit pattern.
+  static double NextUp(double x) {
+    std::uint64_t bits;
+    std::memcpy(&bits, &x, sizeof bits);
+    ++bits;
+    std::memcpy(&x, &bits, sizeof bits);
+    return x;
   }
 
   std::size_t k_;
@@ -165,7 +205,7 @@ class ExactKnnResult {
 
 std::vector<PointId> MortonOrder(const Points& points, int threads) {
   ValidatePoints(points);
-  return MortonOrderValidated(points, threads);
+  return MortonOrderValidated(points, ComputeBounds(points), threads);
 }
 
 KnnGraph ComputeKnn(const Points& points, const KnnOptions& options, const ProgressFn& progress) {
@@ -184,11 +224,11 @@ KnnGraph ComputeKnn(const Points& points, const KnnOptions& options, const Progr
   }
   ValidatePoints(points);
   const int threads = ResolveThreads(options.threads);
+  const Bounds bounds = ComputeBounds(points);
 
   KnnGraph graph;
-  graph.spatial_order = MortonOrderValidated(points, threads);
+  graph.spatial_order = MortonOrderValidated(points, bounds, threads);
   if (n < 2) return graph;
-  const Bounds bounds = ComputeBounds(points);
   if (!std::isfinite((bounds.max - bounds.min).squaredNorm())) {
     throw Error(ErrorCode::kInvalidArgument,
                 "knn: the points' bounding box is too large (squared distances overflow a "
@@ -196,16 +236,21 @@ KnnGraph ComputeKnn(const Points& points, const KnnOptions& options, const Progr
   }
   const std::size_t k = std::min<std::size_t>(options.k, n - 1);
   graph.k = static_cast<int>(k);
-  graph.neighbors.resize(n * k);
-  graph.distances.resize(n * k);
+  ResizeLarge(graph.neighbors, n * k);
+  ResizeLarge(graph.distances, n * k);
 
-  // The tree is built over a Morton-sorted copy, so a leaf's points are close in memory and
-  // consecutive queries (also in Morton order) walk the same leaves.
+  // The tree is built over a Morton-sorted copy, which keeps the build's partitioning and every
+  // leaf's points close in memory. Queries then run in the tree's leaf order (Morton order
+  // refined by the k-d split), so consecutive queries walk the same leaves.
   const std::vector<PointId>& order = graph.spatial_order;
-  Points sorted(n);
-  for (std::size_t j = 0; j < n; ++j) sorted[j] = points[order[j]];
-  const PointArray array{sorted.data(), n, bounds};
+  Points tree_points;
+  ResizeLarge(tree_points, n);
+  ParallelFor(n, threads, kMortonBlock, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t j = begin; j < end; ++j) tree_points[j] = points[order[j]];
+  });
+  const PointArray array{tree_points.data(), n, bounds};
   Tree tree(3, array, nanoflann::KDTreeSingleIndexAdaptorParams(options.leaf_size));
+  const std::vector<std::uint32_t>& leaf_order = tree.vAcc;  // tree position -> Morton position
 
   std::atomic<bool> cancelled{false};
   std::size_t done = 0;  // guarded by progress_mutex
@@ -215,18 +260,28 @@ KnnGraph ComputeKnn(const Points& points, const KnnOptions& options, const Progr
       throw Error(ErrorCode::kCancelled, "knn: cancelled");
     }
     std::vector<double> d2(k);
-    for (std::size_t j = begin; j < end; ++j) {
+    for (std::size_t t = begin; t < end; ++t) {
+      // Rows are written in input order, i.e. scattered: fetching a row a few queries ahead
+      // hides most of that latency.
+      if (t + kPrefetchAhead < end) {
+        const std::size_t ahead = std::size_t(order[leaf_order[t + kPrefetchAhead]]) * k;
+        __builtin_prefetch(graph.neighbors.data() + ahead, 1);
+        __builtin_prefetch(graph.neighbors.data() + ahead + k - 1, 1);
+        __builtin_prefetch(graph.distances.data() + ahead, 1);
+        __builtin_prefetch(graph.distances.data() + ahead + k - 1, 1);
+      }
+      const std::uint32_t j = leaf_order[t];
       const PointId id = order[j];
       PointId* row = graph.neighbors.data() + std::size_t(id) * k;
-      ExactKnnResult result(k, static_cast<std::uint32_t>(j), order.data(), row, d2.data());
-      tree.findNeighbors(result, sorted[j].data(), nanoflann::SearchParams());
+      ExactKnnResult result(k, j, order.data(), row, d2.data());
+      tree.findNeighbors(result, tree_points[j].data(), nanoflann::SearchParams());
       if (result.size() != k) {
         throw Error(ErrorCode::kInternal, "knn: point " + std::to_string(id) + " found only " +
                                               std::to_string(result.size()) + " of " +
                                               std::to_string(k) + " neighbours");
       }
       float* row_distances = graph.distances.data() + std::size_t(id) * k;
-      for (std::size_t t = 0; t < k; ++t) row_distances[t] = static_cast<float>(std::sqrt(d2[t]));
+      for (std::size_t i = 0; i < k; ++i) row_distances[i] = static_cast<float>(std::sqrt(d2[i]));
     }
     if (progress) {
       // Counting under the lock keeps the reported fractions increasing.

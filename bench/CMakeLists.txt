@@ -1,0 +1,38 @@
+# Benchmarks: every bench/<name>_bench.cc is its own program ptsil-bench-<name>, a plain program
+# printing tables (not a test). Service benchmarks (service*_bench.cc) also link the service
+# libraries, when those targets exist.
+file(GLOB PTSIL_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cc)
+
+# The preprocessing bench times BuildUmbrellas only once core defines it; until then it is built
+# with the kNN and PCA columns alone (re-checked on every configure).
+set(PTSIL_BENCH_HAVE_UMBRELLAS 0)
+if(EXISTS ${PROJECT_SOURCE_DIR}/core/src/umbrella.cc)
+  file(READ ${PROJECT_SOURCE_DIR}/core/src/umbrella.cc umbrella_source)
+  string(FIND "${umbrella_source}" "Umbrellas BuildUmbrellas(" found)
+  if(NOT found EQUAL -1)
+    set(PTSIL_BENCH_HAVE_UMBRELLAS 1)
+  endif()
+endif()
+
+foreach(src ${PTSIL_BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  string(REGEX REPLACE "_bench$" "" name ${name})
+  string(REPLACE "_" "-" name ${name})
+  set(target ptsil-bench-${name})
+  add_executable(${target} ${src})
+  target_link_libraries(${target} PRIVATE ptsil::core ptsil_build_flags)
+  if(name MATCHES "^service")
+    foreach(lib ptsil::proto ptsil::client ptsil_client ptsil_server_lib)
+      if(TARGET ${lib})
+        target_link_libraries(${target} PRIVATE ${lib})
+      endif()
+    endforeach()
+  endif()
+endforeach()
+
+if(TARGET ptsil-bench-preprocess)
+  # The bench also times plain nanoflann in input order, the baseline ComputeKnn improves on.
+  target_link_libraries(ptsil-bench-preprocess PRIVATE nanoflann::nanoflann)
+  target_compile_definitions(ptsil-bench-preprocess
+    PRIVATE PTSIL_BENCH_HAVE_UMBRELLAS=${PTSIL_BENCH_HAVE_UMBRELLAS})
+endif()

@@ -1,0 +1,337 @@
+// Preprocessing benchmark: kNN graph, umbrellas (paper §4) and the PCA baseline on uniform
+// random samples of a torus and of a cube surface, for several sizes and thread counts.
+//
+//   ptsil-bench-preprocess [--sizes 100000,1000000] [--threads 1,2] [--shapes torus,cube]
+//                          [--k 16] [--repeats 1] [--knn-only] [--no-pca] [--markdown]
+//                          [--baseline] [--leaf-sizes 8,16,32]
+//
+// Every time is the best of --repeats runs, in seconds of wall time. --baseline adds a table
+// comparing ComputeKnn with plain nanoflann queried in input order (the k+1 nearest, the point
+// itself dropped), measured in the same run; --leaf-sizes adds a table of kNN time per k-d tree
+// leaf size.
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <functional>
+#include <random>
+#include <sstream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include <nanoflann.hpp>
+
+#include "ptsil/baselines.h"
+#include "ptsil/cloud.h"
+#include "ptsil/error.h"
+#include "ptsil/knn.h"
+#include "ptsil/parallel.h"
+#include "ptsil/umbrella.h"
+
+namespace {
+
+using ptsil::Points;
+
+struct Flags {
+  std::vector<long> sizes = {100000, 1000000};
+  std::vector<long> threads = {1, 2};
+  std::vector<std::string> shapes = {"torus", "cube"};
+  std::vector<long> leaf_sizes;
+  int k = 16;
+  int repeats = 1;
+  bool knn_only = false;
+  bool pca = true;
+  bool markdown = false;
+  bool baseline = false;
+};
+
+[[noreturn]] void Usage(const std::string& message) {
+  std::fprintf(stderr,
+               "ptsil-bench-preprocess: %s\n"
+               "usage: ptsil-bench-preprocess [--sizes N,N...] [--threads T,T...] "
+               "[--shapes torus,cube] [--k K] [--repeats R] [--knn-only] [--no-pca] "
+               "[--markdown] [--baseline] [--leaf-sizes L,L...]\n",
+               message.c_str());
+  std::exit(2);
+}
+
+long ParsePositive(const std::string& flag, const std::string& text) {
+  std::size_t used = 0;
+  long value = 0;
+  try {
+    value = std::stol(text, &used);
+  } catch (const std::exception&) {
+    used = 0;
+  }
+  if (used != text.size() || value < 1)
+    Usage(flag + ": expected a positive integer, got '" + text + "'");
+  return value;
+}
+
+std::vector<std::string> SplitCommas(const std::string& text) {
+  std::vector<std::string> parts;
+  std::stringstream in(text);
+  for (std::string part; std::getline(in, part, ',');) parts.push_back(part);
+  return parts;
+}
+
+Flags ParseFlags(int argc, char** argv) {
+  Flags flags;
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    auto value = [&]() -> std::string {
+      if (i + 1 >= argc) Usage(arg + " needs a value");
+      return argv[++i];
+    };
+    auto numbers = [&]() {
+      std::vector<long> out;
+      for (const auto& part : SplitCommas(value())) out.push_back(ParsePositive(arg, part));
+      if (out.empty()) Usage(arg + ": empty list");
+      return out;
+    };
+    if (arg == "--sizes") {
+      flags.sizes = numbers();
+    } else if (arg == "--threads") {
+      flags.threads = numbers();
+    } else if (arg == "--leaf-sizes") {
+      flags.leaf_sizes = numbers();
+    } else if (arg == "--shapes") {
+      flags.shapes = SplitCommas(value());
+      for (const auto& s : flags.shapes) {
+        if (s != "torus" && s != "cube") Usage("--shapes: unknown shape '" + s + "'");
+      }
+    } else if (arg == "--k") {
+      flags.k = static_cast<int>(ParsePositive(arg, value()));
+    } else if (arg == "--repeats") {
+      flags.repeats = static_cast<int>(ParsePositive(arg, value()));
+    } else if (arg == "--knn-only") {
+      flags.knn_only = true;
+    } else if (arg == "--no-pca") {
+      flags.pca = false;
+    } else if (arg == "--markdown") {
+      flags.markdown = true;
+    } else if (arg == "--baseline") {
+      flags.baseline = true;
+    } else {
+      Usage("unknown flag '" + arg + "'");
+    }
+  }
+  return flags;
+}
+
+// Uniform by area on the torus R = 1, r = 0.35 about z: the tube angle is accepted with
+// probability proportional to the local circumference R + r cos v.
+Points Torus(std::size_t n, std::uint64_t seed) {
+  constexpr double kR = 1.0, kr = 0.35;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> angle(0.0, 2 * ptsil::kPi), unit(0.0, 1.0);
+  Points points;
+  points.reserve(n);
+  while (points.size() < n) {
+    const double u = angle(rng), v = angle(rng);
+    if (unit(rng) * (kR + kr) > kR + kr * std::cos(v)) continue;
+    const double ring = kR + kr * std::cos(v);
+    points.emplace_back(ring * std::cos(u), ring * std::sin(u), kr * std::sin(v));
+  }
+  return points;
+}
+
+// Uniform by area on the surface of [-1, 1]^3.
+Points Cube(std::size_t n, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> coord(-1.0, 1.0);
+  std::uniform_int_distribution<int> face(0, 5);
+  Points points(n);
+  for (auto& p : points) {
+    const int f = face(rng);
+    const int axis = f / 2;
+    p[axis] = f % 2 == 0 ? -1.0 : 1.0;
+    p[(axis + 1) % 3] = coord(rng);
+    p[(axis + 2) % 3] = coord(rng);
+  }
+  return points;
+}
+
+double Seconds(const std::function<void()>& f) {
+  const auto start = std::chrono::steady_clock::now();
+  f();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// The best of `repeats` runs.
+double Best(int repeats, const std::function<void()>& f) {
+  double best = 1e300;
+  for (int r = 0; r < repeats; ++r) best = std::min(best, Seconds(f));
+  return best;
+}
+
+// The reference point for ComputeKnn: nanoflann's own result set on a tree over the points in
+// input order, queried in input order, parallel over blocks of ids.
+struct InputOrderCloud {
+  const Points* points;
+  std::size_t kdtree_get_point_count() const { return points->size(); }
+  double kdtree_get_pt(std::uint32_t i, std::size_t axis) const { return (*points)[i][axis]; }
+  template <class BBox>
+  bool kdtree_get_bbox(BBox&) const {
+    return false;
+  }
+};
+
+double PlainNanoflannSeconds(const Points& points, int k, int threads, int repeats) {
+  using Tree = nanoflann::KDTreeSingleIndexAdaptor<
+      nanoflann::L2_Simple_Adaptor<double, InputOrderCloud, double, std::uint32_t>, InputOrderCloud,
+      3, std::uint32_t>;
+  const std::size_t n = points.size();
+  return Best(repeats, [&] {
+    std::vector<std::uint32_t> neighbors(n * k);  // the same output as a KnnGraph
+    std::vector<float> distances(n * k);
+    const InputOrderCloud cloud{&points};
+    Tree tree(3, cloud, nanoflann::KDTreeSingleIndexAdaptorParams(10));
+    ptsil::ParallelFor(n, threads, 2048, [&](std::size_t begin, std::size_t end) {
+      std::vector<std::uint32_t> ids(k + 1);
+      std::vector<double> d2(k + 1);
+      for (std::size_t i = begin; i < end; ++i) {
+        nanoflann::KNNResultSet<double, std::uint32_t> result(k + 1);
+        result.init(ids.data(), d2.data());
+        tree.findNeighbors(result, points[i].data(), nanoflann::SearchParams());
+        for (int t = 0, out = 0; t <= k && out < k; ++t) {
+          if (ids[t] == i) continue;
+          neighbors[i * k + out] = ids[t];
+          distances[i * k + out++] = static_cast<float>(std::sqrt(d2[t]));
+        }
+      }
+    });
+  });
+}
+
+// A table printed either aligned for a terminal or as a markdown table.
+class Table {
+ public:
+  Table(std::vector<std::string> header, bool markdown)
+      : header_(std::move(header)), markdown_(markdown) {}
+  void Add(std::vector<std::string> row) { rows_.push_back(std::move(row)); }
+  void Print() const {
+    std::vector<std::size_t> width(header_.size());
+    for (std::size_t c = 0; c < header_.size(); ++c) {
+      width[c] = header_[c].size();
+      for (const auto& r : rows_) width[c] = std::max(width[c], r[c].size());
+    }
+    auto line = [&](const std::vector<std::string>& cells) {
+      std::string out = markdown_ ? "|" : "";
+      for (std::size_t c = 0; c < cells.size(); ++c) {
+        const std::string pad(width[c] - cells[c].size(), ' ');
+        out += markdown_ ? " " + cells[c] + pad + " |" : (c ? "  " : "") + pad + cells[c];
+      }
+      std::printf("%s\n", out.c_str());
+    };
+    line(header_);
+    if (markdown_) {
+      std::vector<std::string> rule;
+      for (std::size_t c = 0; c < width.size(); ++c) rule.push_back(std::string(width[c], '-'));
+      line(rule);
+    }
+    for (const auto& r : rows_) line(r);
+    std::fflush(stdout);
+  }
+
+ private:
+  std::vector<std::string> header_;
+  std::vector<std::vector<std::string>> rows_;
+  bool markdown_;
+};
+
+std::string Fixed(double v, int decimals) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof buffer, "%.*f", decimals, v);
+  return buffer;
+}
+
+std::string Count(double v) {
+  char buffer[64];
+  if (v >= 1e6) {
+    std::snprintf(buffer, sizeof buffer, "%.2fM", v / 1e6);
+  } else {
+    std::snprintf(buffer, sizeof buffer, "%.0fk", v / 1e3);
+  }
+  return buffer;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const Flags flags = ParseFlags(argc, argv);
+  const bool umbrellas = PTSIL_BENCH_HAVE_UMBRELLAS && !flags.knn_only;
+  std::printf("# ptsil preprocessing: k = %d, best of %d, %d hardware threads%s\n", flags.k,
+              flags.repeats, ptsil::ResolveThreads(0),
+              PTSIL_BENCH_HAVE_UMBRELLAS ? "" : " (built without BuildUmbrellas)");
+  Table main_table({"shape", "n", "threads", "knn_s", "umbrellas_s", "pca_s", "total_s",
+                    "points_per_s", "umbrellas/knn"},
+                   flags.markdown);
+  Table baseline_table({"shape", "n", "threads", "nanoflann_input_order_s", "knn_s", "speedup"},
+                       flags.markdown);
+  Table leaf_table({"shape", "n", "threads", "leaf_size", "knn_s"}, flags.markdown);
+  try {
+    for (const auto& shape : flags.shapes) {
+      for (long n : flags.sizes) {
+        const Points points = shape == "torus" ? Torus(n, 1) : Cube(n, 1);
+        for (long threads : flags.threads) {
+          ptsil::KnnOptions knn_options;
+          knn_options.k = flags.k;
+          knn_options.threads = static_cast<int>(threads);
+          ptsil::KnnGraph knn;
+          const double knn_s =
+              Best(flags.repeats, [&] { knn = ptsil::ComputeKnn(points, knn_options); });
+          double umbrellas_s = 0;
+#if PTSIL_BENCH_HAVE_UMBRELLAS
+          if (umbrellas) {
+            ptsil::UmbrellaOptions options;
+            options.k = flags.k;
+            options.threads = static_cast<int>(threads);
+            umbrellas_s = Best(flags.repeats, [&] { ptsil::BuildUmbrellas(points, knn, options); });
+          }
+#endif
+          double pca_s = 0;
+          if (flags.pca) {
+            ptsil::PcaOptions options;
+            options.threads = static_cast<int>(threads);
+            pca_s = Best(flags.repeats, [&] { ptsil::ComputePca(points, knn, options); });
+          }
+          const double total_s = knn_s + umbrellas_s;
+          main_table.Add({shape, Count(n), std::to_string(threads), Fixed(knn_s, 3),
+                          umbrellas ? Fixed(umbrellas_s, 3) : "-",
+                          flags.pca ? Fixed(pca_s, 3) : "-", Fixed(total_s, 3), Count(n / total_s),
+                          umbrellas ? Fixed(umbrellas_s / knn_s, 2) : "-"});
+          if (flags.baseline) {
+            const double plain_s =
+                PlainNanoflannSeconds(points, flags.k, static_cast<int>(threads), flags.repeats);
+            baseline_table.Add({shape, Count(n), std::to_string(threads), Fixed(plain_s, 3),
+                                Fixed(knn_s, 3), Fixed(plain_s / knn_s, 2)});
+          }
+          for (long leaf : flags.leaf_sizes) {
+            knn_options.leaf_size = static_cast<int>(leaf);
+            const double s = Best(flags.repeats, [&] { ptsil::ComputeKnn(points, knn_options); });
+            leaf_table.Add(
+                {shape, Count(n), std::to_string(threads), std::to_string(leaf), Fixed(s, 3)});
+          }
+        }
+      }
+    }
+  } catch (const ptsil::Error& e) {
+    std::fprintf(stderr, "ptsil-bench-preprocess: %s\n", e.what());
+    return 1;
+  }
+  std::printf("\n");
+  main_table.Print();
+  if (flags.baseline) {
+    std::printf("\n# kNN: plain nanoflann (input order, leaf 10) vs ComputeKnn\n");
+    baseline_table.Print();
+  }
+  if (!flags.leaf_sizes.empty()) {
+    std::printf("\n# kNN time by k-d tree leaf size\n");
+    leaf_table.Print();
+  }
+  return 0;
+}
