@@ -1,6 +1,7 @@
 #include "ptsil/silhouette.h"
 
 #include <algorithm>
+#include <cmath>
 #include <iterator>
 #include <string>
 #include <utility>
@@ -98,6 +99,14 @@ void SilhouetteEngine::Changes(const Eigen::Vector3d& from, const Eigen::Vector3
   if (touched != nullptr) *touched = std::move(change.touched);
 }
 
+bool SilhouetteEngine::IsLongJump(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const {
+  const Eigen::Vector3d a = from - impl_->index->origin(), b = to - impl_->index->origin();
+  const double na = a.norm(), nb = b.norm();
+  if (na == 0 || nb == 0) return true;
+  if (std::abs(nb - na) > 0.1 * std::max(na, nb)) return true;
+  return a.dot(b) < std::cos(4 * kPi / 180) * na * nb;
+}
+
 std::vector<PointId> SilhouetteEngine::Threshold(const Eigen::Vector3d& eye, double t) const {
   CheckEye(eye);
   return ThresholdSilhouette(impl_->points, impl_->normals, eye, t, 1);
@@ -168,13 +177,16 @@ SilhouetteDelta SilhouetteTracker::Update(const Eigen::Vector3d& eye) {
       delta.arcs_removed = Difference(arcs_, arcs);
       arcs_ = std::move(arcs);
     }
-  } else if (!has_eye_) {
-    silhouette_ = engine.Extract(eye);
-    delta.added = silhouette_;
-    delta.removed.clear();
+  } else if (!has_eye_ || engine.IsLongJump(eye_, eye)) {
+    std::vector<PointId> now = engine.Extract(eye);
+    delta.added = Difference(now, silhouette_);
+    delta.removed = Difference(silhouette_, now);
+    silhouette_ = std::move(now);
     if (track_arcs_) {
-      arcs_ = engine.ConsensusArcs(silhouette_, eye);
-      delta.arcs_added = arcs_;
+      std::vector<Arc> arcs = engine.ConsensusArcs(silhouette_, eye);
+      delta.arcs_added = Difference(arcs, arcs_);
+      delta.arcs_removed = Difference(arcs_, arcs);
+      arcs_ = std::move(arcs);
     }
   } else {
     std::vector<PointId> touched;

@@ -81,6 +81,10 @@ class SilhouetteEngine {
   void Changes(const Eigen::Vector3d& from, const Eigen::Vector3d& to,
                std::vector<PointId>* entered, std::vector<PointId>* left,
                std::vector<PointId>* touched = nullptr) const;
+  /// Whether moving the eye from `from` to `to` is a long jump, for which extracting afresh and
+  /// diffing is cheaper than the incremental update: seen from the index origin, the eye turns by
+  /// more than 4° or its distance changes by more than 10%.
+  bool IsLongJump(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const;
   /// Sorted normal-thresholding silhouette for `eye` with threshold t in [0, 1], on the umbrella
   /// normals (points without umbrellas are never on it).
   std::vector<PointId> Threshold(const Eigen::Vector3d& eye, double t) const;
@@ -107,7 +111,8 @@ class SilhouetteTracker {
   SilhouetteTracker(std::shared_ptr<const SilhouetteEngine> engine, SilhouetteMethod method,
                     double threshold, bool track_arcs);
   /// Moves the eye and returns what changed relative to the previous call (the first call: all).
-  /// SGS updates go through the Hough index (only B(e) Δ B(e′) is re-tested). Throws
+  /// SGS updates go through the Hough index (only B(e) Δ B(e′) is re-tested), long jumps
+  /// (SilhouetteEngine::IsLongJump) through a fresh extraction and a diff. Throws
   /// Error(kInvalidArgument) for a non-finite eye (the state is then unchanged).
   SilhouetteDelta Update(const Eigen::Vector3d& eye);
   /// Forgets the reported set, so the next Update returns everything (a full resync).

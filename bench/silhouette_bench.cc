@@ -1,0 +1,256 @@
+// Silhouette benchmark (issue 3, item 7): Hough index build time and size, full extraction,
+// incremental updates for orbit steps and random jumps, against brute force and normal
+// thresholding measured in the same run. A program that prints a table, not a test.
+//
+//   ptsil-bench-silhouette [--n 1000000] [--shape sphere] [--uniform] [--naive] [--threads 0]
+//
+// Brute force is timed twice: in input order and in spatial (Morton) order, which is kinder to
+// the caches; ratios are against the faster of the two.
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "ptsil/hough_octree.h"
+#include "ptsil/knn.h"
+#include "ptsil/naive_umbrella.h"
+#include "ptsil/parallel.h"
+#include "ptsil/sgs.h"
+#include "ptsil/silhouette.h"
+#include "ptsil/synthetic.h"
+#include "ptsil/threshold.h"
+#include "ptsil/umbrella.h"
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Ms(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+double Quantile(std::vector<double> v, double q) {
+  std::sort(v.begin(), v.end());
+  if (v.empty()) return 0;
+  const double pos = q * (v.size() - 1);
+  const std::size_t i = static_cast<std::size_t>(pos);
+  return i + 1 < v.size() ? v[i] + (pos - i) * (v[i + 1] - v[i]) : v[i];
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::size_t n = 1000000;
+  std::string shape = "sphere";
+  bool naive = false, uniform = false;
+  int threads = 0;
+  for (int i = 1; i < argc; ++i) {
+    if (!std::strcmp(argv[i], "--n") && i + 1 < argc) {
+      n = std::strtoull(argv[++i], nullptr, 10);
+    } else if (!std::strcmp(argv[i], "--shape") && i + 1 < argc) {
+      shape = argv[++i];
+    } else if (!std::strcmp(argv[i], "--uniform")) {
+      uniform = true;
+    } else if (!std::strcmp(argv[i], "--naive")) {
+      naive = true;
+    } else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) {
+      threads = std::atoi(argv[++i]);
+    } else {
+      std::fprintf(stderr, "usage: %s [--n N] [--shape NAME] [--naive] [--threads T]\n", argv[0]);
+      return 2;
+    }
+  }
+  using namespace ptsil;
+  SyntheticOptions so;
+  so.n = n;
+  so.sampling = uniform ? Sampling::kUniform : Sampling::kBlueNoise;
+  auto t0 = Clock::now();
+  SyntheticCloud cloud = MakeShape(shape, so);
+  auto t1 = Clock::now();
+  KnnOptions ko;
+  ko.threads = threads;
+  const KnnGraph knn = ComputeKnn(cloud.points, ko);
+  auto t2 = Clock::now();
+  UmbrellaOptions uo;
+  uo.threads = threads;
+  Umbrellas umbrellas = naive ? BuildNaiveUmbrellas(cloud.points, knn, 16, threads)
+                              : BuildUmbrellas(cloud.points, knn, uo);
+  auto t3 = Clock::now();
+  std::printf(
+      "%s, %zu points (%s samples), %s umbrellas; sampling %.0f ms, kNN %.0f ms, "
+      "umbrellas %.0f ms\n",
+      shape.c_str(), cloud.points.size(), uniform ? "uniform" : "blue-noise",
+      naive ? "naive" : "§4", Ms(t0, t1), Ms(t1, t2), Ms(t2, t3));
+
+  const Points& points = cloud.points;
+  HoughOctreeOptions ho;
+  ho.threads = threads;
+  auto b0 = Clock::now();
+  const HoughOctree index(points, umbrellas, ho);
+  auto b1 = Clock::now();
+  const double build_ms = Ms(b0, b1);
+  const double bytes_per_point = static_cast<double>(index.MemoryBytes()) / points.size();
+  const HoughOctreeStats& st = index.stats();
+
+  const Bounds bounds = ComputeBounds(points);
+  const Eigen::Vector3d centre = bounds.Center();
+  const double radius = 0.5 * bounds.Diagonal();
+  std::mt19937_64 rng(1);
+  std::normal_distribution<double> g;
+  auto random_dir = [&] { return Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized(); };
+  const BoundaryMode mode = ho.boundary_mode;
+
+  // Full extraction, brute force and thresholding (single thread each, as a viewer gets).
+  std::vector<double> extract_ms, brute_input_ms, brute_ms, thr_ms;
+  std::size_t silhouette_size = 0;
+  for (int k = 0; k < 7; ++k) {
+    const Eigen::Vector3d e = centre + 3 * radius * random_dir();
+    auto a = Clock::now();
+    const std::vector<PointId> s = index.Extract(e);
+    auto b = Clock::now();
+    const std::vector<PointId> r = BruteForceSilhouette(points, umbrellas, e, mode, 1);
+    auto c0 = Clock::now();
+    std::vector<PointId> spatial;
+    for (PointId p : knn.spatial_order) {
+      if (IsSgsSilhouette(points, umbrellas, p, e, mode)) spatial.push_back(p);
+    }
+    std::sort(spatial.begin(), spatial.end());
+    auto c = Clock::now();
+    const std::vector<PointId> t = ThresholdSilhouette(points, umbrellas.normals, e, 0.05, 1);
+    auto d = Clock::now();
+    if (s != r || spatial != r) {
+      std::fprintf(stderr, "extraction differs from brute force\n");
+      return 1;
+    }
+    silhouette_size += s.size();
+    extract_ms.push_back(Ms(a, b));
+    brute_input_ms.push_back(Ms(b, c0));
+    brute_ms.push_back(Ms(c0, c));
+    thr_ms.push_back(Ms(c, d));
+  }
+  if (Quantile(brute_input_ms, 0.5) < Quantile(brute_ms, 0.5)) std::swap(brute_input_ms, brute_ms);
+  const double brute = Quantile(brute_ms, 0.5);
+
+  struct Line {
+    std::string what;
+    double median, p99;
+    double changed;
+  };
+  std::vector<Line> lines;
+  for (double step : {0.25, 1.0, 5.0}) {
+    const Eigen::Vector3d axis = random_dir();
+    const Eigen::Vector3d start = axis.cross(random_dir()).normalized() * 3 * radius;
+    std::vector<double> ms;
+    double changed = 0;
+    Eigen::Vector3d prev = centre + start;
+    std::vector<PointId> held = index.Extract(prev);
+    for (int k = 1; k <= 400; ++k) {
+      const Eigen::Vector3d e = centre + Eigen::AngleAxisd(k * step * kPi / 180, axis) * start;
+      auto a = Clock::now();
+      const HoughChange change = index.Update(prev, e);
+      auto b = Clock::now();
+      ms.push_back(Ms(a, b));
+      changed += change.entered.size() + change.left.size();
+      if (k % 100 == 0) {  // spot check against brute force
+        std::vector<PointId> next;
+        std::set_difference(held.begin(), held.end(), change.left.begin(), change.left.end(),
+                            std::back_inserter(next));
+        next.insert(next.end(), change.entered.begin(), change.entered.end());
+        std::sort(next.begin(), next.end());
+        if (next != BruteForceSilhouette(points, umbrellas, e, mode, 0)) {
+          std::fprintf(stderr, "incremental update differs from brute force\n");
+          return 1;
+        }
+      }
+      held = index.Extract(e);  // untimed: keeps the spot check independent of earlier steps
+      prev = e;
+    }
+    char what[64];
+    std::snprintf(what, sizeof what, "update, orbit step %.2f deg", step);
+    lines.push_back({what, Quantile(ms, 0.5), Quantile(ms, 0.99), changed / 400});
+  }
+  {
+    std::vector<double> ms;
+    double changed = 0;
+    Eigen::Vector3d prev = centre + 3 * radius * random_dir();
+    for (int k = 0; k < 100; ++k) {
+      const Eigen::Vector3d e = centre + (1.5 + 6 * std::abs(g(rng))) * radius * random_dir();
+      auto a = Clock::now();
+      const HoughChange change = index.Update(prev, e);
+      auto b = Clock::now();
+      ms.push_back(Ms(a, b));
+      changed += change.entered.size() + change.left.size();
+      prev = e;
+    }
+    lines.push_back({"update, random jump", Quantile(ms, 0.5), Quantile(ms, 0.99), changed / 100});
+  }
+  // The tracker on top (what a stream pays: index update or re-extraction for long jumps, plus
+  // merging its sorted set).
+  {
+    auto engine = std::make_shared<SilhouetteEngine>(points, umbrellas);
+    for (double step : {1.0, 5.0, -1.0}) {  // -1: random jumps
+      SilhouetteTracker tracker(engine, SilhouetteMethod::kSgs, 0, false);
+      const Eigen::Vector3d axis = random_dir();
+      const Eigen::Vector3d start = axis.cross(random_dir()).normalized() * 3 * radius;
+      tracker.Update(centre + start);
+      std::vector<double> ms;
+      for (int k = 1; k <= 200; ++k) {
+        const Eigen::Vector3d e =
+            step > 0
+                ? Eigen::Vector3d(centre + Eigen::AngleAxisd(k * step * kPi / 180, axis) * start)
+                : Eigen::Vector3d(centre + (1.5 + 6 * std::abs(g(rng))) * radius * random_dir());
+        auto a = Clock::now();
+        tracker.Update(e);
+        auto b = Clock::now();
+        ms.push_back(Ms(a, b));
+      }
+      char what[64];
+      if (step > 0) {
+        std::snprintf(what, sizeof what, "tracker, orbit step %.2f deg", step);
+      } else {
+        std::snprintf(what, sizeof what, "tracker, random jump");
+      }
+      lines.push_back({what, Quantile(ms, 0.5), Quantile(ms, 0.99), 0});
+      if (step == 1.0) {
+        std::printf("tracker memory at 1 deg: %zu bytes (silhouette %zu ids)\n",
+                    tracker.MemoryBytes(), tracker.silhouette().size());
+      }
+    }
+  }
+
+  std::printf(
+      "\nHough index: build %.0f ms (%d threads), %.1f bytes/point (%zu groups, %zu face "
+      "duals, %zu nodes; %zu always exact, %zu exact on visit, %zu constant)\n",
+      build_ms, ResolveThreads(threads), bytes_per_point, st.groups, st.faces, st.nodes,
+      st.always_exact, st.exact_on_visit, st.constant);
+  std::printf("mean silhouette size %.0f points\n\n", silhouette_size / 7.0);
+  std::printf("%-30s %12s %12s %14s %16s\n", "operation (1 thread)", "median ms", "p99 ms",
+              "changed ids", "x brute force");
+  std::printf("%-30s %12.3f %12.3f %14s %16.1f\n", "brute force, slower order",
+              Quantile(brute_input_ms, 0.5), Quantile(brute_input_ms, 0.99), "",
+              brute / Quantile(brute_input_ms, 0.5));
+  std::printf("%-30s %12.3f %12.3f %14s %16s\n", "brute force, faster order", brute,
+              Quantile(brute_ms, 0.99), "", "1.0");
+  std::printf("%-30s %12.3f %12.3f %14s %16.1f\n", "normal thresholding", Quantile(thr_ms, 0.5),
+              Quantile(thr_ms, 0.99), "", brute / Quantile(thr_ms, 0.5));
+  std::printf("%-30s %12.3f %12.3f %14s %16.1f\n", "full extraction (index)",
+              Quantile(extract_ms, 0.5), Quantile(extract_ms, 0.99), "",
+              brute / Quantile(extract_ms, 0.5));
+  for (const Line& l : lines) {
+    std::printf("%-30s %12.3f %12.3f %14.0f %16.1f\n", l.what.c_str(), l.median, l.p99, l.changed,
+                brute / l.median);
+  }
+  const double one = lines[1].median;
+  std::printf(
+      "\ntargets: 1 deg step >= 50x brute force: %.1fx %s; <= 0.5 ms median: %.3f ms %s; "
+      "index <= 150 B/point: %.1f %s\n",
+      brute / one, brute / one >= 50 ? "MET" : "NOT MET", one, one <= 0.5 ? "MET" : "NOT MET",
+      bytes_per_point, bytes_per_point <= 150 ? "MET" : "NOT MET");
+  return 0;
+}
