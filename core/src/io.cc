@@ -433,8 +433,9 @@ struct PlyHeader {
 PlyHeader ReadPlyHeader(Input& in) {
   std::string_view line;
   if (!in.NextLine(&line)) in.FailAtLine(1, "empty file (expected \"ply\")");
-  if (Trim(line) != "ply")
+  if (Trim(line) != "ply") {
     in.FailAtLine(1, "expected \"ply\" as the first line, got " + Quote(line));
+  }
   PlyHeader header;
   bool have_format = false;
   for (;;) {

@@ -18,7 +18,8 @@ enum class CloudFormat { kAuto, kPly, kXyz, kOff };
 /// scalar type; other properties and elements skipped), XYZ text (3 or more numeric columns per
 /// line, '#' comments and blank lines skipped) or OFF (vertices only) file. kAuto picks the format
 /// from the magic line ("ply", "OFF"/"COFF"/"NOFF"...) and otherwise from the extension.
-/// Throws Error(kNotFound) for a missing file and Error(kInvalidArgument) for anything malformed,
+/// Throws Error(kNotFound) for a missing or unreadable file or a directory, and
+/// Error(kInvalidArgument) for anything malformed,
 /// truncated, empty, with wrong counts or NaN/Inf coordinates; the message names the file and the
 /// line (text) or byte offset (binary) and what was expected there.
 ///
@@ -47,7 +48,8 @@ struct PlyProperty {
 /// Writes a binary little-endian PLY: vertex x y z (float, or double when `double_coords`), then
 /// the extra properties in order, then an optional face element (list uchar int vertex_indices).
 /// Throws Error(kInvalidArgument) if a property has the wrong length or a face index is out of
-/// range, and Error(kNotFound) if the file cannot be created.
+/// range (all checks: the PlyWriteOptions overload), and Error(kNotFound) if the file cannot be
+/// created.
 void WritePly(const std::string& path, const Points& points,
               const std::vector<PlyProperty>& properties = {},
               const std::vector<std::array<PointId, 3>>& faces = {}, bool double_coords = false);
