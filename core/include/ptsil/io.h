@@ -19,9 +19,9 @@ enum class CloudFormat { kAuto, kPly, kXyz, kOff };
 /// line, '#' comments and blank lines skipped) or OFF (vertices only) file. kAuto picks the format
 /// from the magic line ("ply", "OFF"/"COFF"/"NOFF"...) and otherwise from the extension.
 /// Throws Error(kNotFound) for a missing or unreadable file or a directory, and
-/// Error(kInvalidArgument) for anything malformed,
-/// truncated, empty, with wrong counts or NaN/Inf coordinates; the message names the file and the
-/// line (text) or byte offset (binary) and what was expected there.
+/// Error(kInvalidArgument) for anything malformed, truncated, empty, with wrong counts or NaN/Inf
+/// coordinates; the message names the file and the line (text) or byte offset (binary) and what
+/// was expected there.
 ///
 /// Details: lines are numbered from 1, byte offsets from 0, vertices/points from 0 (the point id).
 /// Text lines may end in LF or CRLF. PLY: one element instance per line in ascii; the elements
