@@ -271,7 +271,7 @@ TEST(Synthetic, BlueNoiseKeepsAMinimumSpacingThatUniformDoesNot) {
     const std::vector<double> du = NearestDistances(uniform.points);
     const double min_blue = *std::min_element(db.begin(), db.end());
     const double min_uniform = *std::min_element(du.begin(), du.end());
-    EXPECT_GE(min_blue, 0.5 * blue.spacing) << name;
+    EXPECT_GE(min_blue, 0.75 * blue.spacing) << name;
     EXPECT_LT(min_uniform, 0.1 * uniform.spacing) << name;
     // Same density: the mean spacings agree within the packing difference.
     EXPECT_GT(blue.spacing, uniform.spacing) << name;

@@ -21,9 +21,16 @@ enum class Sampling {
 /// A sampled shape and what is known about it analytically.
 ///
 /// Feature curves (sharp edges, corners) and boundary curves are sampled explicitly, at the same
-/// linear density as the surface, as in clouds made from mesh vertices; `patches` says which
-/// smooth patches each sample lies on (one bit per patch: an edge sample has two bits, a corner
-/// three).
+/// linear density as the surface (spacing h = sqrt(area / n), corners included), as in clouds made
+/// from mesh vertices like the paper's Table 1 inputs: evenly spaced for kBlueNoise, with the
+/// surface samples kept 0.75 x the hexagonal spacing away from them; uniform random along the
+/// curve for kUniform. `patches` says which smooth patches each sample lies on (one bit per
+/// patch: an edge sample has two bits, a corner three). Samples are ordered corners, curve
+/// samples, then surface samples.
+///
+/// `boundary` is computed by sampling every boundary curve densely (20 samples per h) and marking
+/// the cloud sample nearest (3-D Euclidean) to each dense sample: the samples whose Voronoi cell
+/// meets the curve, up to arcs shorter than h / 20.
 struct SyntheticCloud {
   std::string name;
   Points points;
@@ -31,12 +38,16 @@ struct SyntheticCloud {
                                          // the normal of the lowest-numbered patch
   std::vector<std::uint32_t> patches;    // bit i set: the sample lies on smooth patch i
   std::vector<std::uint8_t> boundary;    // 1: the sample's Voronoi cell meets a boundary curve
-  std::vector<std::uint8_t> component;   // which sheet / connected part (two sheets, fingers)
+  std::vector<std::uint8_t> component;   // which sheet / connected part (two sheets, fingers);
+                                         // 0 for every other shape
   double spacing = 0;                    // mean distance to the nearest neighbour, for scale
 };
 
+/// Generation parameters. Generators throw Error(kInvalidArgument) naming the shape and n when n
+/// is outside [100, 10^8] or too small for the shape's curves (they would take over half the
+/// samples). Blue noise costs about 2 s of CPU per 10^5 samples, uniform about 0.2 s.
 struct SyntheticOptions {
-  std::size_t n = 10000;  // approximate number of samples (exact for kUniform)
+  std::size_t n = 10000;  // number of samples (exact for both samplings)
   Sampling sampling = Sampling::kBlueNoise;
   std::uint64_t seed = 1;
 };
@@ -46,12 +57,22 @@ SyntheticCloud MakeTorus(const SyntheticOptions& o);   // R = 1, r = 0.35, about
 SyntheticCloud MakeDisk(const SyntheticOptions& o);    // unit disk in z = 0, boundary circle
 SyntheticCloud MakeSaddle(const SyntheticOptions& o);  // z = x² − y² over [−1, 1]², boundary
 SyntheticCloud MakeHemisphere(const SyntheticOptions& o);  // z ≥ 0 half of the unit sphere
-SyntheticCloud MakeCube(const SyntheticOptions& o);        // [−1, 1]³ surface, 6 patches
-SyntheticCloud MakeCsgSolid(const SyntheticOptions& o);    // fandisk-like: planes, cylinder, cone
-SyntheticCloud MakeTwoSheets(const SyntheticOptions& o);   // two parallel squares closer than the
-                                                           // kNN radius (components 0 and 1)
-SyntheticCloud MakeFingers(const SyntheticOptions& o);     // side-by-side closed cylinders
-/// The server's built-in demo: a solid with sharp edges, curved parts and an open boundary.
+/// [−1, 1]³ surface; patch 2·axis + (sign > 0): −x, +x, −y, +y, −z, +z; 12 edges, 8 corners.
+SyntheticCloud MakeCube(const SyntheticOptions& o);
+/// Fandisk-like: box [−1, 1]² × [0, 0.8] minus a cylindrical groove along x (axis y = −0.4,
+/// z = 0.8, radius 0.3) plus a conical frustum on top (axis through (0.2, 0.45), radius 0.4 at
+/// z = 0.8 to 0.2 at z = 1.2, closed by a disk). Patches: 0 bottom, 1 x = −1, 2 x = 1, 3 y = −1,
+/// 4 y = 1, 5 top y < −0.7, 6 top y > −0.1, 7 groove, 8 cone, 9 cone top; 12 corners.
+SyntheticCloud MakeCsgSolid(const SyntheticOptions& o);
+/// Unit squares [0, 1]² at z = 0 (patch and component 0) and z = g (1), g = half the 16-NN
+/// radius of one sheet, sqrt(16 / (π n / 2)) / 2; both rims are boundary curves.
+SyntheticCloud MakeTwoSheets(const SyntheticOptions& o);
+/// Three capsules (radius 0.25, cylinder length 1.5, hemispherical caps; smooth and closed), axes
+/// along z through x = −d, 0, d; the gap d − 0.5 between neighbours is half the 16-NN radius.
+/// Patch and component i for capsule i.
+SyntheticCloud MakeFingers(const SyntheticOptions& o);
+/// The server's built-in demo: the CSG solid without its bottom face, so the bottom rim is an
+/// open boundary (patch 0 is absent); sharp edges, a cylinder and a cone.
 SyntheticCloud MakeDemoSolid(const SyntheticOptions& o);
 
 /// The names MakeShape knows, in a fixed order.
