@@ -31,13 +31,18 @@ struct Stage {
   std::vector<Eigen::Vector3f> reference;  // per umbrella: the normal its ring was sorted about
 };
 
-// Unit normal of a ring: the sum of its face normals (they all face along the reference normal).
+// Unit normal of a ring: its face normals (all facing along the reference normal) weighted by
+// their angle at p, which unlike area weighting does not let one large triangle dominate.
 Eigen::Vector3d RingNormal(const Points& points, PointId p, const Onering& ring) {
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
   const Eigen::Vector3d& P = points[p];
   for (int j = 0; j < ring.size; ++j) {
     if (ring.open[j]) continue;
-    sum += (points[ring.ids[j]] - P).cross(points[ring.ids[(j + 1) % ring.size]] - P);
+    const Eigen::Vector3d a = points[ring.ids[j]] - P,
+                          b = points[ring.ids[(j + 1) % ring.size]] - P;
+    const Eigen::Vector3d c = a.cross(b);
+    const double len = c.norm();
+    if (len > 0) sum += std::atan2(len, a.dot(b)) / len * c;
   }
   const double len = sum.norm();
   return len > 0 ? Eigen::Vector3d(sum / len) : ring.normal;
