@@ -9,7 +9,8 @@ foreach(src ${PTSIL_SERVICE_TESTS})
     GTest::gtest GTest::gtest_main ptsil_build_flags)
   target_compile_definitions(${target} PRIVATE
     PTSIL_CLIENT_BINARY="$<TARGET_FILE:ptsil-client>"
-    PTSIL_SERVER_BINARY="$<TARGET_FILE:ptsil-server>")
+    PTSIL_SERVER_BINARY="$<TARGET_FILE:ptsil-server>"
+    PTSIL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   add_dependencies(${target} ptsil-client ptsil-server)
   gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service TIMEOUT 300)
 endforeach()
