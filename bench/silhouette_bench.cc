@@ -3,6 +3,7 @@
 // thresholding measured in the same run. A program that prints a table, not a test.
 //
 //   ptsil-bench-silhouette [--n 1000000] [--shape sphere] [--uniform] [--naive] [--threads 0]
+//                          [--leaf 8]
 //
 // Brute force is timed twice: in input order and in spatial (Morton) order, which is kinder to
 // the caches; ratios are against the faster of the two.
@@ -49,7 +50,7 @@ int main(int argc, char** argv) {
   std::size_t n = 1000000;
   std::string shape = "sphere";
   bool naive = false, uniform = false;
-  int threads = 0;
+  int threads = 0, leaf = 8;
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--n") && i + 1 < argc) {
       n = std::strtoull(argv[++i], nullptr, 10);
@@ -59,10 +60,13 @@ int main(int argc, char** argv) {
       uniform = true;
     } else if (!std::strcmp(argv[i], "--naive")) {
       naive = true;
+    } else if (!std::strcmp(argv[i], "--leaf") && i + 1 < argc) {
+      leaf = std::atoi(argv[++i]);
     } else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) {
       threads = std::atoi(argv[++i]);
     } else {
-      std::fprintf(stderr, "usage: %s [--n N] [--shape NAME] [--naive] [--threads T]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--n N] [--shape NAME] [--naive] [--threads T] [--leaf L]\n",
+                   argv[0]);
       return 2;
     }
   }
@@ -91,6 +95,7 @@ int main(int argc, char** argv) {
   const Points& points = cloud.points;
   HoughOctreeOptions ho;
   ho.threads = threads;
+  ho.leaf_size = leaf;
   auto b0 = Clock::now();
   const HoughOctree index(points, umbrellas, ho);
   auto b1 = Clock::now();
