@@ -16,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "commands.h"
 #include "ptsil/client.h"
 #include "ptsil/error.h"
 #include "ptsil/io.h"
@@ -462,7 +463,7 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
-      std::cout << kUsage;
+      std::cout << kUsage << ptsil::cli::kPictureUsage;
       return 0;
     } else if (a == "--server") {
       if (i + 1 >= argc) UsageError("--server needs HOST:PORT");
@@ -476,6 +477,9 @@ int main(int argc, char** argv) {
   }
   try {
     ptsil::Client client(server);
+    if (views_file && ptsil::cli::HasOption(rest, "--render-dir")) {
+      return ptsil::cli::RenderViews(client, *views_file, rest);
+    }
     if (views_file) return StreamViews(client, *views_file, rest);
     if (rest.empty()) UsageError("no command given");
     const std::string command = rest[0];
@@ -484,7 +488,11 @@ int main(int argc, char** argv) {
     if (command == "list") return List(client, rest);
     if (command == "info") return Info(client, rest);
     if (command == "delete") return Delete(client, rest);
+    if (command == "export" && ptsil::cli::HasOption(rest, "--lines")) {
+      return ptsil::cli::ExportLines(client, rest);
+    }
     if (command == "export") return Export(client, rest);
+    if (command == "render") return ptsil::cli::Render(client, rest);
     UsageError("unknown command '" + command + "'");
   } catch (const Failure& f) {
     std::cerr << "ptsil-client: " << f.message << "\n";
