@@ -15,6 +15,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <functional>
 #include <random>
 #include <sstream>
@@ -155,17 +156,42 @@ Points Cube(std::size_t n, std::uint64_t seed) {
   return points;
 }
 
-double Seconds(const std::function<void()>& f) {
-  const auto start = std::chrono::steady_clock::now();
-  f();
-  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+double CpuSeconds() {
+  timespec t;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return t.tv_sec + 1e-9 * t.tv_nsec;
 }
 
-// The best of `repeats` runs.
-double Best(int repeats, const std::function<void()>& f) {
-  double best = 1e300;
-  for (int r = 0; r < repeats; ++r) best = std::min(best, Seconds(f));
+// Wall and process CPU seconds of the fastest of `repeats` runs. The CPU time shows how much of
+// the machine the run actually got: on a shared machine, cpu_s / (wall_s * threads) well below 1
+// means the wall times are inflated by other load.
+struct Timing {
+  double wall_s = 1e300;
+  double cpu_s = 0;
+};
+
+Timing Best(int repeats, const std::function<void()>& f) {
+  Timing best;
+  for (int r = 0; r < repeats; ++r) {
+    const double cpu = CpuSeconds();
+    const auto start = std::chrono::steady_clock::now();
+    f();
+    const double wall =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    if (wall < best.wall_s) best = {wall, CpuSeconds() - cpu};
+  }
   return best;
+}
+
+std::string LoadAverage() {
+  std::FILE* f = std::fopen("/proc/loadavg", "r");
+  if (!f) return "?";
+  char buffer[64] = {0};
+  const bool ok = std::fgets(buffer, sizeof buffer, f) != nullptr;
+  std::fclose(f);
+  if (!ok) return "?";
+  std::string text = buffer;
+  return text.substr(0, text.find(' '));
 }
 
 // The reference point for ComputeKnn: nanoflann's own result set on a tree over the points in
@@ -180,7 +206,7 @@ struct InputOrderCloud {
   }
 };
 
-double PlainNanoflannSeconds(const Points& points, int k, int threads, int repeats) {
+Timing PlainNanoflann(const Points& points, int k, int threads, int repeats) {
   using Tree = nanoflann::KDTreeSingleIndexAdaptor<
       nanoflann::L2_Simple_Adaptor<double, InputOrderCloud, double, std::uint32_t>, InputOrderCloud,
       3, std::uint32_t>;
@@ -264,11 +290,13 @@ std::string Count(double v) {
 int main(int argc, char** argv) {
   const Flags flags = ParseFlags(argc, argv);
   const bool umbrellas = PTSIL_BENCH_HAVE_UMBRELLAS && !flags.knn_only;
-  std::printf("# ptsil preprocessing: k = %d, best of %d, %d hardware threads%s\n", flags.k,
-              flags.repeats, ptsil::ResolveThreads(0),
+  std::printf("# ptsil preprocessing: k = %d, best of %d, %d hardware threads, load average %s%s\n",
+              flags.k, flags.repeats, ptsil::ResolveThreads(0), LoadAverage().c_str(),
               PTSIL_BENCH_HAVE_UMBRELLAS ? "" : " (built without BuildUmbrellas)");
+  // cpu_use: CPU seconds / (wall seconds x threads) of kNN + umbrellas; near 1 when the run had
+  // its cores to itself.
   Table main_table({"shape", "n", "threads", "knn_s", "umbrellas_s", "pca_s", "total_s",
-                    "points_per_s", "umbrellas/knn"},
+                    "points_per_s", "umbrellas/knn", "cpu_use"},
                    flags.markdown);
   Table baseline_table({"shape", "n", "threads", "nanoflann_input_order_s", "knn_s", "speedup"},
                        flags.markdown);
@@ -282,39 +310,41 @@ int main(int argc, char** argv) {
           knn_options.k = flags.k;
           knn_options.threads = static_cast<int>(threads);
           ptsil::KnnGraph knn;
-          const double knn_s =
+          const Timing knn_t =
               Best(flags.repeats, [&] { knn = ptsil::ComputeKnn(points, knn_options); });
-          double umbrellas_s = 0;
+          Timing umbrellas_t{0, 0};
 #if PTSIL_BENCH_HAVE_UMBRELLAS
           if (umbrellas) {
             ptsil::UmbrellaOptions options;
             options.k = flags.k;
             options.threads = static_cast<int>(threads);
-            umbrellas_s = Best(flags.repeats, [&] { ptsil::BuildUmbrellas(points, knn, options); });
+            umbrellas_t = Best(flags.repeats, [&] { ptsil::BuildUmbrellas(points, knn, options); });
           }
 #endif
-          double pca_s = 0;
+          Timing pca_t{0, 0};
           if (flags.pca) {
             ptsil::PcaOptions options;
             options.threads = static_cast<int>(threads);
-            pca_s = Best(flags.repeats, [&] { ptsil::ComputePca(points, knn, options); });
+            pca_t = Best(flags.repeats, [&] { ptsil::ComputePca(points, knn, options); });
           }
-          const double total_s = knn_s + umbrellas_s;
-          main_table.Add({shape, Count(n), std::to_string(threads), Fixed(knn_s, 3),
-                          umbrellas ? Fixed(umbrellas_s, 3) : "-",
-                          flags.pca ? Fixed(pca_s, 3) : "-", Fixed(total_s, 3), Count(n / total_s),
-                          umbrellas ? Fixed(umbrellas_s / knn_s, 2) : "-"});
+          const double total_s = knn_t.wall_s + umbrellas_t.wall_s;
+          const double cpu_use = (knn_t.cpu_s + umbrellas_t.cpu_s) / (total_s * threads);
+          main_table.Add(
+              {shape, Count(n), std::to_string(threads), Fixed(knn_t.wall_s, 3),
+               umbrellas ? Fixed(umbrellas_t.wall_s, 3) : "-",
+               flags.pca ? Fixed(pca_t.wall_s, 3) : "-", Fixed(total_s, 3), Count(n / total_s),
+               umbrellas ? Fixed(umbrellas_t.wall_s / knn_t.wall_s, 2) : "-", Fixed(cpu_use, 2)});
           if (flags.baseline) {
-            const double plain_s =
-                PlainNanoflannSeconds(points, flags.k, static_cast<int>(threads), flags.repeats);
-            baseline_table.Add({shape, Count(n), std::to_string(threads), Fixed(plain_s, 3),
-                                Fixed(knn_s, 3), Fixed(plain_s / knn_s, 2)});
+            const Timing plain =
+                PlainNanoflann(points, flags.k, static_cast<int>(threads), flags.repeats);
+            baseline_table.Add({shape, Count(n), std::to_string(threads), Fixed(plain.wall_s, 3),
+                                Fixed(knn_t.wall_s, 3), Fixed(plain.wall_s / knn_t.wall_s, 2)});
           }
           for (long leaf : flags.leaf_sizes) {
             knn_options.leaf_size = static_cast<int>(leaf);
-            const double s = Best(flags.repeats, [&] { ptsil::ComputeKnn(points, knn_options); });
-            leaf_table.Add(
-                {shape, Count(n), std::to_string(threads), std::to_string(leaf), Fixed(s, 3)});
+            const Timing t = Best(flags.repeats, [&] { ptsil::ComputeKnn(points, knn_options); });
+            leaf_table.Add({shape, Count(n), std::to_string(threads), std::to_string(leaf),
+                            Fixed(t.wall_s, 3)});
           }
         }
       }
@@ -333,5 +363,6 @@ int main(int argc, char** argv) {
     std::printf("\n# kNN time by k-d tree leaf size\n");
     leaf_table.Print();
   }
+  std::printf("\n# load average at the end: %s\n", LoadAverage().c_str());
   return 0;
 }
