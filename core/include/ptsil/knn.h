@@ -31,13 +31,14 @@ struct KnnGraph {
   const float* RowDistances(PointId i) const { return distances.data() + std::size_t(i) * k; }
 };
 
-/// Builds the kNN graph with a nanoflann k-d tree, querying points in Morton order on
-/// options.threads threads. The graph is exact: row i holds the k smallest (distance, id) pairs
-/// over all other points, whatever the thread count or leaf size. Clouds of 0 or 1 points give
-/// k = 0 and no neighbours. `progress` is called about every few thousand points, from worker
-/// threads but never concurrently; returning false makes ComputeKnn throw Error(kCancelled).
-/// Throws Error(kInvalidArgument) for k < 1, leaf_size < 1, non-finite points (naming the first
-/// one) or a bounding box so large that squared distances overflow.
+/// Builds the kNN graph with a nanoflann k-d tree over the points in Morton order, querying them
+/// in the tree's leaf order (spatially coherent) on options.threads threads. The graph is exact:
+/// row i holds the k smallest (distance, id) pairs over all other points, whatever the thread count
+/// or leaf size. Clouds of 0 or 1 points give k = 0 and no neighbours. `progress` is called about
+/// every few thousand points, from worker threads but never concurrently; returning false makes
+/// ComputeKnn throw Error(kCancelled). Throws Error(kInvalidArgument) for k < 1, leaf_size < 1,
+/// non-finite points (naming the first one) or a bounding box so large that squared distances
+/// overflow.
 KnnGraph ComputeKnn(const Points& points, const KnnOptions& options = {},
                     const ProgressFn& progress = {});
 
