@@ -3,8 +3,8 @@
 # starts the server with its built-in demo dataset on a free loopback port (data under ./out/),
 # waits until demo is READY, streams the orbit in deploy/views/orbit.txt with
 # `ptsil-client --stream-views ... --arcs`, exports the demo's umbrellas as a PLY, prints a
-# summary, stops the server and prints where the outputs went. Idempotent: every run rebuilds
-# incrementally and overwrites ./out/demo-*.
+# summary, renders pictures and exports lines of one view, stops the server and prints where the
+# outputs went. Idempotent: every run rebuilds incrementally and overwrites ./out/demo-*.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${PTSIL_BUILD_DIR:-$root/build}"
@@ -89,10 +89,26 @@ summary() {
 }
 summary
 
+# Pictures from one orbit view (its fov widened to 50° to fit the whole solid): the paper's
+# Figure 12 layout (normal thresholding left, SGS right) and an SGS picture with every layer; the
+# boundary, sharp-feature and silhouette lines of that view as a PLY for MeshLab / CloudCompare.
+picture_view="$(grep -v '^#' "$views" | sed -n '10p' | awk '{$10 = 50; print}')"
+compare_png="$out/demo-compare.png"
+sgs_png="$out/demo-sgs.png"
+lines_ply="$out/demo-lines.ply"
+echo
+"$client_bin" render --dataset demo --view "$picture_view" --compare --size 1000x460 \
+  --out "$compare_png"
+"$client_bin" render --dataset demo --view "$picture_view" --size 640x520 --out "$sgs_png"
+"$client_bin" export demo --lines "$lines_ply" --view "$picture_view"
+
 stop_server
 trap - EXIT
 echo
 echo "demo: outputs"
+echo "  $compare_png  normal thresholding (left) vs SGS (right), one orbit view"
+echo "  $sgs_png      SGS silhouette, consensus arcs, boundary and features"
+echo "  $lines_ply    boundary, sharp-feature and silhouette lines (PLY edges)"
 echo "  $stream   one JSON object per view (deltas, arcs, latency)"
 echo "  $ply             the demo cloud with normals, boundary, feature, umbrella triangles"
 echo "  $log      the server log"

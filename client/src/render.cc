@@ -397,7 +397,8 @@ void RenderPicture(const std::string& path, const Scene& scene, const Camera& ca
     CheckArcs(p.arcs, n, "arcs");
   }
 
-  const double scale = h / 600.0;
+  // Markers scale with the height, but never below what stays visible in a small picture.
+  const double scale = std::max(0.75, h / 600.0);
   const int panel_w = w / static_cast<int>(panels.size());
   const bool captions =
       std::any_of(panels.begin(), panels.end(), [](const Panel& p) { return !p.caption.empty(); });
