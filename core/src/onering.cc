@@ -342,13 +342,10 @@ Onering KeepLargestFan(const PointId* ids, const std::uint8_t* open, int m,
 }
 
 Onering SortedFan(const Points& points, PointId p, const PointId* candidates, int count,
-                  const Eigen::Vector3d& normal, double phi) {
+                  const Eigen::Vector3d& normal) {
   Fan fan(points, p, normal);
   fan.Init(candidates, count);
-  const double cos_phi = std::cos(phi);
-  for (int j = 0; j < fan.size(); ++j) {
-    fan.open_[j] = fan.size() < 2 || fan.Gap(j) > kPi || fan.AngleAtPExceeds(j, cos_phi);
-  }
+  for (int j = 0; j < fan.size(); ++j) fan.open_[j] = fan.size() < 2 || fan.Gap(j) > kPi;
   return KeepLargestFan(fan.ids_, fan.open_, fan.size(), normal);
 }
 

@@ -820,16 +820,20 @@ double KnnRadius16(double density) { return std::sqrt(16.0 / (kPi * density)); }
 Shape TwoSheets(std::size_t n) {
   Shape s;
   s.name = "two_sheets";
-  // The gap is half the 16-NN radius of one sheet (n / 2 samples on a unit square): each point's
-  // 16 neighbours then reach into the other sheet.
-  const double gap = 0.5 * KnnRadius16(0.5 * static_cast<double>(n));
+  // Sheet 0 is the unit square, sheet 1 the square inset by 0.1 on every side, so its rim lies
+  // over sheet 0's interior (a boundary approaching another sheet, §4.5). The gap is 0.75 of the
+  // 16-NN radius: about half of each point's 16 neighbours lie on the other sheet, yet the gap
+  // stays above the sample spacing (≈ 1.7 spacings), as the sampling condition of §4.1 requires
+  // (spacing small against the local feature size, here half the gap).
+  const double inset = 0.1, area1 = (1 - 2 * inset) * (1 - 2 * inset);
+  const double gap = 0.75 * KnnRadius16(static_cast<double>(n) / (1 + area1));
   for (int sheet = 0; sheet < 2; ++sheet) {
-    const double z = sheet * gap;
+    const double z = sheet * gap, lo = sheet * inset, hi = 1 - sheet * inset;
     s.normals.push_back(Constant(Vector3d::UnitZ()));
-    Piece piece = Rectangle(sheet, 2, z, 0, 1, 0, 1, 1.0);
+    Piece piece = Rectangle(sheet, 2, z, lo, hi, lo, hi, (hi - lo) * (hi - lo));
     piece.component = sheet;
     s.pieces.push_back(piece);
-    const Vector3d c[4] = {{0, 0, z}, {1, 0, z}, {1, 1, z}, {0, 1, z}};
+    const Vector3d c[4] = {{lo, lo, z}, {hi, lo, z}, {hi, hi, z}, {lo, hi, z}};
     for (int k = 0; k < 4; ++k) {
       s.curves.push_back(Segment(c[k], c[(k + 1) % 4], Bit(sheet), true, sheet));
       s.corners.push_back({c[k], Bit(sheet), sheet});
@@ -839,8 +843,9 @@ Shape TwoSheets(std::size_t n) {
 }
 
 // Fingers: three capsules (cylinders closed by hemispherical caps; smooth, so one patch each),
-// axes along z through x = -d, 0, d, radius 0.25, cylinder length 1.5, with gaps of half the
-// 16-NN radius between neighbouring capsules.
+// axes along z through x = -d, 0, d, radius 0.25, cylinder length 1.5, with gaps of 0.75 of the
+// 16-NN radius between neighbouring capsules (closer than the kNN radius, wider than the spacing,
+// as for the two sheets).
 constexpr double kFingerR = 0.25, kFingerHalfLength = 0.75;
 
 Shape Fingers(std::size_t n) {
@@ -848,7 +853,7 @@ Shape Fingers(std::size_t n) {
   s.name = "fingers";
   const double capsule_area =
       kTwoPi * kFingerR * 2 * kFingerHalfLength + 4 * kPi * kFingerR * kFingerR;
-  const double gap = 0.5 * KnnRadius16(static_cast<double>(n) / (3 * capsule_area));
+  const double gap = 0.75 * KnnRadius16(static_cast<double>(n) / (3 * capsule_area));
   for (int f = 0; f < 3; ++f) {
     const double cx = (f - 1) * (2 * kFingerR + gap);
     s.normals.push_back([cx](const Vector3d& p) {

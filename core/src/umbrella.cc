@@ -196,6 +196,10 @@ class Builder {
     const Eigen::Vector3d& P = points_[p];
     const double sin_omega = std::sin(o_.omega), cos_omega = std::cos(o_.omega);
     bool tried[kMaxRing] = {};
+    // The normals the existing umbrellas' faces actually have (a reference normal can be tilted
+    // when t_G spans two sheets).
+    Eigen::Vector3d actual[kMaxUmbrellas];
+    for (int a = 0; a < out.count; ++a) actual[a] = RingNormal(points_, p, out.rings[a]);
     while (out.count < kMaxUmbrellas) {
       if (out.count > 0 && !HasOpenBoundary(out)) break;
       // The closest trustworthy neighbour whose normal no existing umbrella already covers.
@@ -205,7 +209,7 @@ class Builder {
         const Eigen::Vector3d n = lender_normal_[nbrs[i]].cast<double>();
         bool covered = false;
         for (int a = 0; a < out.count && !covered; ++a)
-          covered = std::abs(n.dot(out.rings[a].normal)) > cos_omega;
+          covered = std::abs(n.dot(actual[a])) > cos_omega;
         if (covered) {
           tried[i] = true;
           continue;
@@ -231,7 +235,7 @@ class Builder {
           const Onering& r = out.rings[a];
           const bool end = IsEnd(r, cands[c]);
           on_boundaries += end;
-          if (!end && std::abs(r.normal.dot(d)) < sin_omega * len) reject = true;
+          if (!end && std::abs(actual[a].dot(d)) < sin_omega * len) reject = true;
           if (!end && r.Find(cands[c]) >= 0) reject = true;
         }
         if (!reject && on_boundaries < 2) cands[kept++] = cands[c];
@@ -245,6 +249,7 @@ class Builder {
         if (ring.size <= fewest) continue;
         out.count = 0;
       }
+      actual[out.count] = RingNormal(points_, p, ring);
       out.rings[out.count++] = ring;
       if (ring.IsComplete()) break;
     }
@@ -277,7 +282,11 @@ class Builder {
   // reciprocal edges for points with a single umbrella.
   void EnforceBoundaries(const Stage& s2, PointId p, LocalUmbrellas& out) {
     Load(s2, p, out);
-    if (out.count != 1) return;  // none, or several partial umbrellas: accepted as they are
+    if (out.count >= 2) {
+      DropUnreciprocated(s2, p, out);
+      return;  // several partial umbrellas with consistent boundaries are accepted (§4.5)
+    }
+    if (out.count != 1) return;
     Onering& ring = out.rings[0];
     const bool complete = ring.IsComplete();
     if (complete && incoming_[p] < 2) return;
@@ -332,7 +341,7 @@ class Builder {
       for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
       for (int i = 0; i < num_incoming; ++i)
         if (ring.Find(incoming[i]) < 0 && count < kMaxRing) cands[count++] = incoming[i];
-      Onering fan = SortedFan(points_, p, cands, count, ring.normal, o_.phi);
+      Onering fan = SortedFan(points_, p, cands, count, ring.normal);
       if (fan.size < 3) return;
       // The old gap lies between the old end and start; open the incoming pair around it.
       const int old_end = fan.Find(ring.ids[ring.size - 1]);
@@ -368,8 +377,36 @@ class Builder {
     for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
     for (int i = 0; i < k_ && count < kMaxRing; ++i)
       if (ring.Find(nbrs[i]) < 0 && InRings(s2, nbrs[i], p)) cands[count++] = nbrs[i];
-    Onering filled = SortedFan(points_, p, cands, count, ring.normal, o_.phi);
+    Onering filled = SortedFan(points_, p, cands, count, ring.normal);
     if (filled.NumFaces() >= ring.NumFaces()) ring = filled;
+  }
+
+  // A partial umbrella none of whose own vertices (those it does not share as boundary vertices
+  // with another umbrella of p) has p in its umbrellas lies on another sheet: a spurious
+  // reciprocal configuration (§4.5), typically from a Gabriel triangle spanning two close sheets
+  // at a boundary. Such umbrellas are removed.
+  void DropUnreciprocated(const Stage& s2, PointId p, LocalUmbrellas& out) const {
+    bool keep[kMaxUmbrellas];
+    int kept = 0;
+    for (int a = 0; a < out.count; ++a) {
+      const Onering& r = out.rings[a];
+      int own = 0, reciprocal = 0;
+      for (int j = 0; j < r.size; ++j) {
+        bool shared = false;
+        for (int b = 0; b < out.count && !shared; ++b)
+          shared = b != a && IsEnd(out.rings[b], r.ids[j]);
+        if (shared) continue;
+        ++own;
+        reciprocal += InRings(s2, r.ids[j], p);
+      }
+      keep[a] = own < 2 || reciprocal > 0;
+      kept += keep[a];
+    }
+    if (kept == 0 || kept == out.count) return;
+    int n = 0;
+    for (int a = 0; a < out.count; ++a)
+      if (keep[a]) out.rings[n++] = out.rings[a];
+    out.count = n;
   }
 
   // Orders a point's umbrellas by size (the main one first) and orients them consistently

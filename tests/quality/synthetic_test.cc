@@ -51,10 +51,15 @@ PatchDef UnitSphere(std::function<bool(const Vector3d&)> inside) {
           [](const Vector3d& p) { return Vector3d(2 * p); }, inside};
 }
 
-double TwoSheetsGap(std::size_t n) { return 0.5 * std::sqrt(16.0 / (kPiD * (n / 2.0))); }
+// Sheet 0 is [0,1]², sheet 1 is [0.1,0.9]² at height gap.
+constexpr double kSheetInset = 0.1;
+double TwoSheetsGap(std::size_t n) {
+  const double area = 1 + (1 - 2 * kSheetInset) * (1 - 2 * kSheetInset);
+  return 0.75 * std::sqrt(16.0 / (kPiD * (n / area)));
+}
 double FingersGap(std::size_t n) {
   const double area = 2 * kPiD * 0.25 * 1.5 + 4 * kPiD * 0.25 * 0.25;
-  return 0.5 * std::sqrt(16.0 / (kPiD * (n / (3 * area))));
+  return 0.75 * std::sqrt(16.0 / (kPiD * (n / (3 * area))));
 }
 
 // The CSG solid as documented in synthetic.cc: box [-1,1]x[-1,1]x[0,0.8], groove along x
@@ -137,7 +142,10 @@ std::vector<PatchDef> PatchesOf(const std::string& name, std::size_t n) {
     const double gap = TwoSheetsGap(n);
     std::vector<PatchDef> v;
     for (double z : {0.0, gap}) {
-      v.push_back(Plane(2, z, [=](const Vector3d& p) { return InBox(p, {0, 0, z}, {1, 1, z}); }));
+      const double lo = z > 0 ? kSheetInset : 0, hi = 1 - lo;
+      v.push_back(Plane(2, z, [=](const Vector3d& p) {
+        return InBox(p, {lo, lo, z}, {hi, hi, z});
+      }));
     }
     return v;
   }
@@ -334,9 +342,12 @@ TEST(Synthetic, ComponentsSeparateSheetsAndFingers) {
     ++per[sheets.component[i]];
     EXPECT_EQ(sheets.points[i].z(), sheets.component[i] ? gap : 0.0);
   }
-  EXPECT_NEAR(per[0], per[1], 0.05 * 4000);
-  // The gap is below the 16-NN radius: the sheets are closer than the kNN neighbourhoods.
-  EXPECT_LT(gap, 4 * sheets.spacing);
+  // Samples split by area: 1 and 0.64.
+  EXPECT_NEAR(per[1] / static_cast<double>(per[0]), 0.64, 0.05);
+  // The gap is below the 16-NN radius (the sheets are closer than the kNN neighbourhoods) and
+  // above the sample spacing.
+  EXPECT_LT(gap, 2.3 * sheets.spacing);
+  EXPECT_GT(gap, 1.2 * sheets.spacing);
   const SyntheticCloud fingers = MakeFingers(Options(4000, Sampling::kBlueNoise));
   for (std::size_t i = 0; i < fingers.points.size(); ++i) {
     ASSERT_LT(fingers.component[i], 3);

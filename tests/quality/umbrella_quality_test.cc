@@ -271,35 +271,36 @@ using Record = std::map<std::string, double>;     // metric name -> recorded val
 
 // The uniform-random figures as the suite printed them, rounded to 2 decimals towards the
 // lenient side (at-least figures down, at-most figures up). A run may be better, never worse.
-// Measured on 2026-12-13, do not raise.
+// Measured on 2026-12-13 after the two-sheet and finger gaps became 0.75 of the 16-NN radius and
+// the reciprocity check of §4.5 was extended to multi-umbrella points; do not raise.
 const std::map<Key, Record>& RecordedUniform() {
   static const std::map<Key, Record> table = {
-      {{"sphere", 4000}, {{"one_complete_pct", 71.70}, {"median_ratio_vs_pca", 1.64}}},
-      {{"sphere", 16000}, {{"one_complete_pct", 71.42}, {"median_ratio_vs_pca", 1.66}}},
-      {{"torus", 4000}, {{"one_complete_pct", 70.82}, {"median_ratio_vs_pca", 1.13}}},
-      {{"torus", 16000}, {{"one_complete_pct", 71.88}, {"median_ratio_vs_pca", 1.13}}},
+      {{"sphere", 4000}, {{"one_complete_pct", 71.70}, {"median_ratio_vs_pca", 0.91}}},
+      {{"sphere", 16000}, {{"one_complete_pct", 71.42}, {"median_ratio_vs_pca", 0.93}}},
+      {{"torus", 4000}, {{"one_complete_pct", 70.47}, {"median_ratio_vs_pca", 0.68}}},
+      {{"torus", 16000}, {{"one_complete_pct", 71.88}, {"median_ratio_vs_pca", 0.68}}},
       {{"disk", 4000}, {{"missed_pct", 11.01}, {"extra_pct", 320.45}}},
       {{"disk", 16000}, {{"missed_pct", 11.10}, {"extra_pct", 649.55}}},
       {{"saddle", 4000}, {{"missed_pct", 16.80}, {"extra_pct", 238.03}}},
       {{"saddle", 16000}, {{"missed_pct", 13.22}, {"extra_pct", 531.93}}},
-      {{"hemisphere", 4000}, {{"missed_pct", 14.84}, {"extra_pct", 463.99}}},
+      {{"hemisphere", 4000}, {{"missed_pct", 14.84}, {"extra_pct", 463.14}}},
       {{"hemisphere", 16000}, {{"missed_pct", 17.49}, {"extra_pct", 980.60}}},
       {{"cube", 4000},
-       {{"edge_pct", 54.66}, {"corner_pct", 0.00}, {"smooth_pct", 68.79}, {"spanning_pct", 5.99}}},
+       {{"edge_pct", 50.00}, {"corner_pct", 0.00}, {"smooth_pct", 69.00}, {"spanning_pct", 5.29}}},
       {{"cube", 16000},
-       {{"edge_pct", 52.28}, {"corner_pct", 12.50}, {"smooth_pct", 70.28}, {"spanning_pct", 2.76}}},
+       {{"edge_pct", 50.16}, {"corner_pct", 0.00}, {"smooth_pct", 70.31}, {"spanning_pct", 2.44}}},
       {{"csg", 4000},
-       {{"edge_pct", 48.24}, {"corner_pct", 0.00}, {"smooth_pct", 69.28}, {"spanning_pct", 7.85}}},
+       {{"edge_pct", 45.90}, {"corner_pct", 8.33}, {"smooth_pct", 69.28}, {"spanning_pct", 7.14}}},
       {{"csg", 16000},
-       {{"edge_pct", 52.94}, {"corner_pct", 0.00}, {"smooth_pct", 70.51}, {"spanning_pct", 3.89}}},
+       {{"edge_pct", 49.20}, {"corner_pct", 0.00}, {"smooth_pct", 70.62}, {"spanning_pct", 3.55}}},
       {{"two_sheets", 4000},
-       {{"mixing_faces", 1884.00}, {"ours_median_deg", 0.00}, {"ours_p90_deg", 33.94}}},
+       {{"mixing_faces", 102.00}, {"ours_median_deg", 0.00}, {"ours_p90_deg", 0.00}}},
       {{"two_sheets", 16000},
-       {{"mixing_faces", 6396.00}, {"ours_median_deg", 0.00}, {"ours_p90_deg", 24.45}}},
+       {{"mixing_faces", 388.00}, {"ours_median_deg", 0.00}, {"ours_p90_deg", 0.00}}},
       {{"fingers", 4000},
-       {{"mixing_faces", 89.00}, {"ours_median_deg", 3.02}, {"ours_p90_deg", 7.26}}},
+       {{"mixing_faces", 3.00}, {"ours_median_deg", 1.82}, {"ours_p90_deg", 4.99}}},
       {{"fingers", 16000},
-       {{"mixing_faces", 349.00}, {"ours_median_deg", 1.46}, {"ours_p90_deg", 3.40}}},
+       {{"mixing_faces", 12.00}, {"ours_median_deg", 0.87}, {"ours_p90_deg", 2.27}}},
   };
   return table;
 }

@@ -54,11 +54,11 @@ Onering BuildOnering(const Points& points, PointId p, const PointId* candidates,
 Onering KeepLargestFan(const PointId* ids, const std::uint8_t* open, int m,
                        const Eigen::Vector3d& normal);
 
-/// The candidates sorted counter-clockwise about `normal`, open only at convex (angular gap over
-/// π) and concave (angle at p over φ) boundaries: no removal, flips or circumradius test. Used by
-/// the boundary-consistency pass (§4.5), which fills spurious boundaries with reciprocal edges.
+/// The candidates sorted counter-clockwise about `normal`, open only at angular gaps over π: no
+/// removal, flips, concave or circumradius tests. Used by the boundary-consistency pass (§4.5),
+/// which fills spurious boundaries with reciprocal edges where the φ and γ assumptions fail.
 Onering SortedFan(const Points& points, PointId p, const PointId* candidates, int count,
-                  const Eigen::Vector3d& normal, double phi);
+                  const Eigen::Vector3d& normal);
 
 /// Circumradius of the triangle (a, b, c); infinity when degenerate.
 double Circumradius(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c);
