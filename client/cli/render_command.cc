@@ -19,6 +19,7 @@
 namespace ptsil::cli {
 
 const char kPictureUsage[] = R"(
+Pictures and lines:
   render --dataset NAME --view "ex ey ez [tx ty tz [ux uy uz [fov_deg]]]" --out FILE.png|FILE.svg
          [--method sgs|threshold] [--threshold T] [--show points,silhouette,arcs,boundary,features]
          [--size WxH] [--compare]
