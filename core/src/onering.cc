@@ -11,7 +11,7 @@
 namespace ptsil {
 namespace {
 
-constexpr double kTwoPi = 2 * kPi;
+constexpr double kTurn = 2 * kPi, kHalfTurn = kPi;  // angles in the reference plane
 
 // Is the angle between a and b larger than the angle whose cosine is cos_limit?
 bool AngleExceeds(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double cos_limit) {
@@ -61,7 +61,7 @@ class Fan {
     m_ = 0;
     for (int i = 0; i < n; ++i) {
       if (m_ > 0 && entries[i].angle - angle_[m_ - 1] < 1e-12) continue;
-      if (m_ > 0 && i == n - 1 && angle_[0] + kTwoPi - entries[i].angle < 1e-12) continue;
+      if (m_ > 0 && i == n - 1 && angle_[0] + kTurn - entries[i].angle < 1e-12) continue;
       ids_[m_] = entries[i].id;
       d_[m_] = points_[entries[i].id] - p_;
       angle_[m_] = entries[i].angle;
@@ -76,9 +76,9 @@ class Fan {
 
   // Counter-clockwise angular gap of slot j in the reference plane, in (0, 2π].
   double Gap(int j) const {
-    if (m_ == 1) return kTwoPi;
+    if (m_ == 1) return kTurn;
     double g = angle_[Next(j)] - angle_[j];
-    if (g <= 0) g += kTwoPi;
+    if (g <= 0) g += kTurn;
     return g;
   }
   // Is the triangle's angle at p for slot j (3-D) larger than acos(cos_limit)?
@@ -97,8 +97,8 @@ class Fan {
   // Would the slot replacing slots a..b (a run ending at vertex after b) be a boundary?
   bool MergedIsBoundary(int from, int to, double cos_phi) const {
     double gap = angle_[to] - angle_[from];
-    if (gap <= 0) gap += kTwoPi;
-    return gap > kPi || AngleExceeds(d_[from], d_[to], cos_phi);
+    if (gap <= 0) gap += kTurn;
+    return gap > kHalfTurn || AngleExceeds(d_[from], d_[to], cos_phi);
   }
   bool MergedPasses(int from, int to, double cos_omega) const {
     const Eigen::Vector3d f = d_[from].cross(d_[to]);
@@ -195,7 +195,7 @@ void DelaunayFlips(Fan& fan, double cos_phi) {
   double score[kMaxRing];
   auto rescore = [&](int j) {
     const int a = fan.Prev(j), b = fan.Next(j);
-    if (fan.open_[a] || fan.open_[j] || fan.Gap(a) + fan.Gap(j) >= kPi) return kNoFlip;
+    if (fan.open_[a] || fan.open_[j] || fan.Gap(a) + fan.Gap(j) >= kHalfTurn) return kNoFlip;
     const Eigen::Vector3d& qa = fan.d_[a];
     const Eigen::Vector3d& qj = fan.d_[j];
     const Eigen::Vector3d& qb = fan.d_[b];
@@ -278,14 +278,14 @@ Onering BuildOnering(const Points& points, PointId p, const PointId* candidates,
   const double cos_phi = std::cos(options.phi);
 
   // Convex boundaries: angular gaps over π hold no triangle (Figure 8b).
-  for (int j = 0; j < fan.size(); ++j) fan.open_[j] = fan.Gap(j) > kPi;
+  for (int j = 0; j < fan.size(); ++j) fan.open_[j] = fan.Gap(j) > kHalfTurn;
   // Triangle removal (§4.2, Figure 9a).
   while (RemoveFailingTriangles(fan, cos_omega, cos_phi)) {
-    for (int j = 0; j < fan.size(); ++j) fan.open_[j] |= fan.Gap(j) > kPi;
+    for (int j = 0; j < fan.size(); ++j) fan.open_[j] |= fan.Gap(j) > kHalfTurn;
   }
   // Boundary detection before flipping (§4.3, Figure 8): convex and concave.
   for (int j = 0; j < fan.size(); ++j) {
-    if (fan.Gap(j) > kPi || fan.AngleAtPExceeds(j, cos_phi)) fan.open_[j] = 1;
+    if (fan.Gap(j) > kHalfTurn || fan.AngleAtPExceeds(j, cos_phi)) fan.open_[j] = 1;
   }
   DelaunayFlips(fan, cos_phi);  // Figure 9c
   // Large circumradii mark boundaries, and boundaries are enlarged through them (Figure 9d).
@@ -345,7 +345,7 @@ Onering SortedFan(const Points& points, PointId p, const PointId* candidates, in
                   const Eigen::Vector3d& normal) {
   Fan fan(points, p, normal);
   fan.Init(candidates, count);
-  for (int j = 0; j < fan.size(); ++j) fan.open_[j] = fan.size() < 2 || fan.Gap(j) > kPi;
+  for (int j = 0; j < fan.size(); ++j) fan.open_[j] = fan.size() < 2 || fan.Gap(j) > kHalfTurn;
   return KeepLargestFan(fan.ids_, fan.open_, fan.size(), normal);
 }
 

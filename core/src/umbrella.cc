@@ -69,9 +69,11 @@ bool HasOpenBoundary(const LocalUmbrellas& l) {
 
 // Runs `build(p, local)` for every point, in blocks of the spatial order, and stitches the
 // blocks' umbrellas in block order: the layout depends on the block size only, never on threads.
+// When `build` returns false the point keeps its umbrellas of `previous`, copied as they are.
 template <typename Build>
-Stage RunPass(const Points& points, const KnnGraph& knn, int threads, std::atomic<bool>& cancelled,
-              const std::function<void(std::size_t)>& report, Build&& build) {
+Stage RunPass(const Points& points, const KnnGraph& knn, const Stage* previous, int threads,
+              std::atomic<bool>& cancelled, const std::function<void(std::size_t)>& report,
+              Build&& build) {
   const std::size_t n = points.size();
   const std::size_t blocks = (n + kGrain - 1) / kGrain;
   struct Block {
@@ -91,7 +93,19 @@ Stage RunPass(const Points& points, const KnnGraph& knn, int threads, std::atomi
       for (std::size_t i = b * kGrain; i < end; ++i) {
         const PointId p = knn.spatial_order[i];
         local.count = 0;
-        build(p, local);
+        if (!build(p, local)) {
+          const Umbrellas& u = previous->u;
+          const std::uint32_t first = u.first_umbrella[p], count = u.umbrella_count[p];
+          for (std::uint32_t a = first; a < first + count; ++a) {
+            const std::uint32_t b = u.ring_begin[a], e = u.ring_begin[a + 1];
+            block.owner.push_back(p);
+            block.sizes.push_back(e - b);
+            block.ring.insert(block.ring.end(), u.ring.begin() + b, u.ring.begin() + e);
+            block.open.insert(block.open.end(), u.open.begin() + b, u.open.begin() + e);
+            block.reference.push_back(previous->reference[a]);
+          }
+          continue;
+        }
         for (int a = 0; a < local.count; ++a) {
           const Onering& r = local.rings[a];
           block.owner.push_back(p);
@@ -157,41 +171,30 @@ class Builder {
       : points_(points), knn_(knn), o_(options), k_(std::min(options.k, knn.k)) {}
 
   // Pass 1, CreateOnerings (Figure 5 lines 5–13): a one-ring on every trusted Gabriel plane.
-  void CreateOnering(PointId p, LocalUmbrellas& out) {
+  bool CreateOnering(PointId p, LocalUmbrellas& out) {
     const PointId* nbrs = knn_.Row(p);
     const GabrielTriangle tg = CanonicalGabrielTriangle(points_, p, nbrs, k_);
     r_tg_[p] = tg.valid ? tg.circumradius : 0;
     trusted_[p] = tg.valid && IsTrustworthy(points_, p, nbrs, k_, tg.normal, o_.omega);
-    if (!trusted_[p]) return;
+    if (!trusted_[p]) return true;
     PointId cands[kMaxRing];
     const int count = FilterNeighbours(points_, p, nbrs, k_, tg.normal, tg.circumradius, o_, cands);
     Onering ring = BuildOnering(points_, p, cands, count, tg.normal, tg.circumradius, o_);
-    if (ring.empty()) return;
+    if (ring.empty()) return true;
     out.rings[out.count++] = ring;
-  }
-
-  // After pass 1: which points can lend their normal (a single complete umbrella, §4.4).
-  void MarkTrustworthyNeighbours(const Stage& s1) {
-    const std::size_t n = points_.size();
-    lender_.assign(n, 0);
-    lender_normal_.assign(n, Eigen::Vector3f::Zero());
-    ParallelFor(n, o_.threads, 4096, [&](std::size_t b, std::size_t e) {
-      LocalUmbrellas l;
-      for (std::size_t p = b; p < e; ++p) {
-        if (s1.u.umbrella_count[p] != 1) continue;
-        Load(s1, static_cast<PointId>(p), l);
-        if (!l.rings[0].IsComplete()) continue;
-        lender_[p] = 1;
-        lender_normal_[p] = RingNormal(points_, static_cast<PointId>(p), l.rings[0]).cast<float>();
-      }
-    });
+    // Points with a single complete umbrella lend their normal in pass 2 (§4.4).
+    if (ring.IsComplete()) {
+      lender_[p] = 1;
+      lender_normal_[p] = RingNormal(points_, p, ring).cast<float>();
+    }
+    return true;
   }
 
   // Pass 2, FindMultiumbrellas (Figure 5 lines 19–30, §4.4): partial umbrellas on the normals of
   // the closest trustworthy neighbours, for points with an open boundary or no umbrella.
-  void FindMultiUmbrellas(const Stage& s1, PointId p, LocalUmbrellas& out) {
+  bool FindMultiUmbrellas(const Stage& s1, PointId p, LocalUmbrellas& out) {
+    if (lender_[p]) return false;  // a single complete umbrella stays as it is
     Load(s1, p, out);
-    if (out.count == 1 && out.rings[0].IsComplete()) return;
     const PointId* nbrs = knn_.Row(p);
     const Eigen::Vector3d& P = points_[p];
     const double sin_omega = std::sin(o_.omega), cos_omega = std::cos(o_.omega);
@@ -253,6 +256,7 @@ class Builder {
       out.rings[out.count++] = ring;
       if (ring.IsComplete()) break;
     }
+    return true;
   }
 
   // Per point after pass 2: how many neighbours have p as an unmatched boundary vertex.
@@ -280,17 +284,20 @@ class Builder {
 
   // Pass 3, EnforceBoundaries (Figure 5 lines 31–41, §4.5): boundary consistency through
   // reciprocal edges for points with a single umbrella.
-  void EnforceBoundaries(const Stage& s2, PointId p, LocalUmbrellas& out) {
+  // Returns false when p keeps its umbrellas of pass 2 unchanged.
+  bool EnforceBoundaries(const Stage& s2, PointId p, LocalUmbrellas& out) {
+    if (lender_[p] && incoming_[p] < 2) return false;  // the common case: nothing to check
     Load(s2, p, out);
     if (out.count >= 2) {
       DropUnreciprocated(s2, p, out);
-      return;  // several partial umbrellas with consistent boundaries are accepted (§4.5)
+      return true;  // several partial umbrellas with consistent boundaries are accepted (§4.5)
     }
-    if (out.count != 1) return;
+    if (out.count != 1) return false;
     Onering& ring = out.rings[0];
     const bool complete = ring.IsComplete();
-    if (complete && incoming_[p] < 2) return;
-    if (!complete && !IsSpurious(s2, p, ring)) return;  // both boundary edges are reciprocated
+    if (complete && incoming_[p] < 2) return false;
+    if (!complete && !IsSpurious(s2, p, ring))
+      return false;  // both boundary edges are reciprocated
     const PointId* nbrs = knn_.Row(p);
     // Neighbours whose umbrellas have p as an unmatched boundary vertex: incoming boundary edges.
     PointId incoming[kMaxRing];
@@ -305,7 +312,7 @@ class Builder {
       for (int j = 0; j < ring.size; ++j)
         for (int i = 0; i < num_incoming; ++i)
           if (ring.ids[j] == incoming[i]) pos[num_pos++] = j;
-      if (num_pos < 2) return;
+      if (num_pos < 2) return false;
       int best = -1, best_count = 0;
       for (int c = 0; c < num_pos; ++c) {
         const int a = pos[c], b = pos[(c + 1) % num_pos];
@@ -317,7 +324,7 @@ class Builder {
           best = c;
         }
       }
-      if (best < 0) return;
+      if (best < 0) return false;
       const int a = pos[best], b = pos[(best + 1) % num_pos];
       PointId ids[kMaxRing];
       std::uint8_t open[kMaxRing];
@@ -330,7 +337,7 @@ class Builder {
       }
       ring = KeepLargestFan(ids, open, m, ring.normal);
       out.count = ring.empty() ? 0 : 1;
-      return;
+      return true;
     }
 
     if (num_incoming >= 2) {
@@ -342,10 +349,10 @@ class Builder {
       for (int i = 0; i < num_incoming; ++i)
         if (ring.Find(incoming[i]) < 0 && count < kMaxRing) cands[count++] = incoming[i];
       Onering fan = SortedFan(points_, p, cands, count, ring.normal);
-      if (fan.size < 3) return;
+      if (fan.size < 3) return false;
       // The old gap lies between the old end and start; open the incoming pair around it.
       const int old_end = fan.Find(ring.ids[ring.size - 1]);
-      if (old_end < 0) return;
+      if (old_end < 0) return false;
       auto is_incoming = [&](PointId v) {
         for (int i = 0; i < num_incoming; ++i)
           if (incoming[i] == v) return true;
@@ -356,7 +363,7 @@ class Builder {
         a = (a + fan.size - 1) % fan.size;
       int b = (old_end + 1) % fan.size;
       for (int s = 0; s < fan.size && !is_incoming(fan.ids[b]); ++s) b = (b + 1) % fan.size;
-      if (a == b || !is_incoming(fan.ids[a]) || !is_incoming(fan.ids[b])) return;
+      if (a == b || !is_incoming(fan.ids[a]) || !is_incoming(fan.ids[b])) return false;
       PointId ids[kMaxRing];
       std::uint8_t open[kMaxRing];
       int m = 0;
@@ -367,7 +374,7 @@ class Builder {
       }
       ring = KeepLargestFan(ids, open, m, ring.normal);
       out.count = ring.empty() ? 0 : 1;
-      return;
+      return true;
     }
 
     // Case two without incoming boundary edges (Figure 10b): an isolated, spurious boundary,
@@ -379,6 +386,7 @@ class Builder {
       if (ring.Find(nbrs[i]) < 0 && InRings(s2, nbrs[i], p)) cands[count++] = nbrs[i];
     Onering filled = SortedFan(points_, p, cands, count, ring.normal);
     if (filled.NumFaces() >= ring.NumFaces()) ring = filled;
+    return true;
   }
 
   // A partial umbrella none of whose own vertices (those it does not share as boundary vertices
@@ -439,8 +447,12 @@ class Builder {
     }
   }
 
+  // Per point, each written only by the point's own task.
   std::vector<double> r_tg_;
   std::vector<std::uint8_t> trusted_;
+  std::vector<std::uint8_t> lender_;            // pass 1 made a single complete umbrella
+  std::vector<Eigen::Vector3f> lender_normal_;  // ... and this is its normal
+  std::vector<std::uint8_t> changed_;           // pass 3 changed the point's umbrellas
 
  private:
   bool InRings(const Stage& s, PointId q, PointId p) const {
@@ -474,8 +486,6 @@ class Builder {
   const KnnGraph& knn_;
   const UmbrellaOptions& o_;
   const int k_;
-  std::vector<std::uint8_t> lender_;
-  std::vector<Eigen::Vector3f> lender_normal_;
   std::vector<std::uint8_t> incoming_;
 };
 
@@ -554,18 +564,23 @@ Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const Umbrel
   Builder builder(points, knn, options);
   builder.r_tg_.assign(n, 0);
   builder.trusted_.assign(n, 0);
-  Stage s1 = RunPass(points, knn, options.threads, cancelled, report,
-                     [&](PointId p, LocalUmbrellas& l) { builder.CreateOnering(p, l); });
-  builder.MarkTrustworthyNeighbours(s1);
-  Stage s2 = RunPass(points, knn, options.threads, cancelled, report,
-                     [&](PointId p, LocalUmbrellas& l) { builder.FindMultiUmbrellas(s1, p, l); });
+  builder.lender_.assign(n, 0);
+  builder.lender_normal_.assign(n, Eigen::Vector3f::Zero());
+  builder.changed_.assign(n, 0);
+  Stage s1 = RunPass(points, knn, nullptr, options.threads, cancelled, report,
+                     [&](PointId p, LocalUmbrellas& l) { return builder.CreateOnering(p, l); });
+  Stage s2 =
+      RunPass(points, knn, &s1, options.threads, cancelled, report,
+              [&](PointId p, LocalUmbrellas& l) { return builder.FindMultiUmbrellas(s1, p, l); });
   s1 = Stage();
   builder.CountIncoming(s2);
-  Stage s3 =
-      RunPass(points, knn, options.threads, cancelled, report, [&](PointId p, LocalUmbrellas& l) {
-        builder.EnforceBoundaries(s2, p, l);
-        Builder::Orient(l);
-      });
+  Stage s3 = RunPass(points, knn, &s2, options.threads, cancelled, report,
+                     [&](PointId p, LocalUmbrellas& l) {
+                       if (!builder.EnforceBoundaries(s2, p, l)) return false;
+                       builder.changed_[p] = 1;
+                       Builder::Orient(l);
+                       return true;
+                     });
 
   std::vector<std::uint8_t> flags(n, 0);
   std::vector<Eigen::Vector3f> normals(n, Eigen::Vector3f::Zero());
@@ -573,6 +588,12 @@ Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const Umbrel
     LocalUmbrellas l;
     for (std::size_t p = b; p < e; ++p) {
       std::uint8_t f = builder.trusted_[p] ? kTrusted : 0;
+      if (builder.lender_[p] && !builder.changed_[p]) {
+        // Still the single complete umbrella of pass 1.
+        normals[p] = builder.lender_normal_[p];
+        flags[p] = f;
+        continue;
+      }
       Load(s3, static_cast<PointId>(p), l);
       if (l.count >= 2) f |= kMultiUmbrella;
       if (l.count > 0 && HasOpenBoundary(l)) f |= kBoundary;
