@@ -3,17 +3,6 @@
 # libraries, when those targets exist.
 file(GLOB PTSIL_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cc)
 
-# The preprocessing bench times BuildUmbrellas only once core defines it; until then it is built
-# with the kNN and PCA columns alone (re-checked on every configure).
-set(PTSIL_BENCH_HAVE_UMBRELLAS 0)
-if(EXISTS ${PROJECT_SOURCE_DIR}/core/src/umbrella.cc)
-  file(READ ${PROJECT_SOURCE_DIR}/core/src/umbrella.cc umbrella_source)
-  string(FIND "${umbrella_source}" "Umbrellas BuildUmbrellas(" found)
-  if(NOT found EQUAL -1)
-    set(PTSIL_BENCH_HAVE_UMBRELLAS 1)
-  endif()
-endif()
-
 foreach(src ${PTSIL_BENCH_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   string(REGEX REPLACE "_bench$" "" name ${name})
@@ -33,6 +22,4 @@ endforeach()
 if(TARGET ptsil-bench-preprocess)
   # The bench also times plain nanoflann in input order, the baseline ComputeKnn improves on.
   target_link_libraries(ptsil-bench-preprocess PRIVATE nanoflann::nanoflann)
-  target_compile_definitions(ptsil-bench-preprocess
-    PRIVATE PTSIL_BENCH_HAVE_UMBRELLAS=${PTSIL_BENCH_HAVE_UMBRELLAS})
 endif()

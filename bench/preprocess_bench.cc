@@ -289,10 +289,9 @@ std::string Count(double v) {
 
 int main(int argc, char** argv) {
   const Flags flags = ParseFlags(argc, argv);
-  const bool umbrellas = PTSIL_BENCH_HAVE_UMBRELLAS && !flags.knn_only;
-  std::printf("# ptsil preprocessing: k = %d, best of %d, %d hardware threads, load average %s%s\n",
-              flags.k, flags.repeats, ptsil::ResolveThreads(0), LoadAverage().c_str(),
-              PTSIL_BENCH_HAVE_UMBRELLAS ? "" : " (built without BuildUmbrellas)");
+  const bool umbrellas = !flags.knn_only;
+  std::printf("# ptsil preprocessing: k = %d, best of %d, %d hardware threads, load average %s\n",
+              flags.k, flags.repeats, ptsil::ResolveThreads(0), LoadAverage().c_str());
   // cpu_use: CPU seconds / (wall seconds x threads) of kNN + umbrellas; near 1 when the run had
   // its cores to itself.
   Table main_table({"shape", "n", "threads", "knn_s", "umbrellas_s", "pca_s", "total_s",
@@ -313,14 +312,12 @@ int main(int argc, char** argv) {
           const Timing knn_t =
               Best(flags.repeats, [&] { knn = ptsil::ComputeKnn(points, knn_options); });
           Timing umbrellas_t{0, 0};
-#if PTSIL_BENCH_HAVE_UMBRELLAS
           if (umbrellas) {
             ptsil::UmbrellaOptions options;
             options.k = flags.k;
             options.threads = static_cast<int>(threads);
             umbrellas_t = Best(flags.repeats, [&] { ptsil::BuildUmbrellas(points, knn, options); });
           }
-#endif
           Timing pca_t{0, 0};
           if (flags.pca) {
             ptsil::PcaOptions options;
