@@ -126,16 +126,17 @@ int main(int argc, char** argv) {
   const double mb = points.size() * 24.0 / 1e6;
 
   // 1. Ingest: three uploads, best and median; baseline: the same bytes as a local snapshot.
-  std::vector<double> ingest_s;
+  std::vector<double> ingest_s, upload_s;
   for (int r = 0; r < 3; ++r) {
     const std::string name = "sphere" + std::to_string(r);
     const auto t0 = Clock::now();
-    client.Ingest(name, points);
+    Clock::time_point sent;
+    client.Ingest(name, points, {}, [&](double f) {
+      if (f >= 1) sent = Clock::now();  // the last chunk was accepted by the transport
+    });
     ingest_s.push_back(Ms(Clock::now() - t0) / 1000);
-    if (r < 2) {
-      WaitReady(client, name);  // keep uploads from competing with preprocessing
-      client.DeleteDataset(name);
-    }
+    upload_s.push_back(Ms(sent - t0) / 1000);
+    if (r < 2) client.DeleteDataset(name);  // cancels its preprocessing at once
   }
   ptsil::Snapshot local;
   local.name = "local";
@@ -153,6 +154,9 @@ int main(int argc, char** argv) {
               mb / *std::min_element(ingest_s.begin(), ingest_s.end()));
   std::printf("%-34s %10.3f %10.1f\n", "Ingest (median of 3)", Percentile(ingest_s, 0.5),
               mb / Percentile(ingest_s, 0.5));
+  std::printf("%-34s %10.3f %10.1f\n", "  of which upload (best of 3)",
+              *std::min_element(upload_s.begin(), upload_s.end()),
+              mb / *std::min_element(upload_s.begin(), upload_s.end()));
   std::printf("%-34s %10.3f %10.1f\n", "baseline: local snapshot write", write_s, mb / write_s);
   std::printf("%-34s %10.2f\n", "ratio ingest / local write (best)",
               *std::min_element(ingest_s.begin(), ingest_s.end()) / write_s);
