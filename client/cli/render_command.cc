@@ -16,6 +16,10 @@
 #include "ptsil/arcs.h"
 #include "ptsil/error.h"
 
+// Fontconfig (cairo's font lookup for captions) keeps a process-wide cache it never frees;
+// LeakSanitizer builds would report it at exit. Our own allocations stay checked.
+extern "C" const char* __lsan_default_suppressions() { return "leak:libfontconfig.so\n"; }
+
 namespace ptsil::cli {
 
 const char kPictureUsage[] = R"(

@@ -16,6 +16,10 @@
 #include "ptsil/features.h"
 #include "service_test_util.h"
 
+// Fontconfig (cairo's font lookup for captions) keeps a process-wide cache it never frees;
+// LeakSanitizer builds would report it at exit. Our own allocations stay checked.
+extern "C" const char* __lsan_default_suppressions() { return "leak:libfontconfig.so\n"; }
+
 namespace ptsil::testing {
 namespace {
 
@@ -114,7 +118,7 @@ TEST_F(SphereRender, SilhouetteIsDarkOnTheExpectedRingAndNowhereInside) {
 // sheet by more than the tolerance must be hidden: on a ray at lateral distance ρ < 0.9 the
 // sphere is more than 2·sqrt(1 − 0.81) ≈ 0.87 thick, beyond τ = 3h + sqrt(h·D) ≈ 0.5.
 TEST_F(SphereRender, DepthTestMatchesAnalyticVisibility) {
-  for (const Eigen::Vector3d eye :
+  for (const Eigen::Vector3d& eye :
        {Eigen::Vector3d(0, 0, 4), Eigen::Vector3d(3, 1, -2), Eigen::Vector3d(-1.5, 1.2, 0.4)}) {
     Camera camera;
     camera.eye = eye;
