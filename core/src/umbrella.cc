@@ -539,16 +539,13 @@ UmbrellaStats ComputeStats(const Umbrellas& u) {
   return s;
 }
 
-Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const UmbrellaOptions& options,
-                         const ProgressFn& progress) {
-  ValidateOptions(options);
-  const std::size_t n = points.size();
-  if (knn.spatial_order.size() != n || (n > 1 && knn.k < 1))
-    throw Error(ErrorCode::kInvalidArgument, "kNN graph does not match the cloud");
-  if (n > 1 && knn.k < std::min<int>(options.k, static_cast<int>(n) - 1))
-    throw Error(ErrorCode::kInvalidArgument, "kNN graph has k = " + std::to_string(knn.k) +
-                                                 " < options.k = " + std::to_string(options.k));
+namespace {
 
+// The three passes on a cloud whose ids are already in spatial order (knn.spatial_order is the
+// identity), so that neighbours' coordinates and umbrellas are close in memory.
+Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
+                              const UmbrellaOptions& options, const ProgressFn& progress) {
+  const std::size_t n = points.size();
   // Progress over the three passes, serialised; a false return cancels at the next block.
   std::atomic<bool> cancelled{false};
   std::mutex progress_mutex;
@@ -605,6 +602,63 @@ Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const Umbrel
   Umbrellas result = std::move(s3.u);
   result.flags = std::move(flags);
   result.normals = std::move(normals);
+  return result;
+}
+
+}  // namespace
+
+Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const UmbrellaOptions& options,
+                         const ProgressFn& progress) {
+  ValidateOptions(options);
+  const std::size_t n = points.size();
+  if (knn.spatial_order.size() != n || (n > 1 && knn.k < 1))
+    throw Error(ErrorCode::kInvalidArgument, "kNN graph does not match the cloud");
+  if (n > 1 && knn.k < std::min<int>(options.k, static_cast<int>(n) - 1))
+    throw Error(ErrorCode::kInvalidArgument, "kNN graph has k = " + std::to_string(knn.k) +
+                                                 " < options.k = " + std::to_string(options.k));
+
+  // Work on a copy renumbered in spatial order (internal id i is point order[i]) and map the
+  // result back to input ids: in input order nearly every neighbour access is a cache miss.
+  const std::vector<PointId>& order = knn.spatial_order;
+  const int k = std::min(options.k, knn.k);
+  std::vector<PointId> rank(n);
+  for (std::size_t i = 0; i < n; ++i) rank[order[i]] = static_cast<PointId>(i);
+  Points sorted(n);
+  KnnGraph local;
+  local.k = k;
+  local.neighbors.resize(n * k);
+  local.spatial_order.resize(n);
+  ParallelFor(n, options.threads, 8192, [&](std::size_t b, std::size_t e) {
+    for (std::size_t i = b; i < e; ++i) {
+      sorted[i] = points[order[i]];
+      local.spatial_order[i] = static_cast<PointId>(i);
+      const PointId* row = knn.Row(order[i]);
+      for (int j = 0; j < k; ++j) local.neighbors[i * k + j] = rank[row[j]];
+    }
+  });
+  rank = std::vector<PointId>();
+  Umbrellas u = BuildInSpatialOrder(sorted, local, options, progress);
+  sorted = Points();
+  local = KnnGraph();
+
+  Umbrellas result;
+  result.first_umbrella.resize(n);
+  result.umbrella_count.resize(n);
+  result.flags.resize(n);
+  result.normals.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const PointId p = order[i];
+    result.first_umbrella[p] = u.first_umbrella[i];
+    result.umbrella_count[p] = u.umbrella_count[i];
+    result.flags[p] = u.flags[i];
+    result.normals[p] = u.normals[i];
+  }
+  for (PointId& o : u.owner) o = order[o];
+  for (PointId& q : u.ring) q = order[q];
+  result.ring_begin = std::move(u.ring_begin);
+  result.owner = std::move(u.owner);
+  result.ring = std::move(u.ring);
+  result.open = std::move(u.open);
   return result;
 }
 
