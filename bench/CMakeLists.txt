@@ -1,21 +1,20 @@
 # Benchmarks: every bench/<name>_bench.cc is its own program ptsil-bench-<name>, a plain program
 # printing tables (not a test). Service benchmarks (service*_bench.cc) also link the service
-# libraries, when those targets exist.
+# libraries and are built only with the service (PTSIL_BUILD_SERVICE).
 file(GLOB PTSIL_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cc)
 
 foreach(src ${PTSIL_BENCH_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   string(REGEX REPLACE "_bench$" "" name ${name})
   string(REPLACE "_" "-" name ${name})
+  if(name MATCHES "^service" AND NOT TARGET ptsil::client)
+    continue()
+  endif()
   set(target ptsil-bench-${name})
   add_executable(${target} ${src})
   target_link_libraries(${target} PRIVATE ptsil::core ptsil_build_flags)
   if(name MATCHES "^service")
-    foreach(lib ptsil::proto ptsil::client ptsil::server)
-      if(TARGET ${lib})
-        target_link_libraries(${target} PRIVATE ${lib})
-      endif()
-    endforeach()
+    target_link_libraries(${target} PRIVATE ptsil::proto ptsil::client ptsil::server)
   endif()
 endforeach()
 
