@@ -20,7 +20,7 @@ struct UmbrellaOptions {
   double omega = kPi / 6;  // ω: largest angle between an edge pq and the reference plane (§4.1)
   double omega_t = kPi / 18;  // ω_t: half-width of the marginal band [ω−ω_t, ω+ω_t] where q is
                               // kept only if |pq| < γ·r_tG (§4.1). The paper gives no value; 10° is
-                              // ours, measured (see README, "Choosing ω_t").
+                              // ours, measured (README, section "Umbrellas").
   double phi = kPi - kPi / 6;  // φ: a triangle whose angle at p exceeds φ is a concave boundary
                                // (§4.3); the paper uses φ = π − ω
   double gamma = 2.0;  // γ: triangles with circumradius r_t > γ·r_tG mark a boundary (§4.3)
