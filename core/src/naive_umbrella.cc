@@ -103,6 +103,17 @@ LocalRing NaiveRing(const Points& points, const KnnGraph& knn, PointId p, int k,
   return out;
 }
 
+// Per-point arrays sized for n points with no umbrella yet, ready for umbrellas to be appended.
+Umbrellas EmptyUmbrellas(std::size_t n) {
+  Umbrellas out;
+  out.first_umbrella.resize(n);
+  out.umbrella_count.resize(n);
+  out.flags.assign(n, 0);
+  out.normals.assign(n, Eigen::Vector3f::Zero());
+  out.ring_begin.push_back(0);
+  return out;
+}
+
 }  // namespace
 
 Umbrellas BuildNaiveUmbrellas(const Points& points, const KnnGraph& knn, int k, int threads) {
@@ -130,12 +141,7 @@ Umbrellas BuildNaiveUmbrellas(const Points& points, const KnnGraph& knn, int k, 
     }
   });
 
-  Umbrellas out;
-  out.first_umbrella.resize(n);
-  out.umbrella_count.resize(n);
-  out.flags.assign(n, 0);
-  out.normals.assign(n, Eigen::Vector3f::Zero());
-  out.ring_begin.push_back(0);
+  Umbrellas out = EmptyUmbrellas(n);
   for (std::size_t i = 0; i < n; ++i) {
     out.first_umbrella[i] = static_cast<std::uint32_t>(out.owner.size());
     if (rings[i].ring.empty()) continue;
@@ -178,12 +184,7 @@ Umbrellas UmbrellasFromMesh(const Points& points,
     for (int c = 0; c < 3; ++c) wedges[fill[f[c]]++] = {f[(c + 1) % 3], f[(c + 2) % 3]};
   }
 
-  Umbrellas out;
-  out.first_umbrella.resize(n);
-  out.umbrella_count.resize(n);
-  out.flags.assign(n, 0);
-  out.normals.assign(n, Eigen::Vector3f::Zero());
-  out.ring_begin.push_back(0);
+  Umbrellas out = EmptyUmbrellas(n);
   for (std::size_t v = 0; v < n; ++v) {
     out.first_umbrella[v] = static_cast<std::uint32_t>(out.owner.size());
     const std::uint32_t begin = count[v], end = count[v + 1];
