@@ -1,8 +1,8 @@
 #pragma once
 
-// ptsil-client subcommands that live outside ptsil_client.cc: pictures (render, --render-dir)
-// and line export. Each returns the exit status; a usage error exits with status 2, any other
-// failure throws (ptsil::Error, ptsil::ClientError or std::runtime_error) for main to report.
+// ptsil-client subcommands that live outside ptsil_client.cc: pictures (render, --render-dir),
+// line export and load tests. Each returns the exit status; a usage error exits with status 2, any
+// other failure throws (ptsil::Error, ptsil::ClientError or std::runtime_error) for main to report.
 
 #include <string>
 #include <vector>
@@ -27,6 +27,11 @@ int Render(Client& client, const std::vector<std::string>& args);
 int RenderViews(Client& client, const std::string& views_file,
                 const std::vector<std::string>& args);
 
+/// `load [--dataset demo] [--viewers 16] [--rate 60] [--duration 10] [--views FILE]
+/// [--channels C] [--method sgs|threshold] [--threshold T] [--orbit-deg-per-s 30] [--churn S]
+/// [--json]` against `server`: exit 0 when every stream ended OK and verified, else 1.
+int Load(const std::string& server, const std::vector<std::string>& args);
+
 /// `export NAME --lines FILE.ply|FILE.obj [--view "ex ey ez"] [--feature-threshold W]`.
 int ExportLines(Client& client, const std::vector<std::string>& args);
 
@@ -42,6 +47,8 @@ class Options {
   const std::vector<std::string>& positional() const { return positional_; }
   bool flag(const std::string& name) const { return flags_.count(name) > 0; }
   std::optional<std::string> value(const std::string& name) const;
+  /// The value of `name` as a finite number; a usage error if it is not one.
+  std::optional<double> number(const std::string& name) const;
 
  private:
   std::vector<std::string> positional_;

@@ -40,6 +40,16 @@ constexpr char kUsage[] = R"(usage: ptsil-client [--server HOST:PORT] COMMAND [o
       Send each view of FILE (lines "ex ey ez [tx ty tz [ux uy uz [fov_deg]]]") on one
       stream and write one JSON object per view.
 
+  load [--dataset demo] [--viewers 16] [--rate 60] [--duration 10] [--views FILE]
+       [--channels C] [--method sgs|threshold] [--threshold T] [--orbit-deg-per-s 30]
+       [--churn S] [--json]
+      N concurrent view streams sending views at HZ each for S seconds (an orbit around the
+      dataset, each viewer at its own phase, distance and elevation, or FILE's views), then
+      a report: views sent and answered, achieved rate, latency from view sent to delta
+      received (p50, p95, p99, max), coalesced views, errors by status code, and whether
+      every stream's set equals GetSilhouette. --churn S: streams are replaced every S
+      seconds. Exit status 1 unless every stream ended OK and verified.
+
 --server defaults to $PTSIL_SERVER, else 127.0.0.1:50051.
 Exit status: 0 success, 1 failure, 2 usage error.
 )";
@@ -49,55 +59,8 @@ struct Failure {
   std::string message;
 };
 
-[[noreturn]] void UsageError(const std::string& message) {
-  std::cerr << "ptsil-client: " << message << "\n(see ptsil-client --help)\n";
-  std::exit(2);
-}
-
-// Arguments after the command: options with values, flags and positionals.
-class Args {
- public:
-  Args(std::vector<std::string> args, const std::vector<std::string>& value_options,
-       const std::vector<std::string>& flags) {
-    for (std::size_t i = 0; i < args.size(); ++i) {
-      const std::string& a = args[i];
-      if (a.rfind("--", 0) != 0) {
-        positional_.push_back(a);
-        continue;
-      }
-      if (std::find(flags.begin(), flags.end(), a) != flags.end()) {
-        flags_[a] = true;
-      } else if (std::find(value_options.begin(), value_options.end(), a) != value_options.end()) {
-        if (i + 1 >= args.size()) UsageError("option " + a + " needs a value");
-        values_[a] = args[++i];
-      } else {
-        UsageError("unknown option '" + a + "'");
-      }
-    }
-  }
-  const std::vector<std::string>& positional() const { return positional_; }
-  bool flag(const std::string& f) const { return flags_.count(f) > 0; }
-  std::optional<std::string> value(const std::string& o) const {
-    auto it = values_.find(o);
-    if (it == values_.end()) return std::nullopt;
-    return it->second;
-  }
-  std::optional<double> number(const std::string& o) const {
-    const auto v = value(o);
-    if (!v) return std::nullopt;
-    double d = 0;
-    const auto [end, ec] = std::from_chars(v->data(), v->data() + v->size(), d);
-    if (ec != std::errc() || end != v->data() + v->size() || !std::isfinite(d)) {
-      UsageError(o + " must be a number, got '" + *v + "'");
-    }
-    return d;
-  }
-
- private:
-  std::vector<std::string> positional_;
-  std::map<std::string, std::string> values_;
-  std::map<std::string, bool> flags_;
-};
+using ptsil::cli::Usage;
+using Args = ptsil::cli::Options;
 
 // "[#####.....]  42% label" on stderr, redrawn in place; only on a terminal.
 class ProgressBar {
@@ -198,11 +161,11 @@ std::string DefaultName(const std::string& path) {
 int Ingest(ptsil::Client& client, const std::vector<std::string>& argv) {
   const Args args(argv, {"--name", "--k", "--omega-deg", "--omega-t-deg", "--phi-deg", "--gamma"},
                   {});
-  if (args.positional().size() != 1) UsageError("ingest needs exactly one FILE");
+  if (args.positional().size() != 1) Usage("ingest needs exactly one FILE");
   const std::string file = args.positional()[0];
   ptsil::v1::UmbrellaParameters p;
   if (auto k = args.number("--k")) {
-    if (*k != std::floor(*k) || *k < 1) UsageError("--k must be a positive integer");
+    if (*k != std::floor(*k) || *k < 1) Usage("--k must be a positive integer");
     p.set_k(static_cast<std::uint32_t>(*k));
   }
   if (auto v = args.number("--omega-deg")) p.set_omega_deg(*v);
@@ -229,7 +192,7 @@ int Ingest(ptsil::Client& client, const std::vector<std::string>& argv) {
 
 int List(ptsil::Client& client, const std::vector<std::string>& argv) {
   const Args args(argv, {}, {});
-  if (!args.positional().empty()) UsageError("list takes no arguments");
+  if (!args.positional().empty()) Usage("list takes no arguments");
   const auto datasets = client.ListDatasets();
   std::printf("%-24s %-14s %10s %10s %9s\n", "NAME", "STATE", "POINTS", "UMBRELLAS", "PROGRESS");
   for (const auto& d : datasets) {
@@ -242,14 +205,14 @@ int List(ptsil::Client& client, const std::vector<std::string>& argv) {
 
 int Info(ptsil::Client& client, const std::vector<std::string>& argv) {
   const Args args(argv, {}, {});
-  if (args.positional().size() != 1) UsageError("info needs exactly one NAME");
+  if (args.positional().size() != 1) Usage("info needs exactly one NAME");
   PrintDataset(client.GetDataset(args.positional()[0]), true);
   return 0;
 }
 
 int Delete(ptsil::Client& client, const std::vector<std::string>& argv) {
   const Args args(argv, {}, {});
-  if (args.positional().size() != 1) UsageError("delete needs exactly one NAME");
+  if (args.positional().size() != 1) Usage("delete needs exactly one NAME");
   client.DeleteDataset(args.positional()[0]);
   std::printf("deleted %s\n", args.positional()[0].c_str());
   return 0;
@@ -257,9 +220,9 @@ int Delete(ptsil::Client& client, const std::vector<std::string>& argv) {
 
 int Export(ptsil::Client& client, const std::vector<std::string>& argv) {
   const Args args(argv, {"--out"}, {"--faces"});
-  if (args.positional().size() != 1) UsageError("export needs exactly one NAME");
+  if (args.positional().size() != 1) Usage("export needs exactly one NAME");
   const auto out = args.value("--out");
-  if (!out) UsageError("export needs --out FILE.ply");
+  if (!out) Usage("export needs --out FILE.ply");
   const bool faces = args.flag("--faces");
   const ptsil::ExportedDataset e = client.Export(args.positional()[0], faces);
   const std::size_t n = e.points.size();
@@ -286,49 +249,6 @@ int Export(ptsil::Client& client, const std::vector<std::string>& argv) {
   ptsil::WritePly(*out, e.points, props, triangles);
   std::printf("wrote %s: %zu vertices, %zu faces\n", out->c_str(), n, triangles.size());
   return 0;
-}
-
-// One view line: the eye, the rest only matters for pictures.
-struct View {
-  Eigen::Vector3d eye;
-};
-
-std::vector<View> ReadViews(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw Failure{"cannot open views file " + path};
-  std::vector<View> views;
-  std::string line;
-  for (int number = 1; std::getline(in, line); ++number) {
-    const std::size_t hash = line.find('#');
-    if (hash != std::string::npos) line.resize(hash);
-    std::istringstream tokens(line);
-    std::vector<double> values;
-    std::string token;
-    while (tokens >> token) {
-      double v = 0;
-      const auto [end, ec] = std::from_chars(token.data(), token.data() + token.size(), v);
-      if (ec != std::errc() || end != token.data() + token.size()) {
-        throw Failure{path + ":" + std::to_string(number) + ": '" + token + "' is not a number"};
-      }
-      if (!std::isfinite(v)) {
-        throw Failure{path + ":" + std::to_string(number) + ": '" + token + "' is not finite"};
-      }
-      values.push_back(v);
-    }
-    if (values.empty()) continue;
-    const std::size_t c = values.size();
-    if (c != 3 && c != 6 && c != 9 && c != 10) {
-      throw Failure{path + ":" + std::to_string(number) + ": expected 3, 6, 9 or 10 numbers " +
-                    "(ex ey ez [tx ty tz [ux uy uz [fov_deg]]]), got " + std::to_string(c)};
-    }
-    if (c == 10 && !(values[9] > 0 && values[9] < 180)) {
-      throw Failure{path + ":" + std::to_string(number) + ": fov_deg " + token +
-                    " is not in (0, 180)"};
-    }
-    views.push_back({Eigen::Vector3d(values[0], values[1], values[2])});
-  }
-  if (views.empty()) throw Failure{path + ": no views (every line is blank or a comment)"};
-  return views;
 }
 
 void AppendNumber(std::string* out, double v) {
@@ -369,7 +289,7 @@ int StreamViews(ptsil::Client& client, const std::string& views_file,
                 const std::vector<std::string>& argv) {
   const Args args(argv, {"--dataset", "--method", "--threshold", "--out"}, {"--full", "--arcs"});
   if (!args.positional().empty()) {
-    UsageError("unexpected argument '" + args.positional()[0] + "' with --stream-views");
+    Usage("unexpected argument '" + args.positional()[0] + "' with --stream-views");
   }
   ptsil::ViewOptions options;
   const std::string method = args.value("--method").value_or("sgs");
@@ -378,17 +298,18 @@ int StreamViews(ptsil::Client& client, const std::string& views_file,
   } else if (method == "threshold") {
     options.method = ptsil::SilhouetteMethod::kThreshold;
   } else {
-    UsageError("--method must be sgs or threshold, got '" + method + "'");
+    Usage("--method must be sgs or threshold, got '" + method + "'");
   }
   if (auto t = args.number("--threshold")) {
-    if (!(*t > 0 && *t < 1)) UsageError("--threshold must be in (0, 1)");
+    if (!(*t > 0 && *t < 1)) Usage("--threshold must be in (0, 1)");
     options.threshold = *t;
   }
   options.arcs = args.flag("--arcs");
   const bool full = args.flag("--full");
   const std::string dataset = args.value("--dataset").value_or("demo");
 
-  const std::vector<View> views = ReadViews(views_file);  // all errors before connecting
+  // All errors before connecting; only the eyes matter here.
+  const std::vector<ptsil::Camera> views = ptsil::ReadViewsFile(views_file);
   std::ofstream file;
   const auto out_path = args.value("--out");
   if (out_path) {
@@ -466,10 +387,10 @@ int main(int argc, char** argv) {
       std::cout << kUsage << ptsil::cli::kPictureUsage;
       return 0;
     } else if (a == "--server") {
-      if (i + 1 >= argc) UsageError("--server needs HOST:PORT");
+      if (i + 1 >= argc) Usage("--server needs HOST:PORT");
       server = argv[++i];
     } else if (a == "--stream-views") {
-      if (i + 1 >= argc) UsageError("--stream-views needs FILE");
+      if (i + 1 >= argc) Usage("--stream-views needs FILE");
       views_file = argv[++i];
     } else {
       rest.push_back(a);
@@ -481,7 +402,7 @@ int main(int argc, char** argv) {
       return ptsil::cli::RenderViews(client, *views_file, rest);
     }
     if (views_file) return StreamViews(client, *views_file, rest);
-    if (rest.empty()) UsageError("no command given");
+    if (rest.empty()) Usage("no command given");
     const std::string command = rest[0];
     rest.erase(rest.begin());
     if (command == "ingest") return Ingest(client, rest);
@@ -493,7 +414,8 @@ int main(int argc, char** argv) {
     }
     if (command == "export") return Export(client, rest);
     if (command == "render") return ptsil::cli::Render(client, rest);
-    UsageError("unknown command '" + command + "'");
+    if (command == "load") return ptsil::cli::Load(server, rest);
+    Usage("unknown command '" + command + "'");
   } catch (const Failure& f) {
     std::cerr << "ptsil-client: " << f.message << "\n";
   } catch (const ptsil::ClientError& e) {

@@ -38,39 +38,6 @@ Pictures and lines:
       with --view, the consensus silhouette arcs, as PLY edges or OBJ lines.
 )";
 
-bool HasOption(const std::vector<std::string>& args, const std::string& option) {
-  return std::find(args.begin(), args.end(), option) != args.end();
-}
-
-void Usage(const std::string& message) {
-  std::cerr << "ptsil-client: " << message << "\n(see ptsil-client --help)\n";
-  std::exit(2);
-}
-
-Options::Options(const std::vector<std::string>& args,
-                 const std::vector<std::string>& value_options,
-                 const std::vector<std::string>& flags) {
-  for (std::size_t i = 0; i < args.size(); ++i) {
-    const std::string& a = args[i];
-    if (a.rfind("--", 0) != 0) {
-      positional_.push_back(a);
-    } else if (HasOption(flags, a)) {
-      flags_[a] = true;
-    } else if (HasOption(value_options, a)) {
-      if (i + 1 >= args.size()) Usage("option " + a + " needs a value");
-      values_[a] = args[++i];
-    } else {
-      Usage("unknown option '" + a + "'");
-    }
-  }
-}
-
-std::optional<std::string> Options::value(const std::string& name) const {
-  const auto it = values_.find(name);
-  if (it == values_.end()) return std::nullopt;
-  return it->second;
-}
-
 Scene LoadScene(Client& client, const std::string& name, bool umbrellas, Umbrellas* out) {
   ExportedDataset e = client.Export(name, umbrellas);
   Scene scene;
@@ -230,19 +197,7 @@ int RenderViews(Client& client, const std::string& views_file,
   const std::string dataset = o.value("--dataset").value_or("demo");
 
   // Every view is checked before connecting, as --stream-views does.
-  std::ifstream in(views_file);
-  if (!in) throw std::runtime_error("cannot open views file " + views_file);
-  std::vector<Camera> cameras;
-  std::string line;
-  for (int number = 1; std::getline(in, line); ++number) {
-    const std::size_t hash = line.find('#');
-    if (hash != std::string::npos) line.resize(hash);
-    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
-    cameras.push_back(ParseCamera(line, views_file + ":" + std::to_string(number)));
-  }
-  if (cameras.empty()) {
-    throw std::runtime_error(views_file + ": no views (every line is blank or a comment)");
-  }
+  const std::vector<Camera> cameras = ReadViewsFile(views_file);
   std::error_code ec;
   std::filesystem::create_directories(*dir, ec);
   if (ec || !std::filesystem::is_directory(*dir)) {

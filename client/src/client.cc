@@ -39,28 +39,37 @@ std::vector<Arc> ArcsFromFlat(const google::protobuf::RepeatedField<std::uint32_
   return arcs;
 }
 
-// held := (held − removed) ∪ added, checking that the delta applies exactly.
+// held := (held − removed) ∪ added, checking that the delta applies exactly. The server sends
+// sorted lists; anything else is sorted here first.
 template <typename T>
-void ApplySorted(std::vector<T>* held, std::vector<T> added, std::vector<T> removed,
-                 const char* what) {
-  std::sort(added.begin(), added.end());
-  std::sort(removed.begin(), removed.end());
+void ApplySorted(std::vector<T>* held, const T* added, std::size_t num_added, const T* removed,
+                 std::size_t num_removed, const char* what) {
+  std::vector<T> sorted_added, sorted_removed;
+  if (!std::is_sorted(added, added + num_added)) {
+    sorted_added.assign(added, added + num_added);
+    std::sort(sorted_added.begin(), sorted_added.end());
+    added = sorted_added.data();
+  }
+  if (!std::is_sorted(removed, removed + num_removed)) {
+    sorted_removed.assign(removed, removed + num_removed);
+    std::sort(sorted_removed.begin(), sorted_removed.end());
+    removed = sorted_removed.data();
+  }
   std::vector<T> kept;
   kept.reserve(held->size());
-  std::set_difference(held->begin(), held->end(), removed.begin(), removed.end(),
+  std::set_difference(held->begin(), held->end(), removed, removed + num_removed,
                       std::back_inserter(kept));
-  if (kept.size() + removed.size() != held->size()) {
+  if (kept.size() + num_removed != held->size()) {
     throw ClientError(grpc::StatusCode::INTERNAL,
                       std::string("the delta removes ") + what + " this stream does not hold");
   }
-  std::vector<T> next;
-  next.reserve(kept.size() + added.size());
-  std::set_union(kept.begin(), kept.end(), added.begin(), added.end(), std::back_inserter(next));
-  if (next.size() != kept.size() + added.size()) {
+  held->clear();
+  held->reserve(kept.size() + num_added);
+  std::set_union(kept.begin(), kept.end(), added, added + num_added, std::back_inserter(*held));
+  if (held->size() != kept.size() + num_added) {
     throw ClientError(grpc::StatusCode::INTERNAL,
                       std::string("the delta adds ") + what + " this stream already holds");
   }
-  *held = std::move(next);
 }
 
 }  // namespace
@@ -111,6 +120,28 @@ ClientError::ClientError(int code, const std::string& message)
 
 const char* ClientError::code_name() const { return StatusCodeName(code_); }
 
+void ApplyDelta(const v1::SilhouetteDelta& delta, std::vector<PointId>* ids,
+                std::vector<Arc>* arcs) {
+  if (delta.resync()) {
+    ids->clear();
+    arcs->clear();
+  }
+  ApplySorted(ids, delta.added().data(), delta.added().size(), delta.removed().data(),
+              delta.removed().size(), "ids");
+  if (!delta.arcs_added().empty() || !delta.arcs_removed().empty()) {
+    const std::vector<Arc> added = ArcsFromFlat(delta.arcs_added());
+    const std::vector<Arc> removed = ArcsFromFlat(delta.arcs_removed());
+    ApplySorted(arcs, added.data(), added.size(), removed.data(), removed.size(), "arcs");
+  }
+  if (ids->size() != delta.size() || arcs->size() != delta.arcs_size()) {
+    throw ClientError(grpc::StatusCode::INTERNAL,
+                      "after view seq " + std::to_string(delta.seq()) + " the stream holds " +
+                          std::to_string(ids->size()) + " ids and " + std::to_string(arcs->size()) +
+                          " arcs, the server says " + std::to_string(delta.size()) + " and " +
+                          std::to_string(delta.arcs_size()));
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // ViewStream
 
@@ -141,19 +172,7 @@ bool ViewStream::Send(const Eigen::Vector3d& eye, std::uint64_t seq, bool resync
 }
 
 void ViewStream::Apply(const v1::SilhouetteDelta& delta) {
-  if (delta.resync()) {
-    silhouette_.clear();
-    arcs_.clear();
-  }
-  ApplySorted(&silhouette_, std::vector<PointId>(delta.added().begin(), delta.added().end()),
-              std::vector<PointId>(delta.removed().begin(), delta.removed().end()), "ids");
-  ApplySorted(&arcs_, ArcsFromFlat(delta.arcs_added()), ArcsFromFlat(delta.arcs_removed()), "arcs");
-  if (silhouette_.size() != delta.size() || arcs_.size() != delta.arcs_size()) {
-    throw ClientError(grpc::StatusCode::INTERNAL,
-                      "after view seq " + std::to_string(delta.seq()) + " the stream holds " +
-                          std::to_string(silhouette_.size()) + " ids, the server says " +
-                          std::to_string(delta.size()));
-  }
+  ApplyDelta(delta, &silhouette_, &arcs_);
 }
 
 bool ViewStream::Receive(v1::SilhouetteDelta* delta) {

@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
 #include <limits>
 #include <memory>
 #include <sstream>
@@ -317,6 +318,24 @@ Camera ParseCamera(const std::string& text, const std::string& what) {
     throw Error(ErrorCode::kInvalidArgument, what + ": the eye is at the target");
   }
   return camera;
+}
+
+std::vector<Camera> ReadViewsFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw Error(ErrorCode::kInvalidArgument, "cannot open views file " + path);
+  std::vector<Camera> cameras;
+  std::string line;
+  for (int number = 1; std::getline(in, line); ++number) {
+    const std::size_t hash = line.find('#');
+    if (hash != std::string::npos) line.resize(hash);
+    if (line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    cameras.push_back(ParseCamera(line, path + ":" + std::to_string(number)));
+  }
+  if (cameras.empty()) {
+    throw Error(ErrorCode::kInvalidArgument,
+                path + ": no views (every line is blank or a comment)");
+  }
+  return cameras;
 }
 
 unsigned ParseShow(const std::string& list) {

@@ -49,6 +49,12 @@ struct ExportedDataset {
   Umbrellas umbrellas;         // normals, flags and counts always; rings with include_umbrellas
 };
 
+/// Applies one delta to a stream's sorted ids and arcs: clears them first if `delta.resync()`,
+/// then removes and adds. Throws ClientError(INTERNAL) unless it applies exactly (removes only
+/// held items, adds only new ones, and ends at the sizes the server states).
+void ApplyDelta(const v1::SilhouetteDelta& delta, std::vector<PointId>* ids,
+                std::vector<Arc>* arcs);
+
 /// Per-stream view settings.
 struct ViewOptions {
   SilhouetteMethod method = SilhouetteMethod::kSgs;

@@ -33,6 +33,11 @@ struct Camera {
 /// prefixes the message (e.g. "views.txt:7" or "--view").
 Camera ParseCamera(const std::string& text, const std::string& what);
 
+/// Reads a views file (CONTRACT.md "Views file"): one ParseCamera line per view, `#` starts a
+/// comment, blank lines are skipped. Throws Error(kInvalidArgument) naming "FILE:LINE" for a
+/// malformed line, and for a file that cannot be opened or holds no views.
+std::vector<Camera> ReadViewsFile(const std::string& path);
+
 /// Which layers a picture shows (bit set of Show values).
 enum Show : unsigned {
   kShowPoints = 1,      // every point, small and grey

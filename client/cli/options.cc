@@ -1,0 +1,57 @@
+// Argument parsing shared by every ptsil-client subcommand.
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdlib>
+#include <iostream>
+
+#include "commands.h"
+
+namespace ptsil::cli {
+
+bool HasOption(const std::vector<std::string>& args, const std::string& option) {
+  return std::find(args.begin(), args.end(), option) != args.end();
+}
+
+void Usage(const std::string& message) {
+  std::cerr << "ptsil-client: " << message << "\n(see ptsil-client --help)\n";
+  std::exit(2);
+}
+
+Options::Options(const std::vector<std::string>& args,
+                 const std::vector<std::string>& value_options,
+                 const std::vector<std::string>& flags) {
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    const std::string& a = args[i];
+    if (a.rfind("--", 0) != 0) {
+      positional_.push_back(a);
+    } else if (HasOption(flags, a)) {
+      flags_[a] = true;
+    } else if (HasOption(value_options, a)) {
+      if (i + 1 >= args.size()) Usage("option " + a + " needs a value");
+      values_[a] = args[++i];
+    } else {
+      Usage("unknown option '" + a + "'");
+    }
+  }
+}
+
+std::optional<std::string> Options::value(const std::string& name) const {
+  const auto it = values_.find(name);
+  if (it == values_.end()) return std::nullopt;
+  return it->second;
+}
+
+std::optional<double> Options::number(const std::string& name) const {
+  const auto v = value(name);
+  if (!v) return std::nullopt;
+  double d = 0;
+  const auto [end, ec] = std::from_chars(v->data(), v->data() + v->size(), d);
+  if (ec != std::errc() || end != v->data() + v->size() || !std::isfinite(d)) {
+    Usage(name + " must be a number, got '" + *v + "'");
+  }
+  return d;
+}
+
+}  // namespace ptsil::cli
