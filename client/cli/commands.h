@@ -49,6 +49,9 @@ class Options {
   std::optional<std::string> value(const std::string& name) const;
   /// The value of `name` as a finite number; a usage error if it is not one.
   std::optional<double> number(const std::string& name) const;
+  /// --method sgs|threshold (default sgs) and --threshold T in (0, 1); usage errors otherwise.
+  SilhouetteMethod method() const;
+  std::optional<double> threshold() const;
 
  private:
   std::vector<std::string> positional_;

@@ -68,18 +68,8 @@ int Load(const std::string& server, const std::vector<std::string>& args) {
     if (!(*v > 0 && *v <= 86400)) Usage("--duration must be in (0, 86400] seconds");
     l.duration_s = *v;
   }
-  const std::string method = o.value("--method").value_or("sgs");
-  if (method == "sgs") {
-    l.method = SilhouetteMethod::kSgs;
-  } else if (method == "threshold") {
-    l.method = SilhouetteMethod::kThreshold;
-  } else {
-    Usage("--method must be sgs or threshold, got '" + method + "'");
-  }
-  if (const auto t = o.number("--threshold")) {
-    if (!(*t > 0 && *t < 1)) Usage("--threshold must be in (0, 1)");
-    l.threshold = *t;
-  }
+  l.method = o.method();
+  l.threshold = o.threshold();
   if (const auto v = o.number("--orbit-deg-per-s")) l.orbit_deg_per_s = *v;
   if (const auto v = o.number("--churn")) {
     if (!(*v >= 0)) Usage("--churn must be >= 0 seconds");

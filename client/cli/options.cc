@@ -54,4 +54,22 @@ std::optional<double> Options::number(const std::string& name) const {
   return d;
 }
 
+SilhouetteMethod Options::method() const {
+  const std::string method = value("--method").value_or("sgs");
+  if (method == "sgs") return SilhouetteMethod::kSgs;
+  if (method == "threshold") return SilhouetteMethod::kThreshold;
+  Usage("--method must be sgs or threshold, got '" + method + "'");
+}
+
+std::optional<double> Options::threshold() const {
+  const auto t = value("--threshold");
+  if (!t) return std::nullopt;
+  double v = 0;
+  const auto [end, ec] = std::from_chars(t->data(), t->data() + t->size(), v);
+  if (ec != std::errc() || end != t->data() + t->size() || !(v > 0 && v < 1)) {
+    Usage("--threshold must be a number in (0, 1), got '" + *t + "'");
+  }
+  return v;
+}
+
 }  // namespace ptsil::cli

@@ -292,18 +292,8 @@ int StreamViews(ptsil::Client& client, const std::string& views_file,
     Usage("unexpected argument '" + args.positional()[0] + "' with --stream-views");
   }
   ptsil::ViewOptions options;
-  const std::string method = args.value("--method").value_or("sgs");
-  if (method == "sgs") {
-    options.method = ptsil::SilhouetteMethod::kSgs;
-  } else if (method == "threshold") {
-    options.method = ptsil::SilhouetteMethod::kThreshold;
-  } else {
-    Usage("--method must be sgs or threshold, got '" + method + "'");
-  }
-  if (auto t = args.number("--threshold")) {
-    if (!(*t > 0 && *t < 1)) Usage("--threshold must be in (0, 1)");
-    options.threshold = *t;
-  }
+  options.method = args.method();
+  options.threshold = args.threshold();
   options.arcs = args.flag("--arcs");
   const bool full = args.flag("--full");
   const std::string dataset = args.value("--dataset").value_or("demo");

@@ -62,22 +62,8 @@ struct PictureSettings {
 
 PictureSettings ParseSettings(const Options& o) {
   PictureSettings s;
-  const std::string method = o.value("--method").value_or("sgs");
-  if (method == "sgs") {
-    s.method = SilhouetteMethod::kSgs;
-  } else if (method == "threshold") {
-    s.method = SilhouetteMethod::kThreshold;
-  } else {
-    Usage("--method must be sgs or threshold, got '" + method + "'");
-  }
-  if (const auto t = o.value("--threshold")) {
-    double v = 0;
-    const auto [end, ec] = std::from_chars(t->data(), t->data() + t->size(), v);
-    if (ec != std::errc() || end != t->data() + t->size() || !(v > 0 && v < 1)) {
-      Usage("--threshold must be a number in (0, 1), got '" + *t + "'");
-    }
-    s.threshold = v;
-  }
+  s.method = o.method();
+  if (const auto t = o.threshold()) s.threshold = *t;
   s.compare = o.flag("--compare");
   if (s.compare && o.value("--method")) Usage("--compare draws both methods; drop --method");
   s.render.width = s.compare ? 1600 : 1200;

@@ -388,6 +388,18 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
     }
   };
 
+  std::vector<std::unique_ptr<ViewerStream>> closing;
+  auto sweep = [&] {  // retires the closing streams that are done
+    for (auto it = closing.begin(); it != closing.end();) {
+      if ((*it)->done()) {
+        retire(std::move(*it));
+        it = closing.erase(it);
+      } else {
+        ++it;
+      }
+    }
+  };
+
   struct Slot {
     std::unique_ptr<ViewerStream> stream;
     std::uint64_t tick = 0;
@@ -400,7 +412,6 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
   const auto churn =
       std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(options.churn_s));
   std::vector<Slot> slots(viewers);
-  std::vector<std::unique_ptr<ViewerStream>> closing;
   auto open = [&](int i, Clock::time_point now) {
     slots[i].stream =
         std::make_unique<ViewerStream>(stubs[i % num_channels].get(), options, &answered);
@@ -450,14 +461,7 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
         ++report.skipped;
       }
     }
-    for (auto it = closing.begin(); it != closing.end();) {
-      if ((*it)->done()) {
-        retire(std::move(*it));
-        it = closing.erase(it);
-      } else {
-        ++it;
-      }
-    }
+    sweep();
     if (progress && now >= next_progress) {
       next_progress += std::chrono::seconds(1);
       report.answered = answered.load();
@@ -475,14 +479,7 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
   const Clock::time_point deadline = Clock::now() + kDrainTimeout;
   bool cancelled = false;
   while (!closing.empty()) {
-    for (auto it = closing.begin(); it != closing.end();) {
-      if ((*it)->done()) {
-        retire(std::move(*it));
-        it = closing.erase(it);
-      } else {
-        ++it;
-      }
-    }
+    sweep();
     if (!cancelled && Clock::now() > deadline) {
       for (auto& c : closing) c->Cancel();  // their status (CANCELLED) counts as an error
       cancelled = true;
