@@ -25,6 +25,8 @@ constexpr int kMaxReceiveBytes = 64 << 20;
 constexpr double kGolden = 0.6180339887498949;
 // A stream that failed is replaced after this pause, so a server that is down is not hammered.
 constexpr auto kReopenDelay = std::chrono::milliseconds(200);
+// The scheduler's shortest sleep (see the send loop).
+constexpr auto kSendQuantum = std::chrono::microseconds(1000);
 // How long the end of a run waits for streams to drain before cancelling them.
 constexpr auto kDrainTimeout = std::chrono::seconds(30);
 
@@ -430,10 +432,16 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
   }
 
   Clock::time_point next_progress = start + std::chrono::seconds(1);
+  Clock::time_point last_wake = start - kSendQuantum;
   for (;;) {
     Clock::time_point wake = end;
     for (const Slot& s : slots) wake = std::min(wake, s.next);
-    std::this_thread::sleep_until(wake);
+    // Waking at most once per quantum sends the views that fell due together, which the
+    // channels then carry in fewer system calls (costly on virtual machines) at the price of
+    // up to a quantum of send jitter; latency is timed from the actual send.
+    wake = std::max(wake, last_wake + kSendQuantum);
+    std::this_thread::sleep_until(std::min(wake, end));
+    last_wake = Clock::now();
     const Clock::time_point now = Clock::now();
     if (now >= end) break;
     for (int i = 0; i < viewers; ++i) {
