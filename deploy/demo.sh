@@ -23,45 +23,11 @@ stream="$out/demo-stream.jsonl"
 ply="$out/demo.ply"
 rm -f "$log" "$stream" "$ply"
 
-# Port 0: the server binds a free port and logs it; nothing else on the machine is disturbed.
-"$server_bin" --listen 127.0.0.1:0 --data-dir "$out/demo-data" --log-level info >"$log" 2>&1 &
-server_pid=$!
-stop_server() {
-  if kill -0 "$server_pid" 2>/dev/null; then
-    kill -TERM "$server_pid"
-    wait "$server_pid" || { echo "demo: ptsil-server exited with status $?" >&2; return 1; }
-  fi
-}
-trap 'stop_server || true' EXIT
-
-port=""
-for _ in $(seq 1 300); do
-  port="$(sed -n 's/.*listening on .* (port \([0-9]*\)).*/\1/p' "$log" | head -n 1)"
-  [ -n "$port" ] && break
-  if ! kill -0 "$server_pid" 2>/dev/null; then
-    echo "demo: ptsil-server did not start; its log:" >&2
-    cat "$log" >&2
-    exit 1
-  fi
-  sleep 0.1
-done
-[ -n "$port" ] || { echo "demo: ptsil-server did not report its port (see $log)" >&2; exit 1; }
-export PTSIL_SERVER="127.0.0.1:$port"
+source "$root/deploy/lib.sh"
+start_server "$out/demo-data" "$log"
 echo "demo: ptsil-server listening on $PTSIL_SERVER (log: $log)"
-
 echo "demo: waiting for the demo dataset to be READY..."
-state=""
-for _ in $(seq 1 1200); do
-  state="$("$client_bin" info demo 2>/dev/null | sed -n 's/^dataset demo: \([A-Z]*\).*/\1/p')"
-  [ "$state" = READY ] && break
-  [ "$state" = FAILED ] && break
-  sleep 0.5
-done
-if [ "$state" != READY ]; then
-  echo "demo: the demo dataset is not READY (state '${state:-unknown}'):" >&2
-  "$client_bin" info demo >&2 || true
-  exit 1
-fi
+wait_ready demo
 "$client_bin" info demo
 
 "$client_bin" --stream-views "$views" --dataset demo --arcs --out "$stream"
