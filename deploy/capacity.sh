@@ -12,6 +12,7 @@
 #                           [--duration 10] [--p99-ms 16] [--memory-streams 0]
 #                           [--churn-minutes 0] [--churn-viewers 64]
 #
+# --ladder "" skips the capacity runs (e.g. to measure only memory or churn).
 # Every run's JSON report goes to out/capacity/runs.jsonl; a Markdown table goes to stdout.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -100,38 +101,41 @@ run() {
     "$([ "$ok" = 1 ] && echo yes || echo no)"
 }
 
-declare -A capacity
-echo
-echo "| dataset | viewers | achieved Hz | p50 ms | p95 ms | p99 ms | max ms | coalesced | server CPU µs/update | verified | within target |"
-echo "|---|---|---|---|---|---|---|---|---|---|---|"
-for dataset in ${datasets//,/ }; do
-  wait_ready "$dataset"
-  best=0
-  last_fail=""
-  for v in $ladder; do
-    run "$dataset" "$v"
-    if [ "$ok" = 1 ]; then best="$v"; else last_fail="$v"; break; fi
-  done
-  # Bisect between the last count within target and the first beyond it, to a step of 4.
-  if [ -n "$last_fail" ]; then
-    lo="$best" hi="$last_fail"
-    while [ $((hi - lo)) -gt 4 ]; do
-      mid=$(((lo + hi) / 2))
-      run "$dataset" "$mid"
-      if [ "$ok" = 1 ]; then lo="$mid"; else hi="$mid"; fi
+if [ -n "${ladder// /}" ]; then
+  declare -A capacity
+  echo
+  echo "| dataset | viewers | achieved Hz | p50 ms | p95 ms | p99 ms | max ms | coalesced | server CPU µs/update | verified | within target |"
+  echo "|---|---|---|---|---|---|---|---|---|---|---|"
+  for dataset in ${datasets//,/ }; do
+    wait_ready "$dataset"
+    best=0
+    last_fail=""
+    for v in $ladder; do
+      run "$dataset" "$v"
+      if [ "$ok" = 1 ]; then best="$v"; else last_fail="$v"; break; fi
     done
-    best="$lo"
-  fi
-  capacity[$dataset]="$best"
-done
-echo
-for dataset in ${datasets//,/ }; do
-  echo "capacity: $dataset holds ${capacity[$dataset]} viewers at $rate Hz within p99 <= $p99_limit ms"
-done
+    # Bisect between the last count within target and the first beyond it, to a step of 4.
+    if [ -n "$last_fail" ]; then
+      lo="$best" hi="$last_fail"
+      while [ $((hi - lo)) -gt 4 ]; do
+        mid=$(((lo + hi) / 2))
+        run "$dataset" "$mid"
+        if [ "$ok" = 1 ]; then lo="$mid"; else hi="$mid"; fi
+      done
+      best="$lo"
+    fi
+    capacity[$dataset]="$best"
+  done
+  echo
+  for dataset in ${datasets//,/ }; do
+    echo "capacity: $dataset holds ${capacity[$dataset]} viewers at $rate Hz within p99 <= $p99_limit ms"
+  done
+fi
 
 # Server memory per stream: many streams at 1 Hz, RSS before and while they are open.
 if [ "$memory_streams" -gt 0 ]; then
   dataset="${datasets%%,*}"
+  wait_ready "$dataset"
   before="$(server_rss_kib)"
   "$client_bin" load --dataset "$dataset" --viewers "$memory_streams" --channels 8 --rate 1 \
     --duration 20 --json >"$out/memory.json" &
@@ -151,6 +155,7 @@ fi
 # RSS across churn: streams open and close for M minutes; RSS sampled every 10 s.
 if [ "$churn_minutes" -gt 0 ]; then
   dataset="${datasets%%,*}"
+  wait_ready "$dataset"
   samples="$out/churn-rss.tsv"
   echo -e "seconds\trss_kib" >"$samples"
   "$client_bin" load --dataset "$dataset" --viewers "$churn_viewers" --rate "$rate" \
