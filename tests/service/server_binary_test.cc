@@ -2,59 +2,16 @@
 // against the core engine built here from the same generator), the shipped orbit, and graceful
 // shutdown on SIGTERM with exit status 0.
 
-#include <fcntl.h>
 #include <signal.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <fstream>
 #include <sstream>
 
+#include "process_util.h"
 #include "service_test_util.h"
 
 namespace ptsil::testing {
 namespace {
-
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// Starts ptsil-server with `args`, stderr and stdout into `log`.
-pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
-  const pid_t pid = ::fork();
-  if (pid == 0) {
-    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    ::dup2(fd, 1);
-    ::dup2(fd, 2);
-    std::vector<char*> argv;
-    argv.push_back(const_cast<char*>(PTSIL_SERVER_BINARY));
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    ::execv(PTSIL_SERVER_BINARY, argv.data());
-    ::_exit(127);
-  }
-  return pid;
-}
-
-int WaitExit(pid_t pid) {
-  int status = 0;
-  ::waitpid(pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
-
-// The port the server logged ("... (port N) ..."), waiting up to 30 s.
-int LoggedPort(const std::string& log) {
-  for (int i = 0; i < 3000; ++i) {
-    const std::string text = Slurp(log);
-    const std::size_t at = text.find("(port ");
-    if (at != std::string::npos) return std::stoi(text.substr(at + 6));
-    ::usleep(10000);
-  }
-  return 0;
-}
 
 std::vector<Eigen::Vector3d> OrbitFileEyes(std::size_t count) {
   std::ifstream in(PTSIL_SOURCE_DIR "/deploy/views/orbit.txt");
