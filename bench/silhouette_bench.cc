@@ -3,7 +3,10 @@
 // thresholding measured in the same run. A program that prints a table, not a test.
 //
 //   ptsil-bench-silhouette [--n 1000000] [--shape sphere] [--uniform] [--naive] [--threads 0]
-//                          [--leaf 8]
+//                          [--leaf 8] [--cache FILE]
+//
+// --cache keeps the sampled cloud and its umbrellas in a snapshot file (written when missing), so
+// repeated runs skip the sampling, which dominates the set-up at 10^6 points.
 //
 // Brute force is timed twice: in input order and in spatial (Morton) order, which is kinder to
 // the caches; ratios are against the faster of the two.
@@ -18,12 +21,14 @@
 #include <string>
 #include <vector>
 
+#include "ptsil/error.h"
 #include "ptsil/hough_octree.h"
 #include "ptsil/knn.h"
 #include "ptsil/naive_umbrella.h"
 #include "ptsil/parallel.h"
 #include "ptsil/sgs.h"
 #include "ptsil/silhouette.h"
+#include "ptsil/snapshot.h"
 #include "ptsil/synthetic.h"
 #include "ptsil/threshold.h"
 #include "ptsil/umbrella.h"
@@ -48,7 +53,7 @@ double Quantile(std::vector<double> v, double q) {
 
 int main(int argc, char** argv) {
   std::size_t n = 1000000;
-  std::string shape = "sphere";
+  std::string shape = "sphere", cache;
   bool naive = false, uniform = false;
   int threads = 0, leaf = 8;
   for (int i = 1; i < argc; ++i) {
@@ -62,11 +67,16 @@ int main(int argc, char** argv) {
       naive = true;
     } else if (!std::strcmp(argv[i], "--leaf") && i + 1 < argc) {
       leaf = std::atoi(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--cache") && i + 1 < argc) {
+      cache = argv[++i];
     } else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) {
       threads = std::atoi(argv[++i]);
     } else {
-      std::fprintf(stderr, "usage: %s [--n N] [--shape NAME] [--naive] [--threads T] [--leaf L]\n",
-                   argv[0]);
+      std::fprintf(
+          stderr,
+          "usage: %s [--n N] [--shape NAME] [--uniform] [--naive] [--threads T] [--leaf L] "
+          "[--cache FILE]\n",
+          argv[0]);
       return 2;
     }
   }
@@ -75,24 +85,38 @@ int main(int argc, char** argv) {
   so.n = n;
   so.sampling = uniform ? Sampling::kUniform : Sampling::kBlueNoise;
   auto t0 = Clock::now();
-  SyntheticCloud cloud = MakeShape(shape, so);
+  Snapshot snap;
+  bool cached = false;
+  if (!cache.empty()) {
+    try {
+      snap = ReadSnapshot(cache);
+      cached = snap.has_umbrellas;
+    } catch (const Error&) {
+    }
+  }
+  if (!cached) snap.points = MakeShape(shape, so).points;
   auto t1 = Clock::now();
   KnnOptions ko;
   ko.threads = threads;
-  const KnnGraph knn = ComputeKnn(cloud.points, ko);
+  const KnnGraph knn = ComputeKnn(snap.points, ko);
   auto t2 = Clock::now();
   UmbrellaOptions uo;
   uo.threads = threads;
-  Umbrellas umbrellas = naive ? BuildNaiveUmbrellas(cloud.points, knn, 16, threads)
-                              : BuildUmbrellas(cloud.points, knn, uo);
+  if (!cached) {
+    snap.umbrellas = naive ? BuildNaiveUmbrellas(snap.points, knn, 16, threads)
+                           : BuildUmbrellas(snap.points, knn, uo);
+    snap.has_umbrellas = true;
+    if (!cache.empty()) WriteSnapshot(cache, snap);
+  }
+  const Umbrellas& umbrellas = snap.umbrellas;
   auto t3 = Clock::now();
   std::printf(
-      "%s, %zu points (%s samples), %s umbrellas; sampling %.0f ms, kNN %.0f ms, "
+      "%s, %zu points (%s samples), %s umbrellas%s; sampling %.0f ms, kNN %.0f ms, "
       "umbrellas %.0f ms\n",
-      shape.c_str(), cloud.points.size(), uniform ? "uniform" : "blue-noise",
-      naive ? "naive" : "§4", Ms(t0, t1), Ms(t1, t2), Ms(t2, t3));
+      shape.c_str(), snap.points.size(), uniform ? "uniform" : "blue-noise", naive ? "naive" : "§4",
+      cached ? " (cached)" : "", Ms(t0, t1), Ms(t1, t2), Ms(t2, t3));
 
-  const Points& points = cloud.points;
+  const Points& points = snap.points;
   HoughOctreeOptions ho;
   ho.threads = threads;
   ho.leaf_size = leaf;
@@ -199,30 +223,38 @@ int main(int argc, char** argv) {
   // merging its sorted set).
   {
     auto engine = std::make_shared<SilhouetteEngine>(points, umbrellas);
-    for (double step : {1.0, 5.0, -1.0}) {  // -1: random jumps
+    struct Orbit {
+      double step, dist;  // step in degrees (-1: random jumps), eye distance in radii
+    };
+    for (const Orbit o : {Orbit{0.1, 3}, Orbit{0.25, 3}, Orbit{1, 3}, Orbit{5, 3}, Orbit{0.25, 2},
+                          Orbit{1, 2}, Orbit{0.25, 4}, Orbit{1, 4}, Orbit{-1, 0}}) {
       SilhouetteTracker tracker(engine, SilhouetteMethod::kSgs, 0, false);
       const Eigen::Vector3d axis = random_dir();
-      const Eigen::Vector3d start = axis.cross(random_dir()).normalized() * 3 * radius;
+      const Eigen::Vector3d start = axis.cross(random_dir()).normalized() * o.dist * radius;
       tracker.Update(centre + start);
       std::vector<double> ms;
+      Eigen::Vector3d e;
       for (int k = 1; k <= 200; ++k) {
-        const Eigen::Vector3d e =
-            step > 0
-                ? Eigen::Vector3d(centre + Eigen::AngleAxisd(k * step * kPi / 180, axis) * start)
+        e = o.step > 0
+                ? Eigen::Vector3d(centre + Eigen::AngleAxisd(k * o.step * kPi / 180, axis) * start)
                 : Eigen::Vector3d(centre + (1.5 + 6 * std::abs(g(rng))) * radius * random_dir());
         auto a = Clock::now();
         tracker.Update(e);
         auto b = Clock::now();
         ms.push_back(Ms(a, b));
       }
+      if (tracker.silhouette() != BruteForceSilhouette(points, umbrellas, e, mode, 0)) {
+        std::fprintf(stderr, "tracker differs from brute force\n");
+        return 1;
+      }
       char what[64];
-      if (step > 0) {
-        std::snprintf(what, sizeof what, "tracker, orbit step %.2f deg", step);
+      if (o.step > 0) {
+        std::snprintf(what, sizeof what, "tracker, orbit %.2f deg, %.0f r", o.step, o.dist);
       } else {
         std::snprintf(what, sizeof what, "tracker, random jump");
       }
       lines.push_back({what, Quantile(ms, 0.5), Quantile(ms, 0.99), 0});
-      if (step == 1.0) {
+      if (o.step == 1.0 && o.dist == 3) {
         std::printf("tracker memory at 1 deg: %zu bytes (silhouette %zu ids)\n",
                     tracker.MemoryBytes(), tracker.silhouette().size());
       }
