@@ -20,9 +20,16 @@ constexpr std::uint32_t kSigma = 1u << 30;     // the group's faces have the ori
                                                // positive side (d < 0)
 constexpr std::uint32_t kExact = 1u << 31;     // decide with the exact predicate when reached
 
+// Node::count flags.
+constexpr std::uint32_t kLeaf = 1u << 31;
+constexpr std::uint32_t kHasExact = 1u << 30;  // a group below is tested exactly when reached
+constexpr std::uint32_t kCountMask = kHasExact - 1;
+
 // Faces whose angle at p has a sine below this have a poorly defined plane: tested exactly.
 constexpr double kMinSine = 1e-5;
 constexpr int kMortonLevels = 10;
+// Work units (one node or face dual evaluated) an exact per-point test costs, for cost models.
+constexpr std::size_t kExactTestWork = 15;
 
 std::uint32_t Spread(std::uint32_t x) {
   x &= 0x3ff;
@@ -48,6 +55,51 @@ void CheckEye(const Eigen::Vector3d& eye) {
 
 enum PointKind : std::uint8_t { kNoFaces, kIndexed, kIllConditioned };
 
+enum class Side : std::uint8_t { kInside, kOutside, kStraddle };
+
+// Where the box [lo, hi] lies relative to the ball B(v), up to `margin`. f_v is separable and
+// concave per coordinate: its minimum over a box is at a corner, its maximum at v/2 clamped into
+// the box.
+inline Side Classify(const float* lo, const float* hi, const Eigen::Vector3d& v, double margin) {
+  double fmin = 0, fmax = 0;
+  for (int i = 0; i < 3; ++i) {
+    const double l = lo[i], h = hi[i], vi = v[i];
+    fmin += std::min(l * (vi - l), h * (vi - h));
+    const double c = std::clamp(0.5 * vi, l, h);
+    fmax += c * (vi - c);
+  }
+  if (fmin > margin) return Side::kInside;
+  if (fmax < -margin) return Side::kOutside;
+  return Side::kStraddle;
+}
+
+// Sorts point ids (< 2^29) ascending: LSD radix sort in three passes of at most 11 bits, which is
+// several times faster than std::sort on the few thousand ids of a silhouette.
+void SortIds(std::vector<PointId>* ids) {
+  const std::size_t n = ids->size();
+  if (n < 256) {
+    std::sort(ids->begin(), ids->end());
+    return;
+  }
+  std::vector<PointId> tmp(n);
+  PointId* src = ids->data();
+  PointId* dst = tmp.data();
+  for (int shift : {0, 11, 22}) {
+    std::uint32_t count[2049] = {};
+    for (std::size_t i = 0; i < n; ++i) ++count[((src[i] >> shift) & 2047u) + 1];
+    for (int b = 0; b < 2048; ++b) count[b + 1] += count[b];
+    for (std::size_t i = 0; i < n; ++i) dst[count[(src[i] >> shift) & 2047u]++] = src[i];
+    std::swap(src, dst);
+  }
+  // Three passes: the sorted ids are in tmp.
+  ids->swap(tmp);
+}
+
+void SortUniqueIds(std::vector<PointId>* ids) {
+  SortIds(ids);
+  ids->erase(std::unique(ids->begin(), ids->end()), ids->end());
+}
+
 }  // namespace
 
 struct HoughOctree::Query {
@@ -67,41 +119,36 @@ HoughOctree::Query HoughOctree::MakeQuery(const Eigen::Vector3d& eye) const {
   return q;
 }
 
-HoughOctree::Side HoughOctree::Classify(const Node& node, const Query& q) const {
-  // f_v is separable and concave per coordinate: its minimum over a box is at a corner, its
-  // maximum at v/2 clamped into the box.
-  double fmin = 0, fmax = 0;
-  for (int i = 0; i < 3; ++i) {
-    const double lo = node.lo[i], hi = node.hi[i], v = q.v[i];
-    fmin += std::min(lo * (v - lo), hi * (v - hi));
-    const double c = std::clamp(0.5 * v, lo, hi);
-    fmax += c * (v - c);
-  }
-  if (fmin > q.margin) return Side::kInside;
-  if (fmax < -q.margin) return Side::kOutside;
-  return Side::kStraddle;
-}
-
+// Extract (q1 null) visits the leaves whose box straddles the sphere of q0. Update visits those
+// straddling either sphere, and those strictly between them only when a group below is tested
+// exactly (its point's other group decides too); everything else keeps its status.
 template <typename Visit>
-void HoughOctree::Traverse(const Query& q0, const Query* q1, Visit&& visit) const {
+void HoughOctree::Traverse(const Query& q0, const Query* q1, std::size_t* work,
+                           Visit&& visit) const {
   if (nodes_.empty()) return;
   std::uint32_t stack[8 * kMortonLevels + 16];
   int top = 0;
   stack[top++] = 0;
+  std::size_t visited = 0;
   while (top > 0) {
     const Node& node = nodes_[stack[--top]];
-    const Side s0 = Classify(node, q0);
-    if (q1 == nullptr) {
-      if (s0 != Side::kStraddle) continue;
-    } else if (s0 != Side::kStraddle && Classify(node, *q1) == s0) {
-      continue;  // every dual below is inside both balls or outside both: nothing changes
+    ++visited;
+    const Side s0 = Classify(node.lo, node.hi, q0.v, q0.margin);
+    bool exact_only = false;  // strictly between the spheres: only exact groups can change
+    if (s0 != Side::kStraddle) {
+      if (q1 == nullptr) continue;
+      const Side s1 = Classify(node.lo, node.hi, q1->v, q1->margin);
+      if (s1 == s0 || (s1 != Side::kStraddle && !(node.count & kHasExact))) continue;
+      exact_only = s1 != Side::kStraddle;
     }
-    if (node.child_count == 0) {
-      visit(node.group_begin, node.group_end);
+    const std::uint32_t count = node.count & kCountMask;
+    if (node.count & kLeaf) {
+      visit(node.begin, node.begin + count, exact_only);
     } else {
-      for (std::uint32_t c = 0; c < node.child_count; ++c) stack[top++] = node.child_begin + c;
+      for (std::uint32_t c = 0; c < count; ++c) stack[top++] = node.begin + c;
     }
   }
+  if (work != nullptr) *work += visited;
 }
 
 HoughOctree::HoughOctree(const Points& points, const Umbrellas& umbrellas,
@@ -245,6 +292,8 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
     } else if (mixed || (boundary && mode_ == BoundaryMode::kFrontFacing)) {
       flags |= kExact;
       exact_on_visit_.push_back(static_cast<PointId>(p));
+      // Boundary edges under kFrontFacing need the face list: only the exact test knows it.
+      exact_decidable_.push_back(!(boundary && mode_ == BoundaryMode::kFrontFacing));
     }
     const std::uint32_t split = offset[p + 1] - s1;
     if (split > offset[p]) pending.push_back({flags, offset[p], split});
@@ -282,9 +331,17 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
   });
   faces_.reserve(duals.size());
   groups_.reserve(pending.size() + 1);
+  exact_groups_.assign(2 * exact_on_visit_.size(), 0);
   std::vector<std::uint32_t> sorted_code(pending.size());
   for (std::size_t i = 0; i < order.size(); ++i) {
     const Pending& g = pending[order[i]];
+    if (g.point_flags & kExact) {
+      const std::size_t e = std::lower_bound(exact_on_visit_.begin(), exact_on_visit_.end(),
+                                             g.point_flags & kIdMask) -
+                            exact_on_visit_.begin();
+      exact_groups_[2 * e + ((g.point_flags & kSigma) ? 1 : 0)] =
+          static_cast<std::uint32_t>(groups_.size());
+    }
     groups_.push_back({g.point_flags, static_cast<std::uint32_t>(faces_.size())});
     faces_.insert(faces_.end(), duals.begin() + g.face_begin, duals.begin() + g.face_end);
     sorted_code[i] = code[order[i]];
@@ -312,9 +369,8 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
         ++task.level;  // a single occupied child: no node for it
       }
       Node& node = nodes_[task.node];
-      node.group_begin = task.begin;
-      node.group_end = task.end;
-      node.child_count = 0;
+      node.begin = task.begin;  // at most 2 · kIdMask groups: the count fits in 30 bits
+      node.count = (task.end - task.begin) | kLeaf;
       if (task.end - task.begin <= leaf || task.level >= kMortonLevels) continue;
       const std::uint32_t child_begin = static_cast<std::uint32_t>(nodes_.size());
       std::uint32_t children = 0;
@@ -326,10 +382,11 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
         ++children;
         i = j;
       }
-      nodes_[task.node].child_begin = child_begin;
-      nodes_[task.node].child_count = children;
+      nodes_[task.node].begin = child_begin;
+      nodes_[task.node].count = children;
     }
-    // Tight boxes, leaves from their duals, then parents (children always follow parents).
+    // Tight boxes and kHasExact, leaves from their groups, then parents (children always follow
+    // parents).
     for (std::size_t k = nodes_.size(); k-- > 0;) {
       Node& node = nodes_[k];
       for (int a = 0; a < 3; ++a) {
@@ -342,16 +399,24 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
           node.hi[a] = std::max(node.hi[a], h[a]);
         }
       };
-      if (node.child_count == 0) {
-        for (std::uint32_t f = groups_[node.group_begin].face_begin;
-             f < groups_[node.group_end].face_begin; ++f) {
+      const std::uint32_t count = node.count & kCountMask;
+      bool exact = false;
+      if (node.count & kLeaf) {
+        for (std::uint32_t g = node.begin; g < node.begin + count; ++g) {
+          exact |= (groups_[g].point_flags & kExact) != 0;
+        }
+        for (std::uint32_t f = groups_[node.begin].face_begin;
+             f < groups_[node.begin + count].face_begin; ++f) {
           extend(faces_[f].data(), faces_[f].data());
         }
       } else {
-        for (std::uint32_t c = 0; c < node.child_count; ++c) {
-          extend(nodes_[node.child_begin + c].lo, nodes_[node.child_begin + c].hi);
+        for (std::uint32_t c = 0; c < count; ++c) {
+          const Node& child = nodes_[node.begin + c];
+          extend(child.lo, child.hi);
+          exact |= (child.count & kHasExact) != 0;
         }
       }
+      if (exact) node.count |= kHasExact;
     }
   }
   // Stored duals differ from the exact ones by float rounding (≤ 2^-24·√3·|h|) and by the
@@ -366,10 +431,33 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
   stats_.constant = constant_.size();
 }
 
+// A mixed point's status from its two stored groups, without the exact test when no dual is
+// within the margin: front-facing iff inside XOR σ, a silhouette iff both facings occur.
+int HoughOctree::DecideExact(std::size_t e, const Query& q) const {
+  if (!exact_decidable_[e]) return -1;
+  bool front = false, back = false;
+  for (int k = 0; k < 2; ++k) {
+    const std::uint32_t g = exact_groups_[2 * e + k];
+    const bool sigma = (groups_[g].point_flags & kSigma) != 0;
+    for (std::uint32_t f = groups_[g].face_begin; f < groups_[g + 1].face_begin; ++f) {
+      const double p = Power(faces_[f], q.v);
+      if (std::abs(p) <= q.margin) return -1;
+      ((p > 0) != sigma ? front : back) = true;
+    }
+  }
+  return front && back ? 1 : 0;
+}
+
 std::vector<PointId> HoughOctree::Extract(const Eigen::Vector3d& eye) const {
+  return Extract(eye, nullptr);
+}
+
+std::vector<PointId> HoughOctree::Extract(const Eigen::Vector3d& eye, std::size_t* work) const {
   const Query q = MakeQuery(eye);
   std::vector<PointId> result, exact;
-  Traverse(q, nullptr, [&](std::uint32_t gb, std::uint32_t ge) {
+  std::size_t faces = 0;
+  Traverse(q, nullptr, work, [&](std::uint32_t gb, std::uint32_t ge, bool) {
+    faces += groups_[ge].face_begin - groups_[gb].face_begin;
     for (std::uint32_t g = gb; g < ge; ++g) {
       const std::uint32_t flags = groups_[g].point_flags;
       if (flags & (kConstant | kExact)) continue;  // from the lists below
@@ -391,16 +479,25 @@ std::vector<PointId> HoughOctree::Extract(const Eigen::Vector3d& eye) const {
       }
     }
   });
+  // Ambiguous groups, ill-conditioned points and undecided mixed points (disjoint sets).
   exact.insert(exact.end(), always_exact_.begin(), always_exact_.end());
-  exact.insert(exact.end(), exact_on_visit_.begin(), exact_on_visit_.end());
-  std::sort(exact.begin(), exact.end());
-  exact.erase(std::unique(exact.begin(), exact.end()), exact.end());
+  for (std::size_t e = 0; e < exact_on_visit_.size(); ++e) {
+    const int d = DecideExact(e, q);
+    if (d < 0) {
+      exact.push_back(exact_on_visit_[e]);
+    } else if (d > 0) {
+      result.push_back(exact_on_visit_[e]);
+    }
+  }
+  SortIds(&exact);
+  if (work != nullptr) {
+    *work += faces + 2 * exact_on_visit_.size() + kExactTestWork * exact.size();
+  }
   for (PointId p : exact) {
     if (IsSgsSilhouette(*points_, *umbrellas_, p, eye, mode_)) result.push_back(p);
   }
   result.insert(result.end(), constant_.begin(), constant_.end());
-  std::sort(result.begin(), result.end());
-  result.erase(std::unique(result.begin(), result.end()), result.end());
+  SortUniqueIds(&result);
   return result;
 }
 
@@ -409,8 +506,10 @@ HoughChange HoughOctree::Update(const Eigen::Vector3d& from, const Eigen::Vector
   const Query q0 = MakeQuery(from), q1 = MakeQuery(to);
   HoughChange out;
   std::vector<PointId> exact;
-  Traverse(q0, &q1, [&](std::uint32_t gb, std::uint32_t ge) {
+  std::size_t faces = 0;
+  Traverse(q0, &q1, &out.work, [&](std::uint32_t gb, std::uint32_t ge, bool exact_only) {
     for (std::uint32_t g = gb; g < ge; ++g) {
+      if (exact_only && !(groups_[g].point_flags & kExact)) continue;
       const std::uint32_t fb = groups_[g].face_begin, fe = groups_[g + 1].face_begin;
       std::uint32_t in0 = 0, in1 = 0;
       bool ambiguous = false, changes = false;
@@ -424,34 +523,45 @@ HoughChange HoughOctree::Update(const Eigen::Vector3d& from, const Eigen::Vector
         in1 += p1 > 0;
         changes |= (p0 > 0) != (p1 > 0);
       }
+      faces += fe - fb;
       if (!ambiguous && !changes) continue;
       const std::uint32_t flags = groups_[g].point_flags;
       const PointId id = flags & kIdMask;
-      if (want_touched) out.touched.push_back(id);
-      if (flags & kConstant) continue;
+      if (flags & kConstant) {
+        if (want_touched) out.touched.push_back(id);
+        continue;
+      }
       if (ambiguous || (flags & kExact)) {
         exact.push_back(id);
+        if (want_touched) out.touched.push_back(id);
         continue;
       }
       const std::uint32_t nf = fe - fb;
       const bool was = in0 > 0 && in0<nf, is = in1> 0 && in1 < nf;
+      if (want_touched && (was || is)) out.touched.push_back(id);
       if (was != is) (is ? out.entered : out.left).push_back(id);
     }
   });
   exact.insert(exact.end(), always_exact_.begin(), always_exact_.end());
-  std::sort(exact.begin(), exact.end());
-  exact.erase(std::unique(exact.begin(), exact.end()), exact.end());
+  SortUniqueIds(&exact);
+  std::size_t tests = 0;
   for (PointId p : exact) {
-    const bool was = IsSgsSilhouette(*points_, *umbrellas_, p, from, mode_);
-    const bool is = IsSgsSilhouette(*points_, *umbrellas_, p, to, mode_);
+    const auto it = std::lower_bound(exact_on_visit_.begin(), exact_on_visit_.end(), p);
+    int was = -1, is = -1;
+    if (it != exact_on_visit_.end() && *it == p) {
+      was = DecideExact(it - exact_on_visit_.begin(), q0);
+      is = DecideExact(it - exact_on_visit_.begin(), q1);
+    }
+    if (was < 0) was = IsSgsSilhouette(*points_, *umbrellas_, p, from, mode_), ++tests;
+    if (is < 0) is = IsSgsSilhouette(*points_, *umbrellas_, p, to, mode_), ++tests;
     if (was != is) (is ? out.entered : out.left).push_back(p);
   }
-  std::sort(out.entered.begin(), out.entered.end());
-  std::sort(out.left.begin(), out.left.end());
+  out.work += faces + 2 * exact.size() + kExactTestWork * tests;
+  SortIds(&out.entered);
+  SortIds(&out.left);
   if (want_touched) {
     out.touched.insert(out.touched.end(), always_exact_.begin(), always_exact_.end());
-    std::sort(out.touched.begin(), out.touched.end());
-    out.touched.erase(std::unique(out.touched.begin(), out.touched.end()), out.touched.end());
+    SortUniqueIds(&out.touched);
   }
   return out;
 }
@@ -460,10 +570,10 @@ std::vector<PointId> HoughOctree::Candidates(const Eigen::Vector3d& from,
                                              const Eigen::Vector3d& to) const {
   const Query q0 = MakeQuery(from), q1 = MakeQuery(to);
   std::vector<PointId> out;
-  Traverse(q0, &q1, [&](std::uint32_t gb, std::uint32_t ge) {
+  Traverse(q0, &q1, nullptr, [&](std::uint32_t gb, std::uint32_t ge, bool exact_only) {
     for (std::uint32_t g = gb; g < ge; ++g) {
       const std::uint32_t flags = groups_[g].point_flags;
-      if (flags & kConstant) continue;
+      if ((flags & kConstant) || (exact_only && !(flags & kExact))) continue;
       for (std::uint32_t f = groups_[g].face_begin; f < groups_[g + 1].face_begin; ++f) {
         const double p0 = Power(faces_[f], q0.v), p1 = Power(faces_[f], q1.v);
         if (std::abs(p0) <= q0.margin || std::abs(p1) <= q1.margin || (p0 > 0) != (p1 > 0)) {
@@ -474,8 +584,7 @@ std::vector<PointId> HoughOctree::Candidates(const Eigen::Vector3d& from,
     }
   });
   out.insert(out.end(), always_exact_.begin(), always_exact_.end());
-  std::sort(out.begin(), out.end());
-  out.erase(std::unique(out.begin(), out.end()), out.end());
+  SortUniqueIds(&out);
   return out;
 }
 
@@ -483,7 +592,8 @@ std::size_t HoughOctree::MemoryBytes() const {
   return sizeof(*this) + faces_.capacity() * sizeof(Eigen::Vector3f) +
          groups_.capacity() * sizeof(Group) + nodes_.capacity() * sizeof(Node) +
          (always_exact_.capacity() + exact_on_visit_.capacity() + constant_.capacity()) *
-             sizeof(PointId);
+             sizeof(PointId) +
+         exact_groups_.capacity() * sizeof(std::uint32_t) + exact_decidable_.capacity();
 }
 
 }  // namespace ptsil

@@ -106,10 +106,11 @@ std::vector<Eigen::Vector3d> Views(const Points& points, const Umbrellas& umbrel
 }
 
 void ExpectIncrementalEqualsBruteForce(const Points& points, const Umbrellas& umbrellas,
-                                       BoundaryMode mode, std::uint64_t seed) {
+                                       BoundaryMode mode, std::uint64_t seed, int leaf_size = 8) {
   HoughOctreeOptions options;
   options.boundary_mode = mode;
   options.threads = 2;
+  options.leaf_size = leaf_size;
   const HoughOctree index(points, umbrellas, options);
   const std::vector<Eigen::Vector3d> eyes = Views(points, umbrellas, seed);
   ASSERT_GE(eyes.size(), 1000u);
@@ -172,15 +173,43 @@ Points GridCube(int m) {
   return points;
 }
 
+// The closed torus mesh's points and umbrellas.
+Umbrellas TorusUmbrellas(int nu, int nv, Points* points) {
+  std::vector<Tri> triangles;
+  TorusMesh(nu, nv, points, &triangles);
+  return UmbrellasFromMesh(*points, triangles);
+}
+
 TEST(HoughOctree, IncrementalEqualsBruteForceOnTorusMesh) {
   Points points;
-  std::vector<Tri> triangles;
-  TorusMesh(64, 32, &points, &triangles);
-  const Umbrellas u = UmbrellasFromMesh(points, triangles);
+  const Umbrellas u = TorusUmbrellas(64, 32, &points);
   const HoughOctree index(points, u, {BoundaryMode::kNone, 8, 1});
   // The torus is centred on the origin: planes through it and mixed-σ points exist.
   EXPECT_GT(index.stats().exact_on_visit, 0u);
   ExpectIncrementalEqualsBruteForce(points, u, BoundaryMode::kNone, 1);
+}
+
+TEST(HoughOctree, IncrementalEqualsBruteForceForOtherLeafSizes) {
+  // Leaves of one group put mixed points' groups in nodes strictly between the two spheres,
+  // which an update must still reach; larger leaves mix exact and plain groups.
+  Points points;
+  const Umbrellas u = TorusUmbrellas(48, 24, &points);
+  for (int leaf : {1, 3, 64})
+    ExpectIncrementalEqualsBruteForce(points, u, BoundaryMode::kNone, 20, leaf);
+}
+
+TEST(HoughOctree, ReportsWorkWithoutChangingAnswers) {
+  Points points;
+  const Umbrellas u = TorusUmbrellas(48, 24, &points);
+  const HoughOctree index(points, u, {BoundaryMode::kNone, 8, 1});
+  const Eigen::Vector3d a(30000, 5000, 8000), b(29990, 5200, 8000);
+  std::size_t work = 7;
+  EXPECT_EQ(index.Extract(a, &work), index.Extract(a));
+  EXPECT_GT(work, 7u + index.stats().exact_on_visit);  // adds to what is there
+  const HoughChange small = index.Update(a, b),
+                    large = index.Update(a, Eigen::Vector3d(b.x(), b.y(), -8000));
+  EXPECT_GT(small.work, 0u);
+  EXPECT_GT(large.work, small.work);  // a wider band costs more
 }
 
 TEST(HoughOctree, IncrementalEqualsBruteForceWithDegenerateFaces) {

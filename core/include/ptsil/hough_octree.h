@@ -50,8 +50,11 @@ struct HoughOctreeStats {
 struct HoughChange {
   std::vector<PointId> entered;  // silhouette at `to`, not at `from`
   std::vector<PointId> left;     // silhouette at `from`, not at `to`
-  std::vector<PointId> touched;  // points with a face that may change facing (a superset of the
-                                 // points whose silhouette edges change); filled on request
+  std::vector<PointId> touched;  // points whose silhouette edges may change: a face may change
+                                 // facing and the point may be a silhouette at either eye (no
+                                 // edge of a point with uniform facing at both is one); on request
+  std::size_t work = 0;          // octree nodes and face duals evaluated, exact tests weighted
+                                 // by their cost (for cost models)
 };
 
 /// The index. Keeps pointers to `points` and `umbrellas`, which must outlive it; immutable after
@@ -65,9 +68,14 @@ class HoughOctree {
 
   /// Sorted silhouette for `eye` (equal to BruteForceSilhouette).
   std::vector<PointId> Extract(const Eigen::Vector3d& eye) const;
+  /// The same, adding the work done (as in HoughChange::work) to *work.
+  std::vector<PointId> Extract(const Eigen::Vector3d& eye, std::size_t* work) const;
 
   /// Exactly the points whose status differs between `from` and `to`, found through
-  /// B(from) Δ B(to); with `want_touched`, also the touched points (for arc updates).
+  /// B(from) Δ B(to); with `want_touched`, also the touched points (for arc updates). Only nodes
+  /// that straddle one of the two spheres are visited: a group strictly between them has uniform
+  /// inside-ness at both eyes, hence uniform facing, so its point is a silhouette at neither
+  /// (unless it is tested exactly, which the nodes record).
   HoughChange Update(const Eigen::Vector3d& from, const Eigen::Vector3d& to,
                      bool want_touched = false) const;
 
@@ -88,18 +96,16 @@ class HoughOctree {
     std::uint32_t face_begin;   // first dual in faces_; the next group's face_begin ends it
   };
   struct Node {
-    float lo[3], hi[3];  // tight box of the duals below
-    std::uint32_t child_begin;
-    std::uint32_t group_begin, group_end;
-    std::uint32_t child_count;  // 0 for a leaf
+    float lo[3], hi[3];   // tight box of the duals below
+    std::uint32_t begin;  // first child (inner node) or first group (leaf)
+    std::uint32_t count;  // children or groups in the low 30 bits, then kHasExact, kLeaf
   };
-  enum class Side : std::uint8_t { kInside, kOutside, kStraddle };
   struct Query;
 
-  Side Classify(const Node& node, const Query& q) const;
   template <typename Visit>
-  void Traverse(const Query& q0, const Query* q1, Visit&& visit) const;
+  void Traverse(const Query& q0, const Query* q1, std::size_t* work, Visit&& visit) const;
   Query MakeQuery(const Eigen::Vector3d& eye) const;
+  int DecideExact(std::size_t e, const Query& q) const;  // 1, 0, or −1: needs the exact test
   void Build(const HoughOctreeOptions& options);
 
   const Points* points_;
@@ -112,6 +118,10 @@ class HoughOctree {
   std::vector<Group> groups_;  // plus a sentinel holding faces_.size()
   std::vector<Node> nodes_;    // nodes_[0] is the root; children are contiguous
   std::vector<PointId> always_exact_, exact_on_visit_, constant_;  // sorted
+  // Per exact_on_visit_ point: its σ = 0 and σ = 1 groups, and whether those decide it (mixed,
+  // no boundary edge that counts by facing).
+  std::vector<std::uint32_t> exact_groups_;
+  std::vector<std::uint8_t> exact_decidable_;
   HoughOctreeStats stats_;
 };
 
