@@ -85,6 +85,13 @@ std::vector<PointId> SilhouetteEngine::Extract(const Eigen::Vector3d& eye) const
   return impl_->index->Extract(eye);
 }
 
+std::vector<PointId> SilhouetteEngine::Extract(const Eigen::Vector3d& eye,
+                                               std::size_t* work) const {
+  return impl_->index->Extract(eye, work);
+}
+
+const Eigen::Vector3d& SilhouetteEngine::index_origin() const { return impl_->index->origin(); }
+
 std::vector<PointId> SilhouetteEngine::Candidates(const Eigen::Vector3d& from,
                                                   const Eigen::Vector3d& to) const {
   return impl_->index->Candidates(from, to);
@@ -93,10 +100,17 @@ std::vector<PointId> SilhouetteEngine::Candidates(const Eigen::Vector3d& from,
 void SilhouetteEngine::Changes(const Eigen::Vector3d& from, const Eigen::Vector3d& to,
                                std::vector<PointId>* entered, std::vector<PointId>* left,
                                std::vector<PointId>* touched) const {
+  Changes(from, to, entered, left, touched, nullptr);
+}
+
+void SilhouetteEngine::Changes(const Eigen::Vector3d& from, const Eigen::Vector3d& to,
+                               std::vector<PointId>* entered, std::vector<PointId>* left,
+                               std::vector<PointId>* touched, std::size_t* work) const {
   HoughChange change = impl_->index->Update(from, to, touched != nullptr);
   *entered = std::move(change.entered);
   *left = std::move(change.left);
   if (touched != nullptr) *touched = std::move(change.touched);
+  if (work != nullptr) *work += change.work;
 }
 
 bool SilhouetteEngine::IsLongJump(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const {
@@ -155,6 +169,13 @@ void Apply(std::vector<T>* set, const std::vector<T>& added, const std::vector<T
   std::merge(kept.begin(), kept.end(), added.begin(), added.end(), std::back_inserter(*set));
 }
 
+// Cost model weights in index work units (one octree node or face dual evaluated, about 10 ns):
+// sorting and diffing one silhouette id after an extraction, and finding the silhouette edges of
+// one point for consensus arcs (SilhouetteEdges on its umbrellas).
+constexpr double kIdCost = 2;
+constexpr double kArcPointCost = 20;
+constexpr double kBandCostDecay = 0.95;
+
 bool Touches(const Arc& a, const std::vector<PointId>& sorted) {
   return std::binary_search(sorted.begin(), sorted.end(), a[0]) ||
          std::binary_search(sorted.begin(), sorted.end(), a[1]);
@@ -177,8 +198,9 @@ SilhouetteDelta SilhouetteTracker::Update(const Eigen::Vector3d& eye) {
       delta.arcs_removed = Difference(arcs_, arcs);
       arcs_ = std::move(arcs);
     }
-  } else if (!has_eye_ || engine.IsLongJump(eye_, eye)) {
-    std::vector<PointId> now = engine.Extract(eye);
+  } else if (!has_eye_ || engine.IsLongJump(eye_, eye) || !PreferIncremental(eye)) {
+    std::size_t work = 0;
+    std::vector<PointId> now = engine.Extract(eye, &work);
     delta.added = Difference(now, silhouette_);
     delta.removed = Difference(silhouette_, now);
     silhouette_ = std::move(now);
@@ -188,9 +210,14 @@ SilhouetteDelta SilhouetteTracker::Update(const Eigen::Vector3d& eye) {
       delta.arcs_removed = Difference(arcs_, arcs);
       arcs_ = std::move(arcs);
     }
+    extract_work_ = static_cast<double>(work);
+    band_cost_ *= kBandCostDecay;
+    ++extractions_;
   } else {
     std::vector<PointId> touched;
-    engine.Changes(eye_, eye, &delta.added, &delta.removed, track_arcs_ ? &touched : nullptr);
+    std::size_t work = 0;
+    engine.Changes(eye_, eye, &delta.added, &delta.removed, track_arcs_ ? &touched : nullptr,
+                   &work);
     Apply(&silhouette_, delta.added, delta.removed);
     if (track_arcs_) {
       std::vector<Arc> before;
@@ -202,10 +229,31 @@ SilhouetteDelta SilhouetteTracker::Update(const Eigen::Vector3d& eye) {
       delta.arcs_removed = Difference(before, after);
       Apply(&arcs_, delta.arcs_added, delta.arcs_removed);
     }
+    const double step = RelativeStep(eye);
+    const double cost = static_cast<double>(work) + kArcPointCost * touched.size() +
+                        kIdCost * (delta.added.size() + delta.removed.size());
+    // Averaged with the previous estimate: one costly step (the eye crossing many coincident
+    // planes) should not make the tracker extract for long.
+    if (step > 0) band_cost_ = 0.5 * (band_cost_ + std::max(0.0, cost - extract_work_) / step);
+    ++incremental_;
   }
   has_eye_ = true;
   eye_ = eye;
   return delta;
+}
+
+double SilhouetteTracker::RelativeStep(const Eigen::Vector3d& eye) const {
+  const double r = (eye_ - engine_->index_origin()).norm();
+  return r > 0 ? (eye - eye_).norm() / r : 0;
+}
+
+// Both paths are exact; this only picks the cheaper. An extraction costs its traversal plus
+// sorting and diffing the silhouette (and all its arcs); an incremental update costs about the
+// same traversal (the nodes straddling both spheres nearly coincide for small steps) plus the
+// band between the spheres, which grows with the step.
+bool SilhouetteTracker::PreferIncremental(const Eigen::Vector3d& eye) const {
+  const double per_id = kIdCost + (track_arcs_ ? kArcPointCost : 0);
+  return band_cost_ * RelativeStep(eye) < per_id * silhouette_.size();
 }
 
 void SilhouetteTracker::Reset() {

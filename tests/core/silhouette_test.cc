@@ -116,6 +116,51 @@ TEST(SilhouetteTracker, DeltasReproduceTheSilhouetteAndArcs) {
   EXPECT_TRUE(d.removed.empty());
 }
 
+// An orbit whose step cycles through sizes small and large relative to the point spacing (none
+// a long jump), so that the tracker's cost model picks each path many times.
+std::vector<Eigen::Vector3d> MixedStepOrbit(int count) {
+  const Eigen::Vector3d axis = Eigen::Vector3d(0.3, 1, -0.2).normalized();
+  const double steps_deg[] = {0.05, 0.1, 0.25, 3.5, 3.5, 3.5, 3.5, 1, 0.5, 3.5, 3.5, 0.1};
+  std::vector<Eigen::Vector3d> eyes;
+  double angle = 0;
+  for (int i = 0; i < count; ++i) {
+    angle += steps_deg[(i / 6) % 12] * kPi / 180;
+    const double dist = 3 + std::sin(0.05 * i);  // 2 to 4 radii, slowly
+    eyes.push_back(Eigen::AngleAxisd(angle, axis) * Eigen::Vector3d(dist, 0.4, 0));
+  }
+  return eyes;
+}
+
+TEST(SilhouetteTracker, ChoiceOfPathOnMixedStepsEqualsBruteForce) {
+  const auto engine = MakeEngine(Bumpy(20000, 13), BoundaryMode::kAlwaysOn);
+  for (bool arcs : {false, true}) {
+    SilhouetteTracker tracker(engine, SilhouetteMethod::kSgs, 0, arcs);
+    std::vector<PointId> client;
+    const std::vector<Eigen::Vector3d> eyes = MixedStepOrbit(arcs ? 150 : 300);
+    std::size_t long_jumps = 0;
+    for (std::size_t i = 0; i < eyes.size(); ++i) {
+      if (i > 0) long_jumps += engine->IsLongJump(eyes[i - 1], eyes[i]);
+      const SilhouetteDelta d = tracker.Update(eyes[i]);
+      std::vector<PointId> next;
+      std::set_difference(client.begin(), client.end(), d.removed.begin(), d.removed.end(),
+                          std::back_inserter(next));
+      ASSERT_EQ(next.size() + d.removed.size(), client.size());
+      next.insert(next.end(), d.added.begin(), d.added.end());
+      std::sort(next.begin(), next.end());
+      client = next;
+      const std::vector<PointId> truth = engine->BruteForce(eyes[i]);
+      ASSERT_EQ(client, truth) << "view " << i;
+      ASSERT_EQ(tracker.silhouette(), truth) << "view " << i;
+      if (arcs) ASSERT_EQ(tracker.arcs(), engine->ConsensusArcs(truth, eyes[i])) << "view " << i;
+    }
+    EXPECT_EQ(long_jumps, 0u);
+    EXPECT_EQ(tracker.incremental_updates() + tracker.extractions(), eyes.size());
+    // Both paths taken, and extraction also chosen by the cost model (not just the first view).
+    EXPECT_GT(tracker.incremental_updates(), eyes.size() / 10) << "arcs " << arcs;
+    EXPECT_GT(tracker.extractions(), eyes.size() / 10) << "arcs " << arcs;
+  }
+}
+
 TEST(SilhouetteTracker, ThresholdMethodTracksThresholdSilhouette) {
   const Points points = Bumpy(3000, 5);
   const auto engine = MakeEngine(points, BoundaryMode::kAlwaysOn);

@@ -72,6 +72,8 @@ class SilhouetteEngine {
   std::vector<PointId> BruteForce(const Eigen::Vector3d& eye) const;
   /// Sorted silhouette ids for `eye` through the Hough index (equal to BruteForce).
   std::vector<PointId> Extract(const Eigen::Vector3d& eye) const;
+  /// The same, adding the index work done (octree nodes and face duals evaluated) to *work.
+  std::vector<PointId> Extract(const Eigen::Vector3d& eye, std::size_t* work) const;
   /// Sorted ids of points whose status may differ between eyes `from` and `to` (a superset of
   /// the points that do change), found through B(from) Δ B(to) in the index.
   std::vector<PointId> Candidates(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const;
@@ -81,6 +83,12 @@ class SilhouetteEngine {
   void Changes(const Eigen::Vector3d& from, const Eigen::Vector3d& to,
                std::vector<PointId>* entered, std::vector<PointId>* left,
                std::vector<PointId>* touched = nullptr) const;
+  /// The same, adding the index work done to *work.
+  void Changes(const Eigen::Vector3d& from, const Eigen::Vector3d& to,
+               std::vector<PointId>* entered, std::vector<PointId>* left,
+               std::vector<PointId>* touched, std::size_t* work) const;
+  /// The origin of the Hough index (eye steps are measured relative to the eye's distance to it).
+  const Eigen::Vector3d& index_origin() const;
   /// Whether moving the eye from `from` to `to` is a long jump, for which extracting afresh and
   /// diffing is cheaper than the incremental update: seen from the index origin, the eye turns by
   /// more than 4° or its distance changes by more than 10%.
@@ -111,8 +119,10 @@ class SilhouetteTracker {
   SilhouetteTracker(std::shared_ptr<const SilhouetteEngine> engine, SilhouetteMethod method,
                     double threshold, bool track_arcs);
   /// Moves the eye and returns what changed relative to the previous call (the first call: all).
-  /// SGS updates go through the Hough index (only B(e) Δ B(e′) is re-tested), long jumps
-  /// (SilhouetteEngine::IsLongJump) through a fresh extraction and a diff. Throws
+  /// SGS updates take the cheaper of two exact paths: the incremental update through the Hough
+  /// index (nodes straddling ∂B(e) or ∂B(e′)) or a fresh extraction and a sorted diff. Long jumps
+  /// (SilhouetteEngine::IsLongJump) always extract; otherwise a cost model in units of index work
+  /// predicts both from the previous frames (see incremental_updates()). Throws
   /// Error(kInvalidArgument) for a non-finite eye (the state is then unchanged).
   SilhouetteDelta Update(const Eigen::Vector3d& eye);
   /// Forgets the reported set, so the next Update returns everything (a full resync).
@@ -120,8 +130,14 @@ class SilhouetteTracker {
   const std::vector<PointId>& silhouette() const { return silhouette_; }  // sorted
   const std::vector<Arc>& arcs() const { return arcs_; }                  // sorted
   std::size_t MemoryBytes() const;
+  /// How many SGS updates took the incremental path and how many extracted afresh.
+  std::size_t incremental_updates() const { return incremental_; }
+  std::size_t extractions() const { return extractions_; }
 
  private:
+  double RelativeStep(const Eigen::Vector3d& eye) const;  // |eye − eye_| / |eye_ − origin|
+  bool PreferIncremental(const Eigen::Vector3d& eye) const;
+
   std::shared_ptr<const SilhouetteEngine> engine_;
   SilhouetteMethod method_;
   double threshold_;
@@ -130,6 +146,12 @@ class SilhouetteTracker {
   Eigen::Vector3d eye_ = Eigen::Vector3d::Zero();
   std::vector<PointId> silhouette_;
   std::vector<Arc> arcs_;
+  // Cost model (index work units): the last extraction's work, and what an incremental update
+  // cost beyond that per unit of relative eye displacement, averaged over the incremental ones and
+  // decayed on every extraction so the incremental path is tried again now and then.
+  double extract_work_ = 0;
+  double band_cost_ = 0;
+  std::size_t incremental_ = 0, extractions_ = 0;
 };
 
 }  // namespace ptsil
