@@ -7,23 +7,12 @@
 #include <fstream>
 #include <sstream>
 
+#include "process_util.h"
 #include "ptsil/io.h"
 #include "service_test_util.h"
 
 namespace ptsil::testing {
 namespace {
-
-struct CliRun {
-  int status = -1;
-  std::string out, err;
-};
-
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 void WriteText(const std::string& path, const std::string& text) {
   std::ofstream(path, std::ios::trunc) << text;
@@ -82,16 +71,7 @@ class CliTest : public ::testing::Test {
 
   // Runs ptsil-client with `args` against the test server (or `server` if given).
   CliRun Client(const std::string& args, const std::string& server = "") {
-    const std::string out = File("stdout.txt"), err = File("stderr.txt");
-    const std::string command = std::string(PTSIL_CLIENT_BINARY) + " --server " +
-                                (server.empty() ? server_->target : server) + " " + args + " >" +
-                                out + " 2>" + err + " </dev/null";
-    const int raw = std::system(command.c_str());
-    CliRun r;
-    r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-    r.out = Slurp(out);
-    r.err = Slurp(err);
-    return r;
+    return RunClientBinary(server.empty() ? server_->target : server, args, files_->path());
   }
 
   std::string TorusPly() {

@@ -2,9 +2,6 @@
 // every stream's set matches GetSilhouette, churn replaces streams, bad flags are usage errors;
 // against a deliberately wrong server its check fails, so `verified` is not a constant.
 
-#include <sys/wait.h>
-
-#include <cstdlib>
 #include <fstream>
 
 #include <grpcpp/grpcpp.h>
@@ -15,21 +12,8 @@
 namespace ptsil::testing {
 namespace {
 
-struct CliRun {
-  int status = -1;
-  std::string out, err;
-};
-
 CliRun RunClient(const std::string& server, const std::string& args, const TempDir& dir) {
-  const std::string out = dir.path() + "/stdout.txt", err = dir.path() + "/stderr.txt";
-  const std::string command = std::string(PTSIL_CLIENT_BINARY) + " --server " + server + " " +
-                              args + " >" + out + " 2>" + err + " </dev/null";
-  const int raw = std::system(command.c_str());
-  CliRun r;
-  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  r.out = Slurp(out);
-  r.err = Slurp(err);
-  return r;
+  return RunClientBinary(server, args, dir.path());
 }
 
 // The value after "key": in a one-line JSON object (numbers, true/false, or a {...} object).

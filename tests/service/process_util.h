@@ -1,14 +1,15 @@
 #pragma once
 
-// Shared by the tests that run the real ptsil-server binary (PTSIL_SERVER_BINARY) as a child
-// process: start it with its output in a log file, read the port it logged, wait for its exit
-// status, and read its resident memory.
+// Shared by the tests that run the real binaries as child processes: ptsil-server
+// (PTSIL_SERVER_BINARY) started with its output in a log file, the port it logged, its exit
+// status and resident memory; ptsil-client (PTSIL_CLIENT_BINARY) run to completion.
 
 #include <fcntl.h>
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -67,6 +68,27 @@ inline long ResidentKiB(pid_t pid) {
     if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
   }
   return -1;
+}
+
+/// What a run of the real ptsil-client binary printed and its exit status.
+struct CliRun {
+  int status = -1;
+  std::string out, err;
+};
+
+/// Runs `ptsil-client --server SERVER ARGS` (PTSIL_CLIENT_BINARY) with no stdin, its output in
+/// files under `scratch_dir`.
+inline CliRun RunClientBinary(const std::string& server, const std::string& args,
+                              const std::string& scratch_dir) {
+  const std::string out = scratch_dir + "/stdout.txt", err = scratch_dir + "/stderr.txt";
+  const std::string command = std::string(PTSIL_CLIENT_BINARY) + " --server " + server + " " +
+                              args + " >" + out + " 2>" + err + " </dev/null";
+  const int raw = std::system(command.c_str());
+  CliRun r;
+  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+  r.out = Slurp(out);
+  r.err = Slurp(err);
+  return r;
 }
 
 }  // namespace ptsil::testing

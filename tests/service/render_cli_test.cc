@@ -9,15 +9,11 @@
 #include <filesystem>
 
 #include "picture_test_util.h"
+#include "process_util.h"
 #include "service_test_util.h"
 
 namespace ptsil::testing {
 namespace {
-
-struct CliResult {
-  int status = -1;
-  std::string out, err;
-};
 
 class RenderCliTest : public ::testing::Test {
  protected:
@@ -43,16 +39,8 @@ class RenderCliTest : public ::testing::Test {
 
   std::string File(const std::string& leaf) const { return files_->path() + "/" + leaf; }
 
-  CliResult Client(const std::string& args) {
-    const std::string out = File("stdout.txt"), err = File("stderr.txt");
-    const std::string command = std::string(PTSIL_CLIENT_BINARY) + " --server " + server_->target +
-                                " " + args + " >" + out + " 2>" + err + " </dev/null";
-    const int raw = std::system(command.c_str());
-    CliResult r;
-    r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-    r.out = ReadText(out);
-    r.err = ReadText(err);
-    return r;
+  CliRun Client(const std::string& args) {
+    return RunClientBinary(server_->target, args, files_->path());
   }
 
   const SilhouetteEngine& truth() const { return **truth_; }
@@ -78,8 +66,8 @@ std::shared_ptr<const SilhouetteEngine>* RenderCliTest::truth_ = nullptr;
 
 TEST_F(RenderCliTest, CompareWritesAPngOfTheRequestedSizeWithTrueCounts) {
   const std::string path = File("compare.png");
-  const CliResult r = Client("render --dataset solid --view \"3 -2.5 2\" --out " + path +
-                             " --compare --size 800x300");
+  const CliRun r = Client("render --dataset solid --view \"3 -2.5 2\" --out " + path +
+                          " --compare --size 800x300");
   ASSERT_EQ(r.status, 0) << r.err;
   const Gray g = ReadPng(path);
   EXPECT_EQ(g.width, 800);
@@ -101,7 +89,7 @@ TEST_F(RenderCliTest, CompareWritesAPngOfTheRequestedSizeWithTrueCounts) {
 
 TEST_F(RenderCliTest, SvgWithAMethodAndLayers) {
   const std::string path = File("threshold.svg");
-  const CliResult r = Client(
+  const CliRun r = Client(
       "render --dataset solid --view \"0 -3 1.5  0 0 0.5  0 0 1  30\" --method threshold "
       "--threshold 0.2 --show points,silhouette --size 400x300 --out " +
       path);
@@ -121,8 +109,8 @@ TEST_F(RenderCliTest, RenderDirWritesOneNumberedPicturePerView) {
   std::ofstream(views) << "# three views\n3 0 2\n\n0 3 1  0 0 0.6  0 0 1  35  # with a camera\n"
                           "-2 -2 3\n";
   const std::string dir = File("pictures");
-  const CliResult r = Client("--stream-views " + views + " --render-dir " + dir +
-                             " --dataset solid --size 320x240");
+  const CliRun r = Client("--stream-views " + views + " --render-dir " + dir +
+                          " --dataset solid --size 320x240");
   ASSERT_EQ(r.status, 0) << r.err;
   const std::vector<Eigen::Vector3d> eyes = {{3, 0, 2}, {0, 3, 1}, {-2, -2, 3}};
   for (std::size_t i = 0; i < eyes.size(); ++i) {
@@ -134,8 +122,8 @@ TEST_F(RenderCliTest, RenderDirWritesOneNumberedPicturePerView) {
   }
   EXPECT_FALSE(std::filesystem::exists(dir + "/view_0003.png"));
 
-  const CliResult svg = Client("--stream-views " + views + " --render-dir " + dir +
-                               " --dataset solid --compare --format svg --size 500x200");
+  const CliRun svg = Client("--stream-views " + views + " --render-dir " + dir +
+                            " --dataset solid --compare --format svg --size 500x200");
   ASSERT_EQ(svg.status, 0) << svg.err;
   for (int i = 0; i < 3; ++i) {
     const XmlRoot root = ParseXml(ReadText(dir + "/view_000" + std::to_string(i) + ".svg"));
@@ -164,8 +152,7 @@ TEST_F(RenderCliTest, ExportLinesHoldsBoundaryFeatureAndSilhouetteEdgesBetweenNe
   for (const std::string ext : {".ply", ".obj"}) {
     const std::string path = File("lines" + ext);
     const bool view = ext == ".ply";
-    const CliResult r =
-        Client("export solid --lines " + path + (view ? " --view \"2.5 -3 2\"" : ""));
+    const CliRun r = Client("export solid --lines " + path + (view ? " --view \"2.5 -3 2\"" : ""));
     ASSERT_EQ(r.status, 0) << r.err;
     const LineFile f = ext == ".ply" ? ParsePlyLines(path) : ParseObjLines(path);
     ASSERT_TRUE(f.error.empty()) << f.error;
@@ -197,7 +184,7 @@ TEST_F(RenderCliTest, ExportLinesHoldsBoundaryFeatureAndSilhouetteEdgesBetweenNe
 }
 
 TEST_F(RenderCliTest, BadInputExitsWithAClearMessage) {
-  CliResult r = Client("render --dataset solid --out " + File("a.png"));
+  CliRun r = Client("render --dataset solid --out " + File("a.png"));
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("--view"), std::string::npos) << r.err;
   r = Client("render --dataset solid --view \"1 2\" --out " + File("a.png"));
