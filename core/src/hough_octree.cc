@@ -6,6 +6,9 @@
 #include <limits>
 #include <numeric>
 #include <string>
+#ifdef __SSE2__
+#include <emmintrin.h>
+#endif
 
 #include "ptsil/error.h"
 #include "ptsil/parallel.h"
@@ -105,7 +108,83 @@ void SortUniqueIds(std::vector<PointId>* ids) {
 struct HoughOctree::Query {
   Eigen::Vector3d v;  // eye − origin
   double margin;      // |f_v| below this cannot be trusted
+#ifdef __SSE2__
+  // A first pass in single precision, four duals at a time: beyond `margin_f` its sign is that of
+  // the double evaluation, so it decides; anything within goes to the double path.
+  bool use_float = false;
+  __m128 vx, vy, vz, margin_f;
+#endif
 };
+
+namespace {
+
+#ifdef __SSE2__
+// Bit k of *inside: f_v(h_{f+k}) > margin_f; of *unsure: |f_v| ≤ margin_f (k < 4). Reads four
+// duals from `h` (the stored array is padded).
+template <typename Q>
+inline void Eval4(const float* h, const Q& q, int* inside, int* unsure) {
+  const __m128 r0 = _mm_loadu_ps(h), r1 = _mm_loadu_ps(h + 4), r2 = _mm_loadu_ps(h + 8);
+  // x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3 to x, y, z of the four duals.
+  const __m128 x =
+      _mm_shuffle_ps(r0, _mm_shuffle_ps(r1, r2, _MM_SHUFFLE(1, 1, 2, 2)), _MM_SHUFFLE(2, 0, 3, 0));
+  const __m128 y =
+      _mm_shuffle_ps(_mm_shuffle_ps(r0, r1, _MM_SHUFFLE(0, 0, 1, 1)),
+                     _mm_shuffle_ps(r1, r2, _MM_SHUFFLE(2, 2, 3, 3)), _MM_SHUFFLE(2, 0, 2, 0));
+  const __m128 z =
+      _mm_shuffle_ps(_mm_shuffle_ps(r0, r1, _MM_SHUFFLE(1, 1, 2, 2)),
+                     _mm_shuffle_ps(r2, r2, _MM_SHUFFLE(3, 3, 0, 0)), _MM_SHUFFLE(2, 0, 2, 0));
+  const __m128 f =
+      _mm_add_ps(_mm_add_ps(_mm_mul_ps(x, _mm_sub_ps(q.vx, x)), _mm_mul_ps(y, _mm_sub_ps(q.vy, y))),
+                 _mm_mul_ps(z, _mm_sub_ps(q.vz, z)));
+  const __m128 abs = _mm_and_ps(f, _mm_castsi128_ps(_mm_set1_epi32(0x7fffffff)));
+  *inside = _mm_movemask_ps(_mm_cmpgt_ps(f, q.margin_f));
+  *unsure = _mm_movemask_ps(_mm_cmple_ps(abs, q.margin_f));
+}
+
+// Set bits of a 4-bit lane mask (no popcnt instruction in the baseline ISA).
+inline std::uint32_t Bits4(int mask) { return (0x4332322132212110ull >> (4 * mask)) & 15u; }
+
+// Over the duals [fb, fe): how many are inside; false when one is within the float margin.
+template <typename Q>
+inline bool CountInsideFloat(const float* faces, std::uint32_t fb, std::uint32_t fe, const Q& q,
+                             std::uint32_t* count) {
+  std::uint32_t in = 0;
+  for (std::uint32_t f = fb; f < fe; f += 4) {
+    int inside, unsure;
+    Eval4(faces + 3 * f, q, &inside, &unsure);
+    const int lanes = (1 << std::min<std::uint32_t>(4, fe - f)) - 1;
+    if (unsure & lanes) return false;
+    in += Bits4(inside & lanes);
+  }
+  *count = in;
+  return true;
+}
+
+// The same at two eyes, and whether any dual changes side.
+template <typename Q>
+inline bool CountInsideFloat(const float* faces, std::uint32_t fb, std::uint32_t fe, const Q& q0,
+                             const Q& q1, std::uint32_t* count0, std::uint32_t* count1,
+                             bool* changes) {
+  std::uint32_t in0 = 0, in1 = 0;
+  int changed = 0;
+  for (std::uint32_t f = fb; f < fe; f += 4) {
+    int i0, u0, i1, u1;
+    Eval4(faces + 3 * f, q0, &i0, &u0);
+    Eval4(faces + 3 * f, q1, &i1, &u1);
+    const int lanes = (1 << std::min<std::uint32_t>(4, fe - f)) - 1;
+    if ((u0 | u1) & lanes) return false;
+    in0 += Bits4(i0 & lanes);
+    in1 += Bits4(i1 & lanes);
+    changed |= (i0 ^ i1) & lanes;
+  }
+  *count0 = in0;
+  *count1 = in1;
+  *changes = changed != 0;
+  return true;
+}
+#endif
+
+}  // namespace
 
 HoughOctree::Query HoughOctree::MakeQuery(const Eigen::Vector3d& eye) const {
   CheckEye(eye);
@@ -116,6 +195,18 @@ HoughOctree::Query HoughOctree::MakeQuery(const Eigen::Vector3d& eye) const {
   // rounding of v and of evaluating f_v in double.
   q.margin = delta_h_ * (vn + 2 * h + delta_h_) + 1e-13 * (h * vn + h * h) +
              std::numeric_limits<double>::min();
+#ifdef __SSE2__
+  // Rounding v to float and the five float operations of f_v stay below 5.1·2^-24·(H|v| + H²)
+  // (Cauchy–Schwarz over the coordinates); 1e-36 covers underflow. Far eyes keep to double.
+  if (q.v.cwiseAbs().maxCoeff() < 1e30 && h < 1e30) {
+    const double m = q.margin + 4e-7 * (h * vn + h * h) + 1e-36;
+    q.use_float = true;
+    q.vx = _mm_set1_ps(static_cast<float>(q.v.x()));
+    q.vy = _mm_set1_ps(static_cast<float>(q.v.y()));
+    q.vz = _mm_set1_ps(static_cast<float>(q.v.z()));
+    q.margin_f = _mm_set1_ps(static_cast<float>(m) * (1 + 1e-6f));  // rounded up
+  }
+#endif
   return q;
 }
 
@@ -130,6 +221,31 @@ void HoughOctree::Traverse(const Query& q0, const Query* q1, std::size_t* work,
   int top = 0;
   stack[top++] = 0;
   std::size_t visited = 0;
+  // Leaves are visited a few behind their discovery, so that their groups and then their duals
+  // are prefetched meanwhile: the traversal is bound by memory latency, not arithmetic.
+  struct Leaf {
+    std::uint32_t gb, ge;
+    bool exact_only;
+  };
+  constexpr std::uint32_t kLag = 4, kRing = 2 * kLag;
+  Leaf ring[kRing];
+  std::uint32_t head = 0, tail = 0;  // leaves found; leaves visited
+  auto prefetch_faces = [&](const Leaf& l) {
+    const char* a = reinterpret_cast<const char*>(faces_[groups_[l.gb].face_begin].data());
+    const char* e = reinterpret_cast<const char*>(faces_[groups_[l.ge].face_begin].data());
+    for (; a < e + 12; a += 64) __builtin_prefetch(a);
+  };
+  auto push_leaf = [&](std::uint32_t gb, std::uint32_t ge, bool exact_only) {
+    ring[tail % kRing] = {gb, ge, exact_only};
+    __builtin_prefetch(&groups_[gb]);
+    __builtin_prefetch(&groups_[ge]);
+    ++tail;
+    if (tail - head > kLag) prefetch_faces(ring[(tail - 1 - kLag) % kRing]);
+    if (tail - head == kRing) {
+      const Leaf& l = ring[head++ % kRing];
+      visit(l.gb, l.ge, l.exact_only);
+    }
+  };
   while (top > 0) {
     const Node& node = nodes_[stack[--top]];
     ++visited;
@@ -143,10 +259,17 @@ void HoughOctree::Traverse(const Query& q0, const Query* q1, std::size_t* work,
     }
     const std::uint32_t count = node.count & kCountMask;
     if (node.count & kLeaf) {
-      visit(node.begin, node.begin + count, exact_only);
+      push_leaf(node.begin, node.begin + count, exact_only);
     } else {
       for (std::uint32_t c = 0; c < count; ++c) stack[top++] = node.begin + c;
     }
+  }
+  for (std::uint32_t i = tail > kLag ? tail - kLag : head; i < tail; ++i) {
+    if (i >= head) prefetch_faces(ring[i % kRing]);
+  }
+  while (head < tail) {
+    const Leaf& l = ring[head++ % kRing];
+    visit(l.gb, l.ge, l.exact_only);
   }
   if (work != nullptr) *work += visited;
 }
@@ -329,7 +452,7 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
   std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
     return code[a] != code[b] ? code[a] < code[b] : a < b;
   });
-  faces_.reserve(duals.size());
+  faces_.reserve(duals.size() + 3);
   groups_.reserve(pending.size() + 1);
   exact_groups_.assign(2 * exact_on_visit_.size(), 0);
   std::vector<std::uint32_t> sorted_code(pending.size());
@@ -347,6 +470,7 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
     sorted_code[i] = code[order[i]];
   }
   groups_.push_back({0, static_cast<std::uint32_t>(faces_.size())});
+  faces_.resize(faces_.size() + 3, Eigen::Vector3f::Zero());  // Eval4 reads up to 3 past a group
   std::vector<Eigen::Vector3f>().swap(duals);
 
   // The linear octree: split sorted ranges by successive octal digits of the Morton code.
@@ -424,7 +548,7 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
   delta_h_ = 2e-7 * max_h_ + 1e-9 * radius;
 
   stats_.groups = num_groups;
-  stats_.faces = faces_.size();
+  stats_.faces = groups_.back().face_begin;
   stats_.nodes = nodes_.size();
   stats_.always_exact = always_exact_.size();
   stats_.exact_on_visit = exact_on_visit_.size();
@@ -463,6 +587,13 @@ std::vector<PointId> HoughOctree::Extract(const Eigen::Vector3d& eye, std::size_
       if (flags & (kConstant | kExact)) continue;  // from the lists below
       const std::uint32_t fb = groups_[g].face_begin, fe = groups_[g + 1].face_begin;
       std::uint32_t inside = 0;
+#ifdef __SSE2__
+      if (q.use_float && CountInsideFloat(faces_[0].data(), fb, fe, q, &inside)) {
+        if (inside > 0 && inside < fe - fb) result.push_back(flags & kIdMask);
+        continue;
+      }
+      inside = 0;
+#endif
       bool ambiguous = false;
       for (std::uint32_t f = fb; f < fe; ++f) {
         const double p = Power(faces_[f], q.v);
@@ -513,7 +644,13 @@ HoughChange HoughOctree::Update(const Eigen::Vector3d& from, const Eigen::Vector
       const std::uint32_t fb = groups_[g].face_begin, fe = groups_[g + 1].face_begin;
       std::uint32_t in0 = 0, in1 = 0;
       bool ambiguous = false, changes = false;
-      for (std::uint32_t f = fb; f < fe; ++f) {
+      faces += fe - fb;
+      bool decided = false;
+#ifdef __SSE2__
+      decided = q0.use_float && q1.use_float &&
+                CountInsideFloat(faces_[0].data(), fb, fe, q0, q1, &in0, &in1, &changes);
+#endif
+      for (std::uint32_t f = fb; f < fe && !decided; ++f) {
         const double p0 = Power(faces_[f], q0.v), p1 = Power(faces_[f], q1.v);
         if (std::abs(p0) <= q0.margin || std::abs(p1) <= q1.margin) {
           ambiguous = true;
@@ -523,7 +660,6 @@ HoughChange HoughOctree::Update(const Eigen::Vector3d& from, const Eigen::Vector
         in1 += p1 > 0;
         changes |= (p0 > 0) != (p1 > 0);
       }
-      faces += fe - fb;
       if (!ambiguous && !changes) continue;
       const std::uint32_t flags = groups_[g].point_flags;
       const PointId id = flags & kIdMask;
