@@ -160,6 +160,26 @@ std::vector<T> Difference(const std::vector<T>& a, const std::vector<T>& b) {
   return out;
 }
 
+// *added = after \ before, *removed = before \ after (all sorted), in one merge pass.
+template <typename T>
+void Diff(const std::vector<T>& before, const std::vector<T>& after, std::vector<T>* added,
+          std::vector<T>* removed) {
+  added->clear();
+  removed->clear();
+  auto b = before.begin(), a = after.begin();
+  while (b != before.end() && a != after.end()) {
+    if (*b < *a) {
+      removed->push_back(*b++);
+    } else if (*a < *b) {
+      added->push_back(*a++);
+    } else {
+      ++a, ++b;
+    }
+  }
+  removed->insert(removed->end(), b, before.end());
+  added->insert(added->end(), a, after.end());
+}
+
 // (set \ removed) ∪ added, all sorted, removed ⊆ set, added ∩ set = ∅.
 template <typename T>
 void Apply(std::vector<T>* set, const std::vector<T>& added, const std::vector<T>& removed) {
@@ -189,25 +209,21 @@ SilhouetteDelta SilhouetteTracker::Update(const Eigen::Vector3d& eye) {
   SilhouetteDelta delta;
   if (method_ == SilhouetteMethod::kThreshold) {
     std::vector<PointId> now = engine.Threshold(eye, threshold_);
-    delta.added = Difference(now, silhouette_);
-    delta.removed = Difference(silhouette_, now);
+    Diff(silhouette_, now, &delta.added, &delta.removed);
     silhouette_ = std::move(now);
     if (track_arcs_) {
       std::vector<Arc> arcs = MutualEdgeArcs(engine.umbrellas(), silhouette_);
-      delta.arcs_added = Difference(arcs, arcs_);
-      delta.arcs_removed = Difference(arcs_, arcs);
+      Diff(arcs_, arcs, &delta.arcs_added, &delta.arcs_removed);
       arcs_ = std::move(arcs);
     }
   } else if (!has_eye_ || engine.IsLongJump(eye_, eye) || !PreferIncremental(eye)) {
     std::size_t work = 0;
     std::vector<PointId> now = engine.Extract(eye, &work);
-    delta.added = Difference(now, silhouette_);
-    delta.removed = Difference(silhouette_, now);
+    Diff(silhouette_, now, &delta.added, &delta.removed);
     silhouette_ = std::move(now);
     if (track_arcs_) {
       std::vector<Arc> arcs = engine.ConsensusArcs(silhouette_, eye);
-      delta.arcs_added = Difference(arcs, arcs_);
-      delta.arcs_removed = Difference(arcs_, arcs);
+      Diff(arcs_, arcs, &delta.arcs_added, &delta.arcs_removed);
       arcs_ = std::move(arcs);
     }
     extract_work_ = static_cast<double>(work);
@@ -225,8 +241,7 @@ SilhouetteDelta SilhouetteTracker::Update(const Eigen::Vector3d& eye) {
         if (Touches(a, touched)) before.push_back(a);
       }
       const std::vector<Arc> after = engine.ConsensusArcsAt(touched, silhouette_, eye);
-      delta.arcs_added = Difference(after, before);
-      delta.arcs_removed = Difference(before, after);
+      Diff(before, after, &delta.arcs_added, &delta.arcs_removed);
       Apply(&arcs_, delta.arcs_added, delta.arcs_removed);
     }
     const double step = RelativeStep(eye);
