@@ -113,6 +113,7 @@ struct HoughOctree::Query {
   // the double evaluation, so it decides; anything within goes to the double path.
   bool use_float = false;
   __m128 vx, vy, vz, margin_f;
+  __m128 v4, half_v4, node_margin;  // (v, 0), (v/2, 0) and the margin for node boxes
 #endif
 };
 
@@ -182,6 +183,28 @@ inline bool CountInsideFloat(const float* faces, std::uint32_t fb, std::uint32_t
   *changes = changed != 0;
   return true;
 }
+
+// Classify in single precision: lo and hi are read as four floats each (the fourth lane holds the
+// next member and is masked off); node_margin bounds the float error as for the duals.
+template <typename Q>
+inline Side ClassifyFloat(const float* lo, const float* hi, const Q& q) {
+  const __m128 keep = _mm_castsi128_ps(_mm_setr_epi32(-1, -1, -1, 0));
+  // Zero the fourth lane of hi (an integer, maybe a denormal as a float, which is slow).
+  const __m128 l = _mm_loadu_ps(lo), h = _mm_and_ps(_mm_loadu_ps(hi), keep);
+  const __m128 fl = _mm_mul_ps(l, _mm_sub_ps(q.v4, l)), fh = _mm_mul_ps(h, _mm_sub_ps(q.v4, h));
+  const __m128 c = _mm_min_ps(_mm_max_ps(q.half_v4, l), h);
+  const __m128 tmin = _mm_and_ps(_mm_min_ps(fl, fh), keep);
+  const __m128 tmax = _mm_and_ps(_mm_mul_ps(c, _mm_sub_ps(q.v4, c)), keep);
+  // Horizontal sums of lanes 0..2 (lane 3 is zero), both at once.
+  const __m128 lo2 = _mm_movelh_ps(tmin, tmax), hi2 = _mm_movehl_ps(tmax, tmin);
+  const __m128 s = _mm_add_ps(lo2, hi2);  // (min0+min2, min1+min3, max0+max2, max1+max3)
+  const __m128 t = _mm_add_ps(s, _mm_shuffle_ps(s, s, _MM_SHUFFLE(2, 3, 0, 1)));
+  const float fmin = _mm_cvtss_f32(t), fmax = _mm_cvtss_f32(_mm_movehl_ps(t, t));
+  const float m = _mm_cvtss_f32(q.node_margin);
+  if (fmin > m) return Side::kInside;
+  if (fmax < -m) return Side::kOutside;
+  return Side::kStraddle;
+}
 #endif
 
 }  // namespace
@@ -205,6 +228,12 @@ HoughOctree::Query HoughOctree::MakeQuery(const Eigen::Vector3d& eye) const {
     q.vy = _mm_set1_ps(static_cast<float>(q.v.y()));
     q.vz = _mm_set1_ps(static_cast<float>(q.v.z()));
     q.margin_f = _mm_set1_ps(static_cast<float>(m) * (1 + 1e-6f));  // rounded up
+    // Box corners have coordinates up to H, so norms up to √3·H: a bound three times larger.
+    const double mn = q.margin + 1.2e-6 * (h * vn + h * h) + 1e-36;
+    q.v4 = _mm_setr_ps(static_cast<float>(q.v.x()), static_cast<float>(q.v.y()),
+                       static_cast<float>(q.v.z()), 0);
+    q.half_v4 = _mm_mul_ps(q.v4, _mm_set1_ps(0.5f));
+    q.node_margin = _mm_set1_ps(static_cast<float>(mn) * (1 + 1e-6f));
   }
 #endif
   return q;
@@ -221,6 +250,12 @@ void HoughOctree::Traverse(const Query& q0, const Query* q1, std::size_t* work,
   int top = 0;
   stack[top++] = 0;
   std::size_t visited = 0;
+  auto ClassifyNode = [](const Node& node, const Query& q) {
+#ifdef __SSE2__
+    if (q.use_float) return ClassifyFloat(node.lo, node.hi, q);
+#endif
+    return Classify(node.lo, node.hi, q.v, q.margin);
+  };
   // Leaves are visited a few behind their discovery, so that their groups and then their duals
   // are prefetched meanwhile: the traversal is bound by memory latency, not arithmetic.
   struct Leaf {
@@ -249,11 +284,11 @@ void HoughOctree::Traverse(const Query& q0, const Query* q1, std::size_t* work,
   while (top > 0) {
     const Node& node = nodes_[stack[--top]];
     ++visited;
-    const Side s0 = Classify(node.lo, node.hi, q0.v, q0.margin);
+    const Side s0 = ClassifyNode(node, q0);
     bool exact_only = false;  // strictly between the spheres: only exact groups can change
     if (s0 != Side::kStraddle) {
       if (q1 == nullptr) continue;
-      const Side s1 = Classify(node.lo, node.hi, q1->v, q1->margin);
+      const Side s1 = ClassifyNode(node, *q1);
       if (s1 == s0 || (s1 != Side::kStraddle && !(node.count & kHasExact))) continue;
       exact_only = s1 != Side::kStraddle;
     }
@@ -549,6 +584,7 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
 
   stats_.groups = num_groups;
   stats_.faces = groups_.back().face_begin;
+  nodes_.shrink_to_fit();  // grown by doubling
   stats_.nodes = nodes_.size();
   stats_.always_exact = always_exact_.size();
   stats_.exact_on_visit = exact_on_visit_.size();
