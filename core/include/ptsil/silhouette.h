@@ -78,8 +78,8 @@ class SilhouetteEngine {
   /// the points that do change), found through B(from) Δ B(to) in the index.
   std::vector<PointId> Candidates(const Eigen::Vector3d& from, const Eigen::Vector3d& to) const;
   /// Exactly the points whose status differs between `from` and `to` (sorted `entered`, `left`),
-  /// through the index; with `touched`, also the sorted points with a face that may change facing
-  /// (whose consensus arcs may change). Eyes must be finite (Error(kInvalidArgument)).
+  /// through the index; with `touched`, also the sorted points whose silhouette edges (hence
+  /// consensus arcs) may change. Eyes must be finite (Error(kInvalidArgument)).
   void Changes(const Eigen::Vector3d& from, const Eigen::Vector3d& to,
                std::vector<PointId>* entered, std::vector<PointId>* left,
                std::vector<PointId>* touched = nullptr) const;
