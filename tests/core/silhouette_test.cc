@@ -151,7 +151,9 @@ TEST(SilhouetteTracker, ChoiceOfPathOnMixedStepsEqualsBruteForce) {
       const std::vector<PointId> truth = engine->BruteForce(eyes[i]);
       ASSERT_EQ(client, truth) << "view " << i;
       ASSERT_EQ(tracker.silhouette(), truth) << "view " << i;
-      if (arcs) ASSERT_EQ(tracker.arcs(), engine->ConsensusArcs(truth, eyes[i])) << "view " << i;
+      if (arcs) {
+        ASSERT_EQ(tracker.arcs(), engine->ConsensusArcs(truth, eyes[i])) << "view " << i;
+      }
     }
     EXPECT_EQ(long_jumps, 0u);
     EXPECT_EQ(tracker.incremental_updates() + tracker.extractions(), eyes.size());
