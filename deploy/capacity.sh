@@ -101,6 +101,36 @@ run() {
     "$([ "$ok" = 1 ] && echo yes || echo no)"
 }
 
+# Server memory per stream, before any other run so the heap holds little freed stream state:
+# N streams at 1 Hz, then N more; the RSS step between the two plateaus over N is the cost of
+# one more stream (free memory the heap already held is mostly taken by the first N).
+if [ "$memory_streams" -gt 0 ]; then
+  dataset="${datasets%%,*}"
+  wait_ready "$dataset"
+  "$client_bin" load --dataset "$dataset" --viewers "$memory_streams" --channels 8 --rate 1 \
+    --duration 40 --json >"$out/memory-1.json" &
+  first_pid=$!
+  sleep 15
+  rss1="$(server_rss_kib)"
+  "$client_bin" load --dataset "$dataset" --viewers "$memory_streams" --channels 8 --rate 1 \
+    --duration 20 --json >"$out/memory-2.json" &
+  second_pid=$!
+  sleep 15
+  rss2="$(server_rss_kib)"
+  wait "$first_pid" "$second_pid" || true
+  for f in "$out/memory-1.json" "$out/memory-2.json"; do
+    report="$(cat "$f")"
+    echo "{\"dataset\": \"$dataset\", \"memory_report\": $report}" >>"$runs"
+    [ "$(json verified)" = true ] || echo "capacity: a memory run did not verify: $report" >&2
+  done
+  set_kib="$(awk -v s="$(json mean_set_size)" 'BEGIN { printf "%.1f", s * 4 / 1024 }')"
+  awk -v a="$rss1" -v b="$rss2" -v n="$memory_streams" -v s="$set_kib" 'BEGIN {
+    per = (b - a) / n
+    printf "capacity: server RSS with %d streams %d KiB, with %d streams %d KiB: %.1f KiB per " \
+           "stream, of which the silhouette set (%.1f KiB on average) leaves %.1f KiB\n",
+           n, a, 2 * n, b, per, s, per - s }'
+fi
+
 if [ -n "${ladder// /}" ]; then
   declare -A capacity
   echo
@@ -130,26 +160,6 @@ if [ -n "${ladder// /}" ]; then
   for dataset in ${datasets//,/ }; do
     echo "capacity: $dataset holds ${capacity[$dataset]} viewers at $rate Hz within p99 <= $p99_limit ms"
   done
-fi
-
-# Server memory per stream: many streams at 1 Hz, RSS before and while they are open.
-if [ "$memory_streams" -gt 0 ]; then
-  dataset="${datasets%%,*}"
-  wait_ready "$dataset"
-  before="$(server_rss_kib)"
-  "$client_bin" load --dataset "$dataset" --viewers "$memory_streams" --channels 8 --rate 1 \
-    --duration 20 --json >"$out/memory.json" &
-  load_pid=$!
-  sleep 15
-  during="$(server_rss_kib)"
-  wait "$load_pid" || true
-  report="$(cat "$out/memory.json")"
-  echo "{\"dataset\": \"$dataset\", \"memory_report\": $report}" >>"$runs"
-  set_kib="$(awk -v s="$(json mean_set_size)" 'BEGIN { printf "%.1f", s * 4 / 1024 }')"
-  awk -v b="$before" -v d="$during" -v n="$memory_streams" -v s="$set_kib" 'BEGIN {
-    per = (d - b) / n
-    printf "capacity: %d open streams: server RSS %d -> %d KiB, %.1f KiB per stream, of which " \
-           "the silhouette set (%.1f KiB on average) leaves %.1f KiB\n", n, b, d, per, s, per - s }'
 fi
 
 # RSS across churn: streams open and close for M minutes; RSS sampled every 10 s.
