@@ -43,28 +43,16 @@ struct ServerProcess {
   }
 };
 
-// Applies `d` to the sorted set `held`; false (with a test failure) if it does not apply.
+// Applies `d` to the sorted set `held` with the client library's checks; false (with a test
+// failure) if it does not apply.
 bool Apply(const v1::SilhouetteDelta& d, std::vector<PointId>* held) {
-  if (d.resync()) held->clear();
-  for (const PointId id : d.removed()) {
-    if (!std::binary_search(held->begin(), held->end(), id)) {
-      ADD_FAILURE() << "seq " << d.seq() << " removes " << id << ", which is not held";
-      return false;
-    }
+  std::vector<Arc> arcs;
+  try {
+    ApplyDelta(d, held, &arcs);
+  } catch (const ClientError& e) {
+    ADD_FAILURE() << "seq " << d.seq() << ": " << e.what();
+    return false;
   }
-  std::vector<PointId> next;
-  std::set_difference(held->begin(), held->end(), d.removed().begin(), d.removed().end(),
-                      std::back_inserter(next));
-  for (const PointId id : d.added()) {
-    if (std::binary_search(next.begin(), next.end(), id)) {
-      ADD_FAILURE() << "seq " << d.seq() << " adds " << id << ", which is already held";
-      return false;
-    }
-  }
-  next.insert(next.end(), d.added().begin(), d.added().end());
-  std::sort(next.begin(), next.end());
-  *held = std::move(next);
-  EXPECT_EQ(held->size(), d.size()) << "seq " << d.seq();
   return true;
 }
 
