@@ -179,7 +179,11 @@ TEST(SlowConsumerTest, ServerSkipsViewsInsteadOfQueueingAndDeltasStayExact) {
   // Measured: 16-40 KiB from t = 3 s to the end. A delta queued per view would keep the ~1.2 MB
   // that the default-window run delivers; part of it could hide in heap freed after the demo's
   // preprocessing, which is why the counts above are the sharper check.
+  // Under AddressSanitizer freed memory sits in its quarantine (up to 256 MiB) by design, so RSS
+  // says nothing there about queueing; the counts above still do.
+#if !defined(__SANITIZE_ADDRESS__)
   EXPECT_LT(end_kib - warm_kib, 1024) << "server RSS KiB by second:" << trace.str();
+#endif
 
   ASSERT_TRUE(applied);
   EXPECT_EQ(last_seq, static_cast<std::uint64_t>(kViews - 1)) << "the newest view is answered";
