@@ -66,7 +66,8 @@ TEST_F(LoadCliTest, JsonReportAtTheAskedRateAndVerified) {
   EXPECT_EQ(JsonNumber(j, "streams"), 6);
   EXPECT_EQ(JsonNumber(j, "verified_streams"), 6);
   const double duration = JsonNumber(j, "duration_s");
-  EXPECT_NEAR(duration, 1.5, 0.1);
+  EXPECT_GE(duration, 1.5);  // the sending time as measured: never short, late only by a wake-up
+  EXPECT_LT(duration, 2.5);
   // 6 viewers × 40 Hz × 1.5 s = 360 views; every send is either made or counted as skipped.
   const double sent = JsonNumber(j, "sent"), skipped = JsonNumber(j, "skipped");
   EXPECT_NEAR(sent + skipped, 6 * 40 * duration, 12);
