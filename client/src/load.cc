@@ -68,7 +68,7 @@ class ViewerStream : public grpc::ClientBidiReactor<v1::ViewRequest, v1::Silhoue
  public:
   ViewerStream(v1::Silhouettes::Stub* stub, const LoadOptions& options,
                std::atomic<std::uint64_t>* answered)
-      : options_(options), answered_total_(answered) {
+      : answered_total_(answered) {
     request_.set_dataset(options.dataset);
     request_.set_method(MethodToProto(options.method));
     if (options.threshold) request_.set_threshold(*options.threshold);
@@ -183,7 +183,6 @@ class ViewerStream : public grpc::ClientBidiReactor<v1::ViewRequest, v1::Silhoue
     RemoveHold();
   }
 
-  const LoadOptions& options_;
   std::atomic<std::uint64_t>* answered_total_;
   grpc::ClientContext context_;
   v1::ViewRequest request_;
@@ -287,7 +286,8 @@ void Validate(const LoadOptions& o) {
     bad("load: duration is " + std::to_string(o.duration_s) + " s, must be in (0, 86400]");
   }
   if (o.channels < 0 || o.channels > o.viewers) {
-    bad("load: channels is " + std::to_string(o.channels) + ", must be in [1, viewers]");
+    bad("load: channels is " + std::to_string(o.channels) +
+        ", must be in [0, viewers] (0 = default)");
   }
   if (o.threshold && !(*o.threshold > 0 && *o.threshold < 1)) {
     bad("load: threshold must be in (0, 1)");

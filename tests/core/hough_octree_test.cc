@@ -9,6 +9,7 @@
 
 #include <gtest/gtest.h>
 
+#include "mesh_test_util.h"
 #include "ptsil/arcs.h"
 #include "ptsil/error.h"
 #include "ptsil/knn.h"
@@ -18,7 +19,8 @@
 namespace ptsil {
 namespace {
 
-using Tri = std::array<PointId, 3>;
+using testing::TorusMesh;
+using testing::Tri;
 
 std::vector<PointId> Minus(const std::vector<PointId>& a, const std::vector<PointId>& b) {
   std::vector<PointId> out;
@@ -28,29 +30,6 @@ std::vector<PointId> Minus(const std::vector<PointId>& a, const std::vector<Poin
 
 bool Includes(const std::vector<PointId>& big, const std::vector<PointId>& small) {
   return std::includes(big.begin(), big.end(), small.begin(), small.end());
-}
-
-// A torus grid mesh with integer coordinates and bumps, centred at the origin, so that some face
-// planes pass through or near the index origin and some points have faces on both sides of it.
-void TorusMesh(int nu, int nv, Points* points, std::vector<Tri>* triangles) {
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      const double u = 2 * kPi * i / nu, v = 2 * kPi * j / nv;
-      const double r = 0.4 * (1 + 0.2 * std::sin(3 * u) * std::cos(2 * v));
-      const Eigen::Vector3d x((1 + r * std::cos(v)) * std::cos(u),
-                              (1 + r * std::cos(v)) * std::sin(u), r * std::sin(v));
-      points->push_back((x * 10000).array().round().matrix());
-    }
-  }
-  auto id = [&](int i, int j) {
-    return static_cast<PointId>(((i + nu) % nu) * nv + (j + nv) % nv);
-  };
-  for (int i = 0; i < nu; ++i) {
-    for (int j = 0; j < nv; ++j) {
-      triangles->push_back({id(i, j), id(i + 1, j), id(i + 1, j + 1)});
-      triangles->push_back({id(i, j), id(i + 1, j + 1), id(i, j + 1)});
-    }
-  }
 }
 
 // Views of every kind issue 3 asks for, in one sequence (consecutive pairs are the updates).
@@ -176,7 +155,7 @@ Points GridCube(int m) {
 // The closed torus mesh's points and umbrellas.
 Umbrellas TorusUmbrellas(int nu, int nv, Points* points) {
   std::vector<Tri> triangles;
-  TorusMesh(nu, nv, points, &triangles);
+  TorusMesh(nu, nv, false, points, &triangles);
   return UmbrellasFromMesh(*points, triangles);
 }
 
@@ -215,7 +194,7 @@ TEST(HoughOctree, ReportsWorkWithoutChangingAnswers) {
 TEST(HoughOctree, IncrementalEqualsBruteForceWithDegenerateFaces) {
   Points points;
   std::vector<Tri> triangles;
-  TorusMesh(40, 20, &points, &triangles);
+  TorusMesh(40, 20, false, &points, &triangles);
   points[45] = points[46];  // zero-area faces: always tested exactly
   points[300] = 0.5 * (points[299] + points[301]);
   const Umbrellas u = UmbrellasFromMesh(points, triangles);
@@ -255,7 +234,7 @@ TEST(HoughOctree, IncrementalEqualsBruteForceOnOpenSurfaceInEveryBoundaryMode) {
   // A half torus tube: open, with two boundary loops.
   Points points;
   std::vector<Tri> all, half;
-  TorusMesh(48, 24, &points, &all);
+  TorusMesh(48, 24, false, &points, &all);
   for (const Tri& t : all) {
     bool keep = true;
     for (PointId v : t) keep = keep && (v % 24) <= 12;

@@ -9,25 +9,15 @@
 
 #include <gtest/gtest.h>
 
+#include "mesh_test_util.h"
 #include "ptsil/error.h"
 #include "ptsil/naive_umbrella.h"
 
 namespace ptsil {
 namespace {
 
-using Int = __int128;
-using Tri = std::array<PointId, 3>;
-
-// Exact sign of (e − p)·((a − p)×(b − p)) for integer-valued coordinates (|x| < 2^38).
-int IntOrient(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
-              const Eigen::Vector3d& e) {
-  auto i = [](double x) { return static_cast<Int>(static_cast<long long>(x)); };
-  const Int ax = i(a.x()) - i(p.x()), ay = i(a.y()) - i(p.y()), az = i(a.z()) - i(p.z());
-  const Int bx = i(b.x()) - i(p.x()), by = i(b.y()) - i(p.y()), bz = i(b.z()) - i(p.z());
-  const Int ex = i(e.x()) - i(p.x()), ey = i(e.y()) - i(p.y()), ez = i(e.z()) - i(p.z());
-  const Int det = ex * (ay * bz - az * by) + ey * (az * bx - ax * bz) + ez * (ax * by - ay * bx);
-  return det > 0 ? 1 : det < 0 ? -1 : 0;
-}
+using testing::IntOrient;
+using testing::Tri;
 
 int NaiveOrient(const Eigen::Vector3d& p, const Eigen::Vector3d& a, const Eigen::Vector3d& b,
                 const Eigen::Vector3d& e) {

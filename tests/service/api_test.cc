@@ -15,15 +15,6 @@
 namespace ptsil::testing {
 namespace {
 
-int CodeOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const ClientError& e) {
-    return e.code();
-  }
-  return grpc::StatusCode::OK;
-}
-
 std::string MessageOf(const std::function<void()>& f) {
   try {
     f();

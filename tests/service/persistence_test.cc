@@ -11,15 +11,6 @@
 namespace ptsil::testing {
 namespace {
 
-int CodeOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const ClientError& e) {
-    return e.code();
-  }
-  return 0;
-}
-
 // A server whose preprocessing calls are counted.
 server::ServerOptions CountingOptions(const std::string& dir, std::atomic<int>* preprocessed) {
   auto o = TestOptions(dir);

@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 #include <memory>
 #include <string>
 #include <thread>
@@ -44,6 +45,16 @@ class TempDir {
  private:
   std::string path_;
 };
+
+/// The gRPC status code that `f` throws as a ClientError, or 0 (OK) if it returns.
+inline int CodeOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const ClientError& e) {
+    return e.code();
+  }
+  return 0;
+}
 
 /// Options for a small, quick test server: no demo, 2 threads, the given data directory.
 inline server::ServerOptions TestOptions(const std::string& data_dir) {
