@@ -88,4 +88,19 @@ void Table::Print(std::ostream& out) const {
   out.flush();
 }
 
+void Table::PrintMarkdown(std::ostream& out) const {
+  out << "\n" << title_ << "\n\n";
+  for (std::size_t r = 0; r < rows_.size(); ++r) {
+    out << "|";
+    for (const std::string& cell : rows_[r]) out << " " << cell << " |";
+    out << "\n";
+    if (r == 0) {
+      out << "|";
+      for (std::size_t c = 0; c < rows_[0].size(); ++c) out << (c == 0 ? "---|" : "---:|");
+      out << "\n";
+    }
+  }
+  out.flush();
+}
+
 }  // namespace ptsil::quality

@@ -45,6 +45,8 @@ class Table {
   Table(std::string title, std::vector<std::string> header);
   void AddRow(std::vector<std::string> row);
   void Print(std::ostream& out) const;
+  /// The same as a markdown table, the title as a paragraph above it.
+  void PrintMarkdown(std::ostream& out) const;
 
  private:
   std::string title_;
