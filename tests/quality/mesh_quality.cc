@@ -1,0 +1,270 @@
+#include "mesh_quality.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdlib>
+#include <limits>
+#include <numeric>
+
+#include "ptsil/baselines.h"
+#include "ptsil/features.h"
+#include "ptsil/knn.h"
+#include "ptsil/naive_umbrella.h"
+#include "ptsil/sgs.h"
+#include "ptsil/threshold.h"
+
+namespace ptsil::quality {
+namespace {
+
+double Seconds(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - since).count();
+}
+
+double Ratio(std::size_t num, std::size_t den, std::size_t none) {
+  if (den == 0) return none == 0 ? 1.0 : 0.0;
+  return static_cast<double>(num) / static_cast<double>(den);
+}
+
+Prf MakePrf(double precision, double recall) {
+  Prf p;
+  p.precision = precision;
+  p.recall = recall;
+  p.f1 = precision + recall > 0 ? 2 * precision * recall / (precision + recall) : 0.0;
+  return p;
+}
+
+// Whether x or a 1-ring neighbour of x is set in `flags`.
+bool NearFlag(const PointGraph& graph, const std::vector<std::uint8_t>& flags, PointId x) {
+  if (flags[x]) return true;
+  for (std::uint32_t i = graph.begin[x]; i < graph.begin[x + 1]; ++i) {
+    if (flags[graph.adjacent[i]]) return true;
+  }
+  return false;
+}
+
+double MedianNormalError(const CloudTruth& cloud, const std::vector<Eigen::Vector3f>& normals) {
+  std::vector<double> errors;
+  for (std::size_t i = 0; i < cloud.points.size(); ++i) {
+    if (cloud.smooth[i])
+      errors.push_back(NormalAngleDeg(normals[i].cast<double>(), cloud.normals[i]));
+  }
+  return Median(std::move(errors));
+}
+
+}  // namespace
+
+SetCounts& SetCounts::operator+=(const SetCounts& o) {
+  predicted += o.predicted;
+  truth += o.truth;
+  hits += o.hits;
+  correct += o.correct;
+  found += o.found;
+  return *this;
+}
+
+Prf ExactPrf(const SetCounts& c) {
+  return MakePrf(Ratio(c.hits, c.predicted, c.truth), Ratio(c.hits, c.truth, c.predicted));
+}
+
+Prf TolerantPrf(const SetCounts& c) {
+  return MakePrf(Ratio(c.correct, c.predicted, c.truth), Ratio(c.found, c.truth, c.predicted));
+}
+
+SetCounts CompareSets(const PointGraph& graph, const std::vector<std::uint8_t>& truth,
+                      const std::vector<PointId>& predicted) {
+  SetCounts c;
+  std::vector<std::uint8_t> flags(truth.size(), 0);
+  for (PointId p : predicted) flags[p] = 1;
+  c.predicted = predicted.size();
+  for (PointId p : predicted) {
+    c.hits += truth[p] != 0;
+    c.correct += NearFlag(graph, truth, p);
+  }
+  for (PointId x = 0; x < truth.size(); ++x) {
+    if (!truth[x]) continue;
+    ++c.truth;
+    c.found += NearFlag(graph, flags, x);
+  }
+  return c;
+}
+
+double RocAuc(const std::vector<float>& score, const std::vector<std::uint8_t>& positive) {
+  std::vector<std::uint32_t> order(score.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::sort(order.begin(), order.end(),
+            [&](std::uint32_t a, std::uint32_t b) { return score[a] < score[b]; });
+  // Sum over positives of (negatives below + half the negatives tied), by runs of equal scores.
+  double wins = 0;
+  std::size_t negatives_below = 0, positives = 0;
+  for (std::size_t i = 0; i < order.size();) {
+    std::size_t j = i, pos = 0, neg = 0;
+    for (; j < order.size() && score[order[j]] == score[order[i]]; ++j) {
+      (positive[order[j]] ? pos : neg) += 1;
+    }
+    wins += static_cast<double>(pos) *
+            (static_cast<double>(negatives_below) + 0.5 * static_cast<double>(neg));
+    negatives_below += neg;
+    positives += pos;
+    i = j;
+  }
+  if (positives == 0 || negatives_below == 0) return std::numeric_limits<double>::quiet_NaN();
+  return wins / (static_cast<double>(positives) * static_cast<double>(negatives_below));
+}
+
+std::vector<double> DefaultThresholds() {
+  std::vector<double> t;
+  for (int i = 1; i <= 50; ++i) t.push_back(i / 100.0);
+  return t;
+}
+
+SetCounts ScoreSgs(const CloudTruth& cloud, const Umbrellas& umbrellas,
+                   const std::vector<std::vector<std::uint8_t>>& truth,
+                   const std::vector<Eigen::Vector3d>& eyes, int threads) {
+  SetCounts sum;
+  for (std::size_t v = 0; v < eyes.size(); ++v) {
+    sum += CompareSets(
+        cloud.one_ring, truth[v],
+        BruteForceSilhouette(cloud.points, umbrellas, eyes[v], BoundaryMode::kNone, threads));
+  }
+  return sum;
+}
+
+CloudQuality MeasureCloud(const MeshTruth& truth, const CloudTruth& cloud,
+                          const std::vector<Eigen::Vector3d>& eyes, const HarnessOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  const int threads = std::max(1, options.threads);
+  CloudQuality q;
+  q.kind = cloud.kind;
+  q.points = cloud.points.size();
+  q.spacing = cloud.spacing;
+  for (std::size_t i = 0; i < q.points; ++i) {
+    q.true_boundary += cloud.boundary[i] != 0;
+    q.true_crease += cloud.crease[i] != 0;
+    q.smooth += cloud.smooth[i] != 0;
+  }
+  std::vector<std::vector<std::uint8_t>> silhouettes;
+  for (const Eigen::Vector3d& eye : eyes) silhouettes.push_back(TrueSilhouette(truth, cloud, eye));
+
+  UmbrellaOptions uo = options.umbrella;
+  uo.threads = threads;
+  KnnOptions ko;
+  ko.k = uo.k;
+  ko.threads = threads;
+  const KnnGraph knn = ComputeKnn(cloud.points, ko);
+  const auto umbrella_start = std::chrono::steady_clock::now();
+  const Umbrellas umbrellas = BuildUmbrellas(cloud.points, knn, uo);
+  q.umbrella_seconds = Seconds(umbrella_start);
+  const Umbrellas naive = BuildNaiveUmbrellas(cloud.points, knn, uo.k, threads);
+  PcaOptions po;
+  po.k = uo.k;
+  po.threads = threads;
+  const PcaResult pca = ComputePca(cloud.points, knn, po);
+
+  q.sgs = ScoreSgs(cloud, umbrellas, silhouettes, eyes, threads);
+  q.naive = ScoreSgs(cloud, naive, silhouettes, eyes, threads);
+
+  double best_f1 = -1;
+  for (double t : options.thresholds) {
+    SetCounts c;
+    for (std::size_t v = 0; v < eyes.size(); ++v) {
+      const std::vector<PointId> ids =
+          ThresholdSilhouette(cloud.points, pca.normals, eyes[v], t, threads);
+      c.predicted += ids.size();
+      for (PointId p : ids) c.hits += silhouettes[v][p] != 0;
+      c.truth += static_cast<std::size_t>(
+          std::count(silhouettes[v].begin(), silhouettes[v].end(), std::uint8_t{1}));
+    }
+    const double f1 = ExactPrf(c).f1;
+    if (f1 > best_f1) {
+      best_f1 = f1;
+      q.threshold_t = t;
+    }
+  }
+  for (std::size_t v = 0; v < eyes.size() && best_f1 >= 0; ++v) {
+    q.threshold += CompareSets(
+        cloud.one_ring, silhouettes[v],
+        ThresholdSilhouette(cloud.points, pca.normals, eyes[v], q.threshold_t, threads));
+  }
+
+  std::vector<std::uint8_t> detected(q.points);
+  for (std::size_t i = 0; i < q.points; ++i) detected[i] = (umbrellas.flags[i] & kBoundary) != 0;
+  q.boundary = ScoreBoundary(cloud.boundary, detected);
+  q.normal_sgs = MedianNormalError(cloud, umbrellas.normals);
+  q.normal_pca = MedianNormalError(cloud, pca.normals);
+  q.auc_sgs = RocAuc(FeatureWeights(cloud.points, umbrellas, threads), cloud.crease);
+  q.auc_pca = RocAuc(pca.surface_variation, cloud.crease);
+  if (q.true_crease == 0) q.auc_sgs = q.auc_pca = std::numeric_limits<double>::quiet_NaN();
+
+  q.stats = ComputeStats(umbrellas);
+  for (PointId i = 0; i < q.points; ++i) {
+    const int count = umbrellas.umbrella_count[i];
+    q.smooth_one_complete +=
+        cloud.smooth[i] && count == 1 && umbrellas.IsComplete(umbrellas.first_umbrella[i]);
+    q.crease_multi += cloud.crease[i] && count >= 2;
+  }
+  q.seconds = Seconds(start);
+  return q;
+}
+
+MeshQuality MeasureMesh(const std::string& path, const std::vector<CloudKind>& kinds,
+                        const HarnessOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  MeshQuality m;
+  std::string name = path.substr(path.find_last_of('/') + 1);
+  if (name.size() > 4 && name.compare(name.size() - 4, 4, ".off") == 0)
+    name.resize(name.size() - 4);
+  m.name = name;
+  const MeshTruth truth = AnalyzeMesh(ReadOffMesh(path));
+  m.facts = truth.facts;
+  const std::vector<Eigen::Vector3d> eyes = RandomEyes(truth, options.eyes);
+  for (CloudKind kind : kinds) {
+    const CloudTruth cloud =
+        kind == CloudKind::kVertices ? VerticesCloud(truth) : ResampledCloud(truth);
+    m.clouds.push_back(MeasureCloud(truth, cloud, eyes, options));
+  }
+  m.seconds = Seconds(start);
+  return m;
+}
+
+const std::vector<std::string>& RealMeshNames() {
+  static const std::vector<std::string> names = {"bear",
+                                                 "diplodocus",
+                                                 "refined_elephant",
+                                                 "man",
+                                                 "homer",
+                                                 "dino",
+                                                 "cow",
+                                                 "triceratops",
+                                                 "femur",
+                                                 "knot1",
+                                                 "anchor_dense",
+                                                 "turbine",
+                                                 "rotor_small",
+                                                 "couplingdown",
+                                                 "mannequin-devil",
+                                                 "cylinder_locally_refined",
+                                                 "horizons",
+                                                 "mushroom",
+                                                 "ALSTOM_TEST4",
+                                                 "blobby_3cc",
+                                                 "polygon_mesh",
+                                                 "b9_mesh",
+                                                 "ChineseDragon-10kv"};
+  return names;
+}
+
+std::string MeshDir(const std::string& fallback) {
+  const char* env = std::getenv("PTSIL_MESH_DIR");
+  return env != nullptr && *env != '\0' ? std::string(env) : fallback;
+}
+
+std::string MeshPath(const std::string& dir, const std::string& name) {
+  const bool is_file = name.find('/') != std::string::npos ||
+                       (name.size() > 4 && name.compare(name.size() - 4, 4, ".off") == 0);
+  return is_file ? name : dir + "/" + name + ".off";
+}
+
+const char* CloudName(CloudKind kind) { return kind == CloudKind::kVertices ? "A" : "B"; }
+
+}  // namespace ptsil::quality
