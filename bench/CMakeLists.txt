@@ -10,6 +10,9 @@ foreach(src ${PTSIL_BENCH_SOURCES})
   if(name MATCHES "^service" AND NOT TARGET ptsil::client)
     continue()
   endif()
+  if(name STREQUAL "meshes" AND NOT TARGET ptsil_mesh_quality)
+    continue()  # the harness library is built with the tests (PTSIL_BUILD_TESTS)
+  endif()
   set(target ptsil-bench-${name})
   add_executable(${target} ${src})
   target_link_libraries(${target} PRIVATE ptsil::core ptsil_build_flags)
@@ -17,6 +20,13 @@ foreach(src ${PTSIL_BENCH_SOURCES})
     target_link_libraries(${target} PRIVATE ptsil::proto ptsil::client ptsil::server)
   endif()
 endforeach()
+
+if(TARGET ptsil-bench-meshes)
+  # The real-mesh harness (tests/quality/mesh_quality.h); meshes from deploy/fetch-meshes.sh.
+  target_link_libraries(ptsil-bench-meshes PRIVATE ptsil_mesh_quality)
+  target_compile_definitions(ptsil-bench-meshes
+                             PRIVATE PTSIL_DEFAULT_MESH_DIR="${PROJECT_SOURCE_DIR}/build/meshes")
+endif()
 
 if(TARGET ptsil-bench-preprocess)
   # The bench also times plain nanoflann in input order, the baseline ComputeKnn improves on.
