@@ -52,6 +52,48 @@ double MedianNormalError(const CloudTruth& cloud, const std::vector<Eigen::Vecto
   return Median(std::move(errors));
 }
 
+// The t of `grid` with the best exact F1 of thresholding over the eyes (the first such t).
+// Thresholding is monotone in t, so each point's smallest passing t is found by bisection with
+// IsThresholdSilhouette and the counts for every t follow by accumulation.
+double BestThreshold(const CloudTruth& cloud, const std::vector<Eigen::Vector3f>& normals,
+                     const std::vector<std::vector<std::uint8_t>>& truth,
+                     const std::vector<Eigen::Vector3d>& eyes, std::vector<double> grid) {
+  std::sort(grid.begin(), grid.end());
+  if (grid.empty()) return 0;
+  // predicted[i] (hits[i]): points (true points) whose smallest passing t is grid[i].
+  std::vector<std::size_t> predicted(grid.size() + 1, 0), hits(grid.size() + 1, 0);
+  std::size_t true_points = 0;
+  for (std::size_t v = 0; v < eyes.size(); ++v) {
+    for (PointId p = 0; p < cloud.points.size(); ++p) {
+      std::size_t lo = 0, hi = grid.size();  // the first passing index is in [lo, hi]
+      while (lo < hi) {
+        const std::size_t mid = (lo + hi) / 2;
+        if (IsThresholdSilhouette(cloud.points[p], normals[p], eyes[v], grid[mid])) {
+          hi = mid;
+        } else {
+          lo = mid + 1;
+        }
+      }
+      ++predicted[lo];
+      hits[lo] += truth[v][p] != 0;
+      true_points += truth[v][p] != 0;
+    }
+  }
+  double best_f1 = -1, best_t = grid[0];
+  SetCounts c;
+  c.truth = true_points;
+  for (std::size_t i = 0; i < grid.size(); ++i) {
+    c.predicted += predicted[i];
+    c.hits += hits[i];
+    const double f1 = ExactPrf(c).f1;
+    if (f1 > best_f1) {
+      best_f1 = f1;
+      best_t = grid[i];
+    }
+  }
+  return best_t;
+}
+
 }  // namespace
 
 SetCounts& SetCounts::operator+=(const SetCounts& o) {
@@ -164,24 +206,8 @@ CloudQuality MeasureCloud(const MeshTruth& truth, const CloudTruth& cloud,
   q.sgs = ScoreSgs(cloud, umbrellas, silhouettes, eyes, threads);
   q.naive = ScoreSgs(cloud, naive, silhouettes, eyes, threads);
 
-  double best_f1 = -1;
-  for (double t : options.thresholds) {
-    SetCounts c;
-    for (std::size_t v = 0; v < eyes.size(); ++v) {
-      const std::vector<PointId> ids =
-          ThresholdSilhouette(cloud.points, pca.normals, eyes[v], t, threads);
-      c.predicted += ids.size();
-      for (PointId p : ids) c.hits += silhouettes[v][p] != 0;
-      c.truth += static_cast<std::size_t>(
-          std::count(silhouettes[v].begin(), silhouettes[v].end(), std::uint8_t{1}));
-    }
-    const double f1 = ExactPrf(c).f1;
-    if (f1 > best_f1) {
-      best_f1 = f1;
-      q.threshold_t = t;
-    }
-  }
-  for (std::size_t v = 0; v < eyes.size() && best_f1 >= 0; ++v) {
+  q.threshold_t = BestThreshold(cloud, pca.normals, silhouettes, eyes, options.thresholds);
+  for (std::size_t v = 0; v < eyes.size() && !options.thresholds.empty(); ++v) {
     q.threshold += CompareSets(
         cloud.one_ring, silhouettes[v],
         ThresholdSilhouette(cloud.points, pca.normals, eyes[v], q.threshold_t, threads));

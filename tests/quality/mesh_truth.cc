@@ -519,6 +519,18 @@ SurfaceSamples BlueNoiseSamples(const MeshTruth& truth, std::size_t target, std:
     candidates.points.push_back((1 - s) * v[t[0]] + s * (1 - u) * v[t[1]] + s * u * v[t[2]]);
     candidates.faces.push_back(static_cast<std::uint32_t>(f));
   }
+  // In face order: as coherent in space as the mesh's faces, which makes the queries below fast.
+  std::vector<std::uint32_t> by_face(m);
+  std::iota(by_face.begin(), by_face.end(), 0);
+  std::stable_sort(by_face.begin(), by_face.end(), [&](std::uint32_t a, std::uint32_t b) {
+    return candidates.faces[a] < candidates.faces[b];
+  });
+  SurfaceSamples sorted;
+  for (std::uint32_t i : by_face) {
+    sorted.points.push_back(candidates.points[i]);
+    sorted.faces.push_back(candidates.faces[i]);
+  }
+  candidates = std::move(sorted);
   if (m == target) return candidates;
 
   // Weighted sample elimination: each candidate's weight sums (1 − d̂/2r_max)^8 over the others
@@ -537,7 +549,8 @@ SurfaceSamples BlueNoiseSamples(const MeshTruth& truth, std::size_t target, std:
     for (PointId j : found) {
       if (j == i) continue;
       const double d = std::max(r_min, (candidates.points[i] - candidates.points[j]).norm());
-      const double w = std::pow(std::max(0.0, 1 - d / (2 * r_max)), 8);
+      const double x = std::max(0.0, 1 - d / (2 * r_max)), x2 = x * x, x4 = x2 * x2;
+      const double w = x4 * x4;
       neighbours.emplace_back(j, w);
       weight[i] += w;
     }
