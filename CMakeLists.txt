@@ -14,6 +14,7 @@ option(PTSIL_BUILD_TESTS "Build the test suite" ON)
 option(PTSIL_BUILD_BENCH "Build the benchmarks" ON)
 option(PTSIL_BUILD_SERVICE "Build proto, server and client (needs gRPC)" ON)
 option(PTSIL_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
+option(PTSIL_MESH_TESTS "Register the real-mesh threshold tests (label meshes; meshes from deploy/fetch-meshes.sh)" OFF)
 
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)

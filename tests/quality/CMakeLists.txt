@@ -22,3 +22,14 @@ foreach(src ${ptsil_quality_tests})
                         GTest::gtest_main ptsil_build_flags)
   gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS quality TIMEOUT 600)
 endforeach()
+
+# The issue-10 thresholds on the real meshes (deploy/fetch-meshes.sh): always built, registered
+# with ctest (label `meshes`) only with -DPTSIL_MESH_TESTS=ON, until core meets them.
+add_executable(quality_meshes_test meshes_test.cc)
+target_link_libraries(quality_meshes_test PRIVATE ptsil_mesh_quality GTest::gtest GTest::gtest_main
+                      ptsil_build_flags)
+target_compile_definitions(quality_meshes_test
+                           PRIVATE PTSIL_DEFAULT_MESH_DIR="${PROJECT_SOURCE_DIR}/build/meshes")
+if(PTSIL_MESH_TESTS)
+  gtest_discover_tests(quality_meshes_test DISCOVERY_TIMEOUT 60 PROPERTIES LABELS meshes TIMEOUT 900)
+endif()
