@@ -330,7 +330,9 @@ int main(int argc, char** argv) {
   int failed = 0;
   for (const Job& job : jobs) {
     if (job.error.empty()) continue;
-    std::fprintf(stderr, "ptsil-bench-meshes: %s: %s\n", job.path.c_str(), job.error.c_str());
+    const bool named = job.error.compare(0, job.path.size(), job.path) == 0;
+    std::fprintf(stderr, "ptsil-bench-meshes: %s%s%s\n", named ? "" : job.path.c_str(),
+                 named ? "" : ": ", job.error.c_str());
     ++failed;
   }
   const double seconds =

@@ -245,8 +245,9 @@ MeshQuality MeasureMesh(const std::string& path, const std::vector<CloudKind>& k
   m.facts = truth.facts;
   const std::vector<Eigen::Vector3d> eyes = RandomEyes(truth, options.eyes);
   for (CloudKind kind : kinds) {
-    const CloudTruth cloud =
-        kind == CloudKind::kVertices ? VerticesCloud(truth) : ResampledCloud(truth);
+    const CloudTruth cloud = kind == CloudKind::kVertices
+                                 ? VerticesCloud(truth)
+                                 : ResampledCloud(truth, ResampledSize(truth));
     m.clouds.push_back(MeasureCloud(truth, cloud, eyes, options));
   }
   m.seconds = Seconds(start);

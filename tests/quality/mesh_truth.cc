@@ -195,7 +195,8 @@ TriMesh ReadOffMesh(std::istream& in, const std::string& name) {
   const std::uint64_t num_vertices = lines.Count(first, "the vertex count", kMaxCount);
   const std::uint64_t num_faces = lines.Count(first + 1, "the face count", kMaxCount);
   TriMesh mesh;
-  mesh.vertices.reserve(num_vertices);
+  constexpr std::uint64_t kReserve = 1 << 24;  // a header's counts are not trusted with memory
+  mesh.vertices.reserve(std::min(num_vertices, kReserve));
   for (std::uint64_t v = 0; v < num_vertices; ++v) {
     lines.Require("vertex " + std::to_string(v));
     const std::string what = "coordinate of vertex " + std::to_string(v);
@@ -203,7 +204,7 @@ TriMesh ReadOffMesh(std::istream& in, const std::string& name) {
                                lines.Number(2, "the z " + what));
   }
   mesh.polygons = num_faces;
-  mesh.triangles.reserve(num_faces);
+  mesh.triangles.reserve(std::min(num_faces, kReserve));
   std::vector<PointId> polygon;
   for (std::uint64_t f = 0; f < num_faces; ++f) {
     const std::string face = "face " + std::to_string(f);
@@ -606,11 +607,14 @@ CloudTruth VerticesCloud(const MeshTruth& truth) {
   return c;
 }
 
-CloudTruth ResampledCloud(const MeshTruth& truth, std::size_t min_points, std::uint64_t seed) {
+std::size_t ResampledSize(const MeshTruth& truth) {
+  return std::max<std::size_t>(truth.mesh.vertices.size(), 5000);
+}
+
+CloudTruth ResampledCloud(const MeshTruth& truth, std::size_t points, std::uint64_t seed) {
   CloudTruth c;
   c.kind = CloudKind::kResampled;
-  SurfaceSamples samples =
-      BlueNoiseSamples(truth, std::max(truth.mesh.vertices.size(), min_points), seed);
+  SurfaceSamples samples = BlueNoiseSamples(truth, points, seed);
   c.points = std::move(samples.points);
   c.sample_faces = std::move(samples.faces);
   const std::size_t n = c.points.size();

@@ -189,12 +189,14 @@ struct CloudTruth {
 /// area-weighted vertex normal, the mesh 1-ring.
 CloudTruth VerticesCloud(const MeshTruth& truth);
 
-/// Cloud B: BlueNoiseSamples of max(V, min_points) samples. A sample is a boundary (crease) point
-/// when the nearest sample to some point placed along a boundary (sharp) edge at spacing ≤ r/4;
-/// smooth when farther than 2r from every boundary, sharp and non-manifold edge; its normal is its
-/// face's.
-CloudTruth ResampledCloud(const MeshTruth& truth, std::size_t min_points = 5000,
-                          std::uint64_t seed = 1);
+/// The size of cloud B for a mesh: max(V, 5000).
+std::size_t ResampledSize(const MeshTruth& truth);
+
+/// Cloud B: BlueNoiseSamples of `points` samples (ResampledSize in the harness). A sample is a
+/// boundary (crease) point when it is the nearest sample to some point placed along a boundary
+/// (sharp) edge at spacing ≤ r/4; smooth when farther than 2r from every boundary, sharp and
+/// non-manifold edge; its normal is its face's.
+CloudTruth ResampledCloud(const MeshTruth& truth, std::size_t points, std::uint64_t seed = 1);
 
 /// Calls f(point) for points spaced at most `step` apart along segment ab, both ends included.
 template <typename F>
