@@ -194,7 +194,8 @@ void PrintQuality(const std::vector<Job>& jobs, CloudKind kind, const Flags& fla
                "PCA-thr F1", "t", "bnd missed", "bnd extra", "normal° SGS / PCA",
                "feature AUC SGS / PCA", "s"});
   Means means;
-  std::size_t rows = 0;
+  std::size_t rows = 0, open_truth = 0, open_missed = 0, open_extra = 0, closed_points = 0,
+              closed_extra = 0;
   for (const Job& job : jobs) {
     if (!job.error.empty()) continue;
     for (const CloudQuality& q : job.result.clouds) {
@@ -202,18 +203,19 @@ void PrintQuality(const std::vector<Job>& jobs, CloudKind kind, const Flags& fla
       const Prf se = ExactPrf(q.sgs), st = TolerantPrf(q.sgs);
       const Prf ne = ExactPrf(q.naive), nt = TolerantPrf(q.naive);
       const Prf te = ExactPrf(q.threshold), tt = TolerantPrf(q.threshold);
-      // Boundary means: missed and extra over the meshes with a boundary (% of true boundary
-      // points), extra over the closed ones (% of all points).
-      const bool open = q.true_boundary > 0;
-      const double missed_pct = open ? q.boundary.MissedPercent() : NAN;
-      const double extra_pct = open ? q.boundary.ExtraPercent() : NAN;
-      const double closed_extra_pct =
-          open || q.points == 0 ? NAN : 100.0 * q.boundary.extra / q.points;
-      const std::vector<double> values = {se.f1,        st.f1,        se.precision,    se.recall,
-                                          st.precision, st.recall,    ne.f1,           nt.f1,
-                                          te.f1,        tt.f1,        q.threshold_t,   missed_pct,
-                                          extra_pct,    q.normal_sgs, q.normal_pca,    q.auc_sgs,
-                                          q.auc_pca,    q.seconds,    closed_extra_pct};
+      const std::vector<double> values = {
+          se.f1, st.f1, se.precision,  se.recall,    st.precision, st.recall, ne.f1,     nt.f1,
+          te.f1, tt.f1, q.threshold_t, q.normal_sgs, q.normal_pca, q.auc_sgs, q.auc_pca, q.seconds};
+      // Boundary: pooled over the meshes with a boundary (% of their true boundary points) and
+      // over the closed ones (% of their points), so that a tiny hole does not dominate.
+      if (q.true_boundary > 0) {
+        open_truth += q.true_boundary;
+        open_missed += q.boundary.missed;
+        open_extra += q.boundary.extra;
+      } else {
+        closed_points += q.points;
+        closed_extra += q.boundary.extra;
+      }
       for (std::size_t c = 0; c < values.size(); ++c) means.Add(c, values[c]);
       table.AddRow(
           {job.result.name, std::to_string(q.points), std::to_string(q.true_boundary),
@@ -227,11 +229,15 @@ void PrintQuality(const std::vector<Job>& jobs, CloudKind kind, const Flags& fla
   }
   if (rows == 0) return;
   auto m = [&](std::size_t c) { return means.Get(c); };
+  auto pct = [](std::size_t a, std::size_t b) {
+    return b > 0 ? Fixed(100.0 * a / b, 1) + " %" : std::string("-");
+  };
   table.AddRow({"mean (" + std::to_string(rows) + ")", "", "", Pair(m(0), m(1)), Pair(m(2), m(3)),
                 Pair(m(4), m(5)), Pair(m(6), m(7)), Pair(m(8), m(9)), Fixed(m(10), 2),
-                "open " + Fixed(m(11), 1) + " %",
-                "open " + Fixed(m(12), 1) + " %, closed " + Fixed(m(18), 2) + " % of n",
-                Pair(m(13), m(14), 2), Pair(m(15), m(16)), Fixed(m(17), 2)});
+                "open: " + pct(open_missed, open_truth),
+                "open: " + pct(open_extra, open_truth) +
+                    "; closed: " + pct(closed_extra, closed_points) + " of n",
+                Pair(m(11), m(12), 2), Pair(m(13), m(14)), Fixed(m(15), 2)});
   Print(table, flags.markdown);
 }
 
