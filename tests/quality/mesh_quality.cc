@@ -131,7 +131,11 @@ SetCounts CompareSets(const PointGraph& graph, const std::vector<std::uint8_t>& 
   return c;
 }
 
-double RocAuc(const std::vector<float>& score, const std::vector<std::uint8_t>& positive) {
+double RocAuc(const std::vector<float>& scores, const std::vector<std::uint8_t>& positive) {
+  std::vector<float> score = scores;  // a NaN score ranks lowest (and keeps the sort well-defined)
+  for (float& s : score) {
+    if (std::isnan(s)) s = -std::numeric_limits<float>::infinity();
+  }
   std::vector<std::uint32_t> order(score.size());
   std::iota(order.begin(), order.end(), 0);
   std::sort(order.begin(), order.end(),

@@ -40,7 +40,8 @@ SetCounts CompareSets(const PointGraph& graph, const std::vector<std::uint8_t>& 
                       const std::vector<PointId>& predicted);
 
 /// Area under the ROC curve of `score` separating positives (nonzero) from the others, exact,
-/// ties counted 1/2 (the Mann–Whitney statistic). NaN without positives or without negatives.
+/// ties counted 1/2 (the Mann–Whitney statistic); a NaN score ranks below every other. NaN
+/// without positives or without negatives.
 double RocAuc(const std::vector<float>& score, const std::vector<std::uint8_t>& positive);
 
 /// The default thresholding grid: t = 0.01, 0.02, ..., 0.50.

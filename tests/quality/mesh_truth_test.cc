@@ -380,6 +380,7 @@ TEST(MeshQuality, RocAucIsExactWithTiesCountedHalf) {
   EXPECT_DOUBLE_EQ(RocAuc({4, 3, 2, 1}, {0, 0, 1, 1}), 0.0);
   EXPECT_DOUBLE_EQ(RocAuc({2, 2, 2, 2}, {0, 1, 0, 1}), 0.5);
   EXPECT_DOUBLE_EQ(RocAuc({0.1f, 0.5f, 0.5f, 0.9f}, {0, 1, 0, 1}), 3.5 / 4);
+  EXPECT_DOUBLE_EQ(RocAuc({NAN, 0, 1}, {0, 1, 1}), 1.0);
   EXPECT_TRUE(std::isnan(RocAuc({1, 2}, {0, 0})));
   EXPECT_TRUE(std::isnan(RocAuc({1, 2}, {1, 1})));
 }
