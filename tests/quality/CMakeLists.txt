@@ -1,6 +1,7 @@
-# The quality suite: synthetic shapes with analytic truth. Every *_test.cc here becomes its own
-# gtest executable (quality_<name>), labelled `quality`, linked to ptsil::core and to the metric
-# helpers shared by the quality tests (support.h).
+# The quality suite: synthetic shapes with analytic truth, and the real-mesh harness. Every
+# *_test.cc here but meshes_test.cc (below) becomes its own gtest executable (quality_<name>),
+# labelled `quality`, linked to ptsil::core, the metric helpers shared by the quality tests
+# (support.h) and the mesh harness (mesh_quality.h).
 add_library(ptsil_quality_support STATIC support.cc)
 target_include_directories(ptsil_quality_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(ptsil_quality_support PUBLIC ptsil::core PRIVATE ptsil_build_flags)
