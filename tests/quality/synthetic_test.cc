@@ -1,11 +1,15 @@
 // The synthetic shapes against their analytic definitions: every sample on its patches, normals
 // orthogonal to them, counts, spacing, determinism, and the boundary truth against an exact
-// Voronoi computation.
+// Voronoi computation; the samplings against what they promise (density ratio, anisotropy,
+// noise), and uniform and blue-noise clouds against their values before the other samplings
+// existed.
 
 #include "ptsil/synthetic.h"
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <functional>
 #include <limits>
 #include <string>
@@ -167,15 +171,18 @@ std::vector<PatchDef> PatchesOf(const std::string& name, std::size_t n) {
   return {};
 }
 
-SyntheticOptions Options(std::size_t n, Sampling sampling, std::uint64_t seed = 7) {
+SyntheticOptions Options(std::size_t n, Sampling sampling, std::uint64_t seed = 7,
+                         double noise = 0) {
   SyntheticOptions o;
   o.n = n;
   o.sampling = sampling;
   o.seed = seed;
+  o.noise = noise;
   return o;
 }
 
-const char* SamplingName(Sampling s) { return s == Sampling::kUniform ? "uniform" : "blue"; }
+const Sampling kAllSamplings[] = {Sampling::kUniform, Sampling::kBlueNoise,
+                                  Sampling::kDensityGradient, Sampling::kAnisotropic};
 
 // Brute-force nearest-neighbour distances.
 std::vector<double> NearestDistances(const Points& p) {
@@ -203,7 +210,7 @@ TEST_P(AllShapes, SamplesLieOnTheirPatchesWithOrthogonalUnitNormals) {
   const std::size_t n = 2000;
   const SyntheticCloud c = MakeShape(name, Options(n, sampling));
   EXPECT_EQ(c.name, name);
-  ASSERT_EQ(c.points.size(), n);  // exact for both samplings
+  ASSERT_EQ(c.points.size(), n);  // exact for every sampling
   ASSERT_EQ(c.normals.size(), n);
   ASSERT_EQ(c.patches.size(), n);
   ASSERT_EQ(c.boundary.size(), n);
@@ -251,9 +258,9 @@ TEST_P(AllShapes, SpacingIsTheMeanNearestNeighbourDistance) {
 
 TEST_P(AllShapes, SameSeedSameCloudOtherSeedOtherCloud) {
   const auto& [name, sampling] = GetParam();
-  const SyntheticCloud a = MakeShape(name, Options(1000, sampling, 3));
-  const SyntheticCloud b = MakeShape(name, Options(1000, sampling, 3));
-  const SyntheticCloud other = MakeShape(name, Options(1000, sampling, 4));
+  const SyntheticCloud a = MakeShape(name, Options(1500, sampling, 3));
+  const SyntheticCloud b = MakeShape(name, Options(1500, sampling, 3));
+  const SyntheticCloud other = MakeShape(name, Options(1500, sampling, 4));
   EXPECT_EQ(a.points, b.points);
   EXPECT_EQ(a.normals, b.normals);
   EXPECT_EQ(a.patches, b.patches);
@@ -264,11 +271,10 @@ TEST_P(AllShapes, SameSeedSameCloudOtherSeedOtherCloud) {
 
 INSTANTIATE_TEST_SUITE_P(Synthetic, AllShapes,
                          ::testing::Combine(::testing::ValuesIn(ShapeNames()),
-                                            ::testing::Values(Sampling::kUniform,
-                                                              Sampling::kBlueNoise)),
+                                            ::testing::ValuesIn(kAllSamplings)),
                          [](const auto& info) {
                            return std::get<0>(info.param) + "_" +
-                                  SamplingName(std::get<1>(info.param));
+                                  SamplingShortName(std::get<1>(info.param));
                          });
 
 TEST(Synthetic, BlueNoiseKeepsAMinimumSpacingThatUniformDoesNot) {
@@ -287,8 +293,23 @@ TEST(Synthetic, BlueNoiseKeepsAMinimumSpacingThatUniformDoesNot) {
   }
 }
 
+// The cube's relative density under kDensityGradient at x: (1 + 3 s) / 2.5, s = (x + 1) / 2
+// (2.5 is the mean of 1 + 3 s over the cube's surface).
+double CubeGradient(double x) { return (1 + 3 * (x + 1) / 2) / 2.5; }
+
+// The number of samples on the open segment a-b at the linear density sqrt(w(p)) / h.
+double SegmentSamples(const Vector3d& a, const Vector3d& b, double h, bool gradient) {
+  const int steps = 1000;
+  double length = 0;
+  for (int k = 0; k < steps; ++k) {
+    const Vector3d p = a + (k + 0.5) / steps * (b - a);
+    length += (b - a).norm() / steps * (gradient ? std::sqrt(CubeGradient(p.x())) : 1.0);
+  }
+  return length / h - 1;
+}
+
 TEST(Synthetic, FeatureCurvesAndCornersAreSampled) {
-  for (Sampling sampling : {Sampling::kUniform, Sampling::kBlueNoise}) {
+  for (Sampling sampling : kAllSamplings) {
     const std::size_t n = 6000;
     const SyntheticCloud cube = MakeCube(Options(n, sampling));
     int edge = 0, corner = 0;
@@ -297,9 +318,23 @@ TEST(Synthetic, FeatureCurvesAndCornersAreSampled) {
       corner += PopCount(m) == 3;
     }
     EXPECT_EQ(corner, 8);
-    // 12 edges of length 2 at the linear density 1 / sqrt(area / n), corners excluded.
-    const double h = std::sqrt(24.0 / n);
-    EXPECT_NEAR(edge, 12 * (2 / h - 1), 12) << SamplingName(sampling);
+    // 12 edges of length 2 at the linear density 1 / sqrt(area / n), corners excluded; twice that
+    // along the rows of kAnisotropic, sqrt(relative density) times that for kDensityGradient.
+    const double h = std::sqrt(24.0 / n) / (sampling == Sampling::kAnisotropic ? 2 : 1);
+    double expected = 0;
+    for (int axis = 0; axis < 3; ++axis) {
+      for (double b : {-1.0, 1.0}) {
+        for (double c : {-1.0, 1.0}) {
+          Vector3d from, to;
+          from[axis] = -1;
+          to[axis] = 1;
+          from[(axis + 1) % 3] = to[(axis + 1) % 3] = b;
+          from[(axis + 2) % 3] = to[(axis + 2) % 3] = c;
+          expected += SegmentSamples(from, to, h, sampling == Sampling::kDensityGradient);
+        }
+      }
+    }
+    EXPECT_NEAR(edge, expected, 12) << SamplingShortName(sampling);
 
     const SyntheticCloud csg = MakeCsgSolid(Options(n, sampling));
     corner = edge = 0;
@@ -314,8 +349,12 @@ TEST(Synthetic, FeatureCurvesAndCornersAreSampled) {
         1u << 0 | 1u << 1, 1u << 1 | 1u << 3, 1u << 1 | 1u << 5, 1u << 1 | 1u << 6,
         1u << 1 | 1u << 7, 1u << 2 | 1u << 7, 1u << 5 | 1u << 7, 1u << 6 | 1u << 7,
         1u << 6 | 1u << 8, 1u << 8 | 1u << 9, 1u << 4 | 1u << 6, 1u << 3 | 1u << 5};
+    // (The shortest, the 0.3-long edge between x = -1 and the top strip, lies at the sparse end
+    // of kDensityGradient, where the spacing is 1.6 h.)
+    const int fewest = sampling == Sampling::kDensityGradient ? 2 : 3;
     for (std::uint32_t pair : pairs) {
-      EXPECT_GT(std::count(csg.patches.begin(), csg.patches.end(), pair), 3) << pair;
+      EXPECT_GT(std::count(csg.patches.begin(), csg.patches.end(), pair), fewest)
+          << pair << " " << SamplingShortName(sampling);
     }
   }
 }
@@ -396,23 +435,30 @@ std::vector<double> ExactBoundaryArcs(const Points& p) {
 }
 
 TEST(Synthetic, DiskBoundaryTruthMatchesTheExactVoronoiCells) {
-  for (Sampling sampling : {Sampling::kUniform, Sampling::kBlueNoise}) {
+  for (Sampling sampling : kAllSamplings) {
     const SyntheticCloud c = MakeDisk(Options(400, sampling, 11));
     const std::vector<double> arc = ExactBoundaryArcs(c.points);
-    const double h = std::sqrt(kPiD / 400);
+    // The circle's spacing: h, half of it along the rows of kAnisotropic.
+    const double h = std::sqrt(kPiD / 400) / (sampling == Sampling::kAnisotropic ? 2 : 1);
+    // The dense sampling step: a twentieth of the circle's spacing, which kDensityGradient
+    // stretches up to sqrt(2.5) h at the sparse end (relative density 1 / 2.5).
+    const double step = h / 20 * (sampling == Sampling::kDensityGradient ? std::sqrt(2.5) : 1.0);
     int truth = 0;
     for (std::size_t i = 0; i < c.points.size(); ++i) {
       // Marked: some circle point has i as its nearest sample. Not marked: the cell meets the
-      // circle in less than the dense sampling step h / 20.
+      // circle in less than the dense sampling step.
       if (c.boundary[i]) {
-        EXPECT_GT(arc[i], 0.0) << SamplingName(sampling) << " sample " << i;
+        EXPECT_GT(arc[i], 0.0) << SamplingShortName(sampling) << " sample " << i;
         ++truth;
       } else {
-        EXPECT_LT(arc[i], h / 20) << SamplingName(sampling) << " sample " << i;
+        EXPECT_LT(arc[i], step) << SamplingShortName(sampling) << " sample " << i;
       }
     }
     // The circle's own samples (about 2π / h) and a few surface neighbours.
-    EXPECT_GE(truth, 2 * kPiD / h - 2);
+    // (Under kDensityGradient the circle's mean linear density is a little lower: the mean of
+    // sqrt(density) along it, about 0.98 of the disk's.)
+    const double fewer = sampling == Sampling::kDensityGradient ? 0.95 : 1.0;
+    EXPECT_GE(truth, fewer * 2 * kPiD / h - 2);
     EXPECT_LE(truth, 3 * 2 * kPiD / h);
   }
 }
@@ -447,6 +493,258 @@ TEST(Synthetic, BadArgumentsAreNamed) {
     EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
     EXPECT_NE(std::string(e.what()).find("n = 10"), std::string::npos) << e.what();
   }
+}
+
+TEST(Synthetic, BadNoiseAndSamplingAreNamed) {
+  for (double noise : {-0.1, 1.5, std::numeric_limits<double>::quiet_NaN(),
+                       std::numeric_limits<double>::infinity()}) {
+    try {
+      MakeTorus(Options(1000, Sampling::kBlueNoise, 7, noise));
+      FAIL() << "no error for noise = " << noise;
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+      EXPECT_NE(std::string(e.what()).find("torus"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("noise"), std::string::npos) << e.what();
+    }
+  }
+  try {
+    MakeCube(Options(1000, static_cast<Sampling>(42)));
+    FAIL() << "no error for an unknown sampling";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+    EXPECT_NE(std::string(e.what()).find("cube"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("sampling"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Synthetic, SamplingNamesRoundTrip) {
+  for (Sampling s : kAllSamplings) EXPECT_EQ(ParseSampling(SamplingShortName(s)), s);
+  EXPECT_STREQ(SamplingShortName(Sampling::kDensityGradient), "gradient");
+  EXPECT_STREQ(SamplingShortName(Sampling::kAnisotropic), "aniso");
+  try {
+    ParseSampling("poisson");
+    FAIL() << "no error for an unknown sampling name";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+    EXPECT_NE(std::string(e.what()).find("poisson"), std::string::npos) << e.what();
+  }
+}
+
+TEST(Synthetic, EverySamplingGivesExactlyN) {
+  for (const std::string& name : ShapeNames()) {
+    for (Sampling s : {Sampling::kDensityGradient, Sampling::kAnisotropic}) {
+      for (std::size_t n : {1777, 3001, 7777}) {
+        EXPECT_EQ(MakeShape(name, Options(n, s, 5)).points.size(), n)
+            << name << " " << SamplingShortName(s);
+      }
+      EXPECT_EQ(MakeShape(name, Options(2500, s, 5, 0.1)).points.size(), 2500u) << name;
+    }
+  }
+}
+
+// FNV-1a over the bytes (least significant first) of 64-bit words.
+class Fnv {
+ public:
+  void Word(std::uint64_t v) {
+    for (int k = 0; k < 8; ++k) hash_ = (hash_ ^ std::uint8_t(v >> (8 * k))) * 1099511628211ull;
+  }
+  void Double(double d) {
+    std::uint64_t v;
+    std::memcpy(&v, &d, sizeof v);
+    Word(v);
+  }
+  void Byte(std::uint8_t b) { hash_ = (hash_ ^ b) * 1099511628211ull; }
+  std::uint64_t hash() const { return hash_; }
+
+ private:
+  std::uint64_t hash_ = 14695981039346656037ull;
+};
+
+std::uint64_t HashFirst100(const SyntheticCloud& c) {
+  Fnv f;
+  for (std::size_t i = 0; i < 100; ++i) {
+    for (int a = 0; a < 3; ++a) f.Double(c.points[i][a]);
+  }
+  return f.hash();
+}
+
+std::uint64_t HashWhole(const SyntheticCloud& c) {
+  Fnv f;
+  for (std::size_t i = 0; i < c.points.size(); ++i) {
+    for (int a = 0; a < 3; ++a) f.Double(c.points[i][a]);
+    for (int a = 0; a < 3; ++a) f.Double(c.normals[i][a]);
+    f.Word(c.patches[i]);
+    f.Byte(c.boundary[i]);
+    f.Byte(c.component[i]);
+  }
+  f.Double(c.spacing);
+  return f.hash();
+}
+
+// Other tests' recorded figures depend on the uniform and blue-noise clouds bit for bit: the
+// hashes below (n = 1000, seed 7) were computed by the generator before the density-gradient and
+// anisotropic samplings and the noise option were added.
+TEST(Synthetic, UniformAndBlueNoiseCloudsAreUnchanged) {
+  struct Recorded {
+    const char* shape;
+    Sampling sampling;
+    std::uint64_t first100;  // the first 100 points
+    std::uint64_t whole;     // every point, normal, patch mask, flag, component and the spacing
+  };
+  const Recorded recorded[] = {
+      {"sphere", Sampling::kUniform, 0xbcf84db9c8ce0d8aull, 0x9d3bf464345cd529ull},
+      {"sphere", Sampling::kBlueNoise, 0x38239093963a8172ull, 0x6827b2b9732969a6ull},
+      {"torus", Sampling::kUniform, 0xebe3171a760394fbull, 0x9b15de2f4d037fd7ull},
+      {"torus", Sampling::kBlueNoise, 0xe79944fb86c6fb28ull, 0xde63917e5b926339ull},
+      {"disk", Sampling::kUniform, 0xe775eb9629cf1377ull, 0xde18989cdfa8aae6ull},
+      {"disk", Sampling::kBlueNoise, 0x75c2f941386464c4ull, 0x74a3d36e5e8ca57bull},
+      {"saddle", Sampling::kUniform, 0x96948a53e27271aeull, 0x66738210b57274efull},
+      {"saddle", Sampling::kBlueNoise, 0xfd7fb031e4f16576ull, 0xce9797f5c6894be9ull},
+      {"hemisphere", Sampling::kUniform, 0x04ade43df1e231ddull, 0x5171ea6174415cfbull},
+      {"hemisphere", Sampling::kBlueNoise, 0x048b41e5fbdbdb70ull, 0xd0f8e1f011116a09ull},
+      {"cube", Sampling::kUniform, 0x00f244b0a8a686c4ull, 0xedef440c1fd5ed6bull},
+      {"cube", Sampling::kBlueNoise, 0xf49aa3d23c5f0c67ull, 0x0be9922cafa9a1a6ull},
+      {"csg", Sampling::kUniform, 0xb9c2c1a79d1d2a74ull, 0x90df6159f703881full},
+      {"csg", Sampling::kBlueNoise, 0x4493da3c52ce52ddull, 0x098f12ce7262246cull},
+      {"two_sheets", Sampling::kUniform, 0x3157a0e10c8ff9edull, 0x395c7a1e9a4a02d6ull},
+      {"two_sheets", Sampling::kBlueNoise, 0x089dfa08099dec8cull, 0xe71d12f5204712b0ull},
+      {"fingers", Sampling::kUniform, 0xcf0f0598a6aaf013ull, 0x0445ce6b4433fd3aull},
+      {"fingers", Sampling::kBlueNoise, 0x3212f23ab7b29a35ull, 0x1482885e65bc93d7ull},
+      {"demo", Sampling::kUniform, 0x9fc4bf1ac11a7c1bull, 0x8c35c15df720893full},
+      {"demo", Sampling::kBlueNoise, 0xc4919b684ae8633aull, 0x8ac15bc010b6ef6full},
+  };
+  for (const Recorded& r : recorded) {
+    const SyntheticCloud c = MakeShape(r.shape, Options(1000, r.sampling));
+    EXPECT_EQ(HashFirst100(c), r.first100) << r.shape << " " << SamplingShortName(r.sampling);
+    EXPECT_EQ(HashWhole(c), r.whole) << r.shape << " " << SamplingShortName(r.sampling);
+  }
+}
+
+// Brute-force distance from p[i] to its nearest other sample.
+double NearestDistance(const Points& p, std::size_t i) {
+  double best = std::numeric_limits<double>::infinity();
+  for (std::size_t j = 0; j < p.size(); ++j) {
+    if (j != i) best = std::min(best, (p[j] - p[i]).squaredNorm());
+  }
+  return std::sqrt(best);
+}
+
+TEST(Synthetic, DensityGradientIsFourToOneAlongTheLongestSide) {
+  // Shapes whose longest side is x (or ties with it) and that are symmetric under x -> -x, so
+  // that the windows s < 0.05 and s > 0.95 at the two ends have the same area.
+  struct Case {
+    const char* name;
+    double half;  // x in [-half, half]
+  };
+  for (const Case& k : {Case{"sphere", 1}, Case{"torus", 1.35}, Case{"disk", 1}, Case{"cube", 1}}) {
+    const SyntheticCloud c = MakeShape(k.name, Options(20000, Sampling::kDensityGradient));
+    std::vector<std::size_t> sparse, dense;
+    for (std::size_t i = 0; i < c.points.size(); ++i) {
+      const double s = (c.points[i].x() + k.half) / (2 * k.half);
+      if (s < 0.05) sparse.push_back(i);
+      if (s > 0.95) dense.push_back(i);
+    }
+    ASSERT_GT(sparse.size(), 100u) << k.name;
+    // Density 1 + 3 s: 1.075 against 3.925 on average over the windows (less where the window
+    // holds a face at s = 0 or 1 and its edges, whose linear density grows only as the square
+    // root).
+    const double ratio = double(dense.size()) / double(sparse.size());
+    EXPECT_GE(ratio, 3.0) << k.name;
+    EXPECT_LE(ratio, 5.0) << k.name;
+    // Blue noise locally: the spacing halves from the sparse end to the dense one, and no sample
+    // comes much closer to another than the local spacing.
+    double mean[2] = {0, 0}, least[2] = {1e300, 1e300};
+    for (int end = 0; end < 2; ++end) {
+      const std::vector<std::size_t>& window = end ? dense : sparse;
+      for (std::size_t i : window) {
+        const double d = NearestDistance(c.points, i);
+        mean[end] += d / double(window.size());
+        least[end] = std::min(least[end], d);
+      }
+      EXPECT_GT(least[end], 0.6 * mean[end]) << k.name << (end ? " dense" : " sparse");
+    }
+    EXPECT_GT(mean[0] / mean[1], 1.6) << k.name;
+    EXPECT_LT(mean[0] / mean[1], 2.4) << k.name;
+  }
+}
+
+// The documented row direction of kAnisotropic at p: rings about z on the sphere and the torus,
+// x on the disk and on the cube's faces (y on the faces x = ±1).
+Vector3d RowDirection(const std::string& shape, const Vector3d& p) {
+  if (shape == "sphere" || shape == "torus") return Vector3d(-p.y(), p.x(), 0).normalized();
+  if (shape == "cube" && std::abs(std::abs(p.x()) - 1) < 1e-12) return Vector3d::UnitY();
+  return Vector3d::UnitX();
+}
+
+TEST(Synthetic, AnisotropicRowsAreFourTimesDenserAlongThanAcross) {
+  const double cone = std::cos(30 * kPiD / 180);
+  for (const char* name : {"sphere", "torus", "disk", "cube"}) {
+    const SyntheticCloud c = MakeShape(name, Options(6000, Sampling::kAnisotropic));
+    double along_sum = 0, across_sum = 0;
+    std::size_t measured = 0;
+    for (std::size_t i = 0; i < c.points.size(); ++i) {
+      const Vector3d& p = c.points[i];
+      if (PopCount(c.patches[i]) != 1) continue;
+      if (std::string(name) == "sphere" && std::hypot(p.x(), p.y()) < 0.3) continue;  // poles
+      const Vector3d along = RowDirection(name, p), across = c.normals[i].cross(along);
+      double best_along = 1e300, best_across = 1e300;
+      for (std::size_t j = 0; j < c.points.size(); ++j) {
+        if (j == i) continue;
+        const Vector3d d = c.points[j] - p;
+        const double length = d.norm();
+        if (std::abs(d.dot(along)) >= cone * length) best_along = std::min(best_along, length);
+        if (std::abs(d.dot(across)) >= cone * length) best_across = std::min(best_across, length);
+      }
+      along_sum += best_along;
+      across_sum += best_across;
+      ++measured;
+    }
+    ASSERT_GT(measured, 1000u) << name;
+    const double ratio = across_sum / along_sum;
+    EXPECT_GE(ratio, 3.0) << name;
+    EXPECT_LE(ratio, 5.0) << name;
+  }
+}
+
+TEST(Synthetic, NoiseMovesSamplesAlongTheirNormals) {
+  for (Sampling sampling : kAllSamplings) {
+    const std::size_t n = 20000;
+    const SyntheticCloud clean = MakeSphere(Options(n, sampling));
+    const SyntheticCloud noisy = MakeSphere(Options(n, sampling, 7, 0.1));
+    ASSERT_EQ(noisy.points.size(), n);
+    // The truth is that of the samples before noise.
+    EXPECT_EQ(noisy.normals, clean.normals);
+    EXPECT_EQ(noisy.patches, clean.patches);
+    EXPECT_EQ(noisy.boundary, clean.boundary);
+    EXPECT_EQ(noisy.component, clean.component);
+    EXPECT_EQ(noisy.spacing, clean.spacing);
+    double sum = 0, sum2 = 0, tangential = 0;
+    for (std::size_t i = 0; i < n; ++i) {
+      const double d = noisy.points[i].norm() - 1;  // signed distance to the unit sphere
+      sum += d;
+      sum2 += d * d;
+      const Vector3d moved = noisy.points[i] - clean.points[i];
+      tangential = std::max(tangential, moved.cross(clean.normals[i]).norm());
+    }
+    const double mean = sum / n, sd = std::sqrt(sum2 / n - mean * mean);
+    const double h = clean.spacing;
+    EXPECT_NEAR(sd, 0.1 * h, 0.1 * 0.1 * h) << SamplingShortName(sampling);
+    EXPECT_LE(std::abs(mean), 0.01 * h) << SamplingShortName(sampling);
+    EXPECT_LT(tangential, 1e-12) << SamplingShortName(sampling);
+  }
+  // On a shape with edges too, along the normal recorded for each sample.
+  const SyntheticCloud clean = MakeCube(Options(4000, Sampling::kBlueNoise));
+  const SyntheticCloud noisy = MakeCube(Options(4000, Sampling::kBlueNoise, 7, 0.2));
+  double sum2 = 0;
+  for (std::size_t i = 0; i < clean.points.size(); ++i) {
+    const Vector3d moved = noisy.points[i] - clean.points[i];
+    EXPECT_LT(moved.cross(clean.normals[i]).norm(), 1e-12) << i;
+    sum2 += moved.squaredNorm();
+  }
+  EXPECT_NEAR(std::sqrt(sum2 / 4000), 0.2 * clean.spacing, 0.1 * 0.2 * clean.spacing);
+  // Deterministic for a seed.
+  EXPECT_EQ(MakeCube(Options(4000, Sampling::kBlueNoise, 7, 0.2)).points, noisy.points);
+  EXPECT_NE(MakeCube(Options(4000, Sampling::kBlueNoise, 8, 0.2)).points, noisy.points);
 }
 
 }  // namespace
