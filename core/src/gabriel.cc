@@ -1,5 +1,6 @@
 #include "ptsil/gabriel.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include <Eigen/Geometry>
@@ -56,6 +57,45 @@ GabrielTriangle CanonicalGabrielTriangle(const Points& points, PointId p, const 
   t.normal = n.normalized();
   t.circumradius = pq.norm() / (2 * sin_u);
   return t;
+}
+
+Eigen::Vector3d ReferencePlane(const Points& points, PointId p, const PointId* nbrs, int k,
+                               const GabrielTriangle& tg, double angle, int candidates) {
+  if (!tg.valid) return tg.normal;
+  const Eigen::Vector3d& P = points[p];
+  const double eps2 = CoincidentSquared(points, p, nbrs, k);
+  const double sin_angle = std::sin(angle);
+  Eigen::Vector3d d[64];
+  double len[64];
+  int m = 0;
+  for (int i = 0; i < k && m < 64; ++i) {
+    d[m] = points[nbrs[i]] - P;
+    if (d[m].squaredNorm() <= eps2) continue;
+    len[m] = d[m].norm();
+    ++m;
+  }
+  auto support = [&](const Eigen::Vector3d& n) {
+    int count = 0;
+    for (int i = 0; i < m; ++i) count += std::abs(n.dot(d[i])) < sin_angle * len[i];
+    return count;
+  };
+  Eigen::Vector3d best = tg.normal;
+  int best_support = support(best);
+  const int c = std::min(m, candidates);
+  for (int i = 0; i < c; ++i) {
+    for (int j = i + 1; j < c; ++j) {
+      const Eigen::Vector3d n = d[i].cross(d[j]);
+      const double n_len = n.norm();
+      if (!(n_len >= 0.5 * len[i] * len[j])) continue;  // sin(angle at p) < 1/2: too flat
+      const Eigen::Vector3d unit = n / n_len;
+      const int s = support(unit);
+      if (s > best_support) {
+        best_support = s;
+        best = unit;
+      }
+    }
+  }
+  return best;
 }
 
 bool IsTrustworthy(const Points& points, PointId p, const PointId* nbrs, int k,

@@ -32,8 +32,10 @@ double SinOfSum(const Eigen::Vector3d& u1, const Eigen::Vector3d& v1, const Eige
 // The ring while it is being edited: vertices with their offsets from p and projected angles.
 class Fan {
  public:
-  Fan(const Points& points, PointId p, const Eigen::Vector3d& normal)
-      : points_(points), p_(points[p]), normal_(normal) {
+  Fan(const Points& points, PointId p, const Eigen::Vector3d& normal,
+      const Eigen::Vector3f* estimates = nullptr)
+      : points_(points), p_(points[p]), normal_(normal), estimates_(estimates) {
+    if (estimates_) own_estimate_ = estimates_[p].cast<double>();
     // An orthonormal frame (e1, e2, normal) for the counter-clockwise order.
     const Eigen::Vector3d helper =
         std::abs(normal.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
@@ -86,11 +88,7 @@ class Fan {
     return AngleExceeds(d_[j], d_[Next(j)], cos_limit);
   }
   Eigen::Vector3d FaceNormal(int j) const { return d_[j].cross(d_[Next(j)]); }
-  bool FacePasses(int j, double cos_omega) const {
-    const Eigen::Vector3d f = FaceNormal(j);
-    const double len = f.norm();
-    return len > 0 && f.dot(normal_) > cos_omega * len;
-  }
+  bool FacePasses(int j, double cos_omega) const { return MergedPasses(j, Next(j), cos_omega); }
   double FaceCircumradius(int j) const {
     return Circumradius(Eigen::Vector3d::Zero(), d_[j], d_[Next(j)]);
   }
@@ -103,8 +101,28 @@ class Fan {
   bool MergedPasses(int from, int to, double cos_omega) const {
     const Eigen::Vector3d f = d_[from].cross(d_[to]);
     const double len = f.norm();
-    return len > 0 && f.dot(normal_) > cos_omega * len;
+    return len > 0 &&
+           (f.dot(normal_) > cos_omega * len || OnOnePatch(f / len, from, to, cos_omega));
   }
+  // Whether face (p, ids[a], ids[b]) with unit normal f lies on one smooth patch by the normals
+  // its three vertices estimated for themselves: f is within ω of their mean. Curvature tilts such
+  // a face away from p's plane along with its vertices' normals; a face spanning a crease or two
+  // sheets departs from them.
+  bool OnOnePatch(const Eigen::Vector3d& f, int a, int b, double cos_omega) const {
+    if (!estimates_ || f.dot(normal_) <= 0) return false;  // a fold-over never passes
+    // Unoriented estimates, oriented here along the reference normal.
+    auto oriented = [&](const Eigen::Vector3d& n) {
+      return n.dot(normal_) < 0 ? Eigen::Vector3d(-n) : n;
+    };
+    const Eigen::Vector3d np = oriented(own_estimate_);
+    const Eigen::Vector3d na = oriented(estimates_[ids_[a]].cast<double>());
+    const Eigen::Vector3d nb = oriented(estimates_[ids_[b]].cast<double>());
+    if (np.squaredNorm() == 0 || na.squaredNorm() == 0 || nb.squaredNorm() == 0) return false;
+    if (!(np.dot(na) > cos_omega && np.dot(nb) > cos_omega && na.dot(nb) > cos_omega)) return false;
+    return f.dot((np + na + nb).normalized()) > cos_omega &&
+           Circumradius(Eigen::Vector3d::Zero(), d_[a], d_[b]) <= spare_radius_;
+  }
+  double spare_radius_ = 0;  // faces spared by OnOnePatch are no larger (the γ bound)
 
   // Removes vertex j; the slots before and after it merge into slot Prev(j), open if either was.
   void Remove(int j) {
@@ -129,6 +147,8 @@ class Fan {
   const Points& points_;
   const Eigen::Vector3d p_;
   const Eigen::Vector3d normal_;
+  const Eigen::Vector3f* estimates_;
+  Eigen::Vector3d own_estimate_ = Eigen::Vector3d::Zero();
   Eigen::Vector3d e1_, e2_;
   int m_ = 0;
 };
@@ -183,6 +203,17 @@ bool RemoveFailingTriangles(Fan& fan, double cos_omega, double cos_phi) {
     }
   }
   return false;
+}
+
+// Median circumradius of the fan's faces (0 with fewer than three).
+double MedianFaceCircumradius(const Fan& fan) {
+  double radii[kMaxRing];
+  int count = 0;
+  for (int j = 0; j < fan.size(); ++j)
+    if (!fan.open_[j]) radii[count++] = fan.FaceCircumradius(j);
+  if (count < 3) return 0;
+  std::nth_element(radii, radii + count / 2, radii + count);
+  return radii[count / 2];
 }
 
 // Extrinsic Delaunay flips in the one-ring (§4.2): the edge p–q_j flips (q_j leaves) when the
@@ -268,30 +299,53 @@ int FilterNeighbours(const Points& points, PointId p, const PointId* nbrs, int k
 }
 
 Onering BuildOnering(const Points& points, PointId p, const PointId* candidates, int count,
-                     const Eigen::Vector3d& normal, double r_tg, const UmbrellaOptions& options) {
+                     const Eigen::Vector3d& normal, double r_tg, const UmbrellaOptions& options,
+                     const Eigen::Vector3f* estimates, bool* removed) {
   Onering result;
   result.normal = normal;
-  Fan fan(points, p, normal);
+  Fan fan(points, p, normal, estimates);
   fan.Init(candidates, count);
   if (fan.size() < 2) return result;
   const double cos_omega = std::cos(options.omega);
   const double cos_phi = std::cos(options.phi);
 
-  // Convex boundaries: angular gaps over π hold no triangle (Figure 8b).
-  for (int j = 0; j < fan.size(); ++j) fan.open_[j] = fan.Gap(j) > kHalfTurn;
-  // Triangle removal (§4.2, Figure 9a).
+  // Convex boundaries: angular gaps over π hold no triangle (Figure 8b); concave ones: angles
+  // at p over φ (§4.3, Figure 8c).
+  auto mark_boundaries = [&] {
+    for (int j = 0; j < fan.size(); ++j) {
+      if (fan.Gap(j) > kHalfTurn || fan.AngleAtPExceeds(j, cos_phi)) fan.open_[j] = 1;
+    }
+  };
+  mark_boundaries();
+  // Extrinsic Delaunay flips (Figure 9c) come before triangle removal (Figure 9a), unlike the
+  // paper's order: the star of all candidates sorted by angle is full of slivers between a near
+  // and a far neighbour in similar directions, whose normals are arbitrary, and removal then drops
+  // true one-ring neighbours (on mesh vertices, where rings are coarse). Removal judges the
+  // Delaunay faces; its merged faces are flipped once more.
+  DelaunayFlips(fan, cos_phi);
+  fan.spare_radius_ = options.gamma * std::max(r_tg, MedianFaceCircumradius(fan));
+  bool any_removed = false;
   while (RemoveFailingTriangles(fan, cos_omega, cos_phi)) {
+    any_removed = true;
     for (int j = 0; j < fan.size(); ++j) fan.open_[j] |= fan.Gap(j) > kHalfTurn;
   }
-  // Boundary detection before flipping (§4.3, Figure 8): convex and concave.
-  for (int j = 0; j < fan.size(); ++j) {
-    if (fan.Gap(j) > kHalfTurn || fan.AngleAtPExceeds(j, cos_phi)) fan.open_[j] = 1;
+  if (removed) *removed = any_removed;
+  if (any_removed) {
+    mark_boundaries();
+    DelaunayFlips(fan, cos_phi);
   }
-  DelaunayFlips(fan, cos_phi);  // Figure 9c
   // Large circumradii mark boundaries, and boundaries are enlarged through them (Figure 9d).
-  const double max_radius = options.gamma * r_tg;
+  // The scale of the γ test: r_tG, or the median circumradius of the ring's faces when larger.
+  // r_tG is set by p's nearest neighbour alone, so wherever two samples happen to be close
+  // (uniform-random clouds) or sampling is anisotropic (mesh vertices along feature lines), every
+  // ordinary face exceeds γ·r_tG; a hole's face still stands out against the median.
+  const double max_radius = options.gamma * std::max(r_tg, MedianFaceCircumradius(fan));
+  const double cos_half = std::cos(options.omega / 2);
   for (int j = 0; j < fan.size(); ++j) {
-    if (!fan.open_[j] && fan.FaceCircumradius(j) > max_radius) fan.open_[j] = 1;
+    if (fan.open_[j]) continue;
+    const double r = fan.FaceCircumradius(j);
+    if (r > max_radius || (r > options.gamma * r_tg && !fan.FacePasses(j, cos_half)))
+      fan.open_[j] = 1;
   }
   for (bool changed = true; changed && fan.size() > 0;) {
     changed = false;

@@ -18,6 +18,10 @@ namespace {
 
 constexpr int kMaxUmbrellas = 3;     // a manifold point lies on at most three smooth patches here
 constexpr std::size_t kGrain = 512;  // points per block of work, in spatial order
+// Pass 1 rebuilds a ring on its own normal at most this often, until the normal moves less than
+// acos(kRefineConverged) (0.5°).
+constexpr int kRefineRounds = 3;
+constexpr double kRefineConverged = 0.99996192306;
 
 // A point's umbrellas while a pass builds them.
 struct LocalUmbrellas {
@@ -175,14 +179,141 @@ class Builder {
     const PointId* nbrs = knn_.Row(p);
     const GabrielTriangle tg = CanonicalGabrielTriangle(points_, p, nbrs, k_);
     r_tg_[p] = tg.valid ? tg.circumradius : 0;
-    trusted_[p] = tg.valid && IsTrustworthy(points_, p, nbrs, k_, tg.normal, o_.omega);
+    Eigen::Vector3d normal = tg.normal;
+    trusted_[p] = tg.valid && IsTrustworthy(points_, p, nbrs, k_, normal, o_.omega);
+    if (tg.valid && !trusted_[p]) {
+      normal = ReferencePlane(points_, p, nbrs, k_, tg, o_.omega - o_.omega_t);
+      trusted_[p] = IsTrustworthy(points_, p, nbrs, k_, normal, o_.omega);
+    }
     if (!trusted_[p]) return true;
     PointId cands[kMaxRing];
-    const int count = FilterNeighbours(points_, p, nbrs, k_, tg.normal, tg.circumradius, o_, cands);
-    Onering ring = BuildOnering(points_, p, cands, count, tg.normal, tg.circumradius, o_);
+    int count = FilterNeighbours(points_, p, nbrs, k_, normal, tg.circumradius, o_, cands);
+    bool removed = false;
+    Onering ring =
+        BuildOnering(points_, p, cands, count, normal, tg.circumradius, o_, nullptr, &removed);
+    // The ring's own normal is a better tangent-plane estimate than any single triangle (§6
+    // compares it with PCA): filter and build again on it while it moves and the ring improves.
+    for (int round = 0; round < kRefineRounds && !ring.empty(); ++round) {
+      const Eigen::Vector3d refined = RingNormal(points_, p, ring);
+      if (std::abs(refined.dot(ring.normal)) > kRefineConverged) break;
+      count = FilterNeighbours(points_, p, nbrs, k_, refined, tg.circumradius, o_, cands);
+      bool next_removed = false;
+      Onering next = BuildOnering(points_, p, cands, count, refined, tg.circumradius, o_, nullptr,
+                                  &next_removed);
+      const bool better = next.IsComplete() || (!ring.IsComplete() && !next.empty() &&
+                                                next.NumFaces() >= ring.NumFaces());
+      if (!better) break;
+      ring = next;
+      removed = next_removed;
+    }
+    estimate_[p] = (ring.empty() ? normal : RingNormal(points_, p, ring)).cast<float>();
+    revisit_[p] = removed || !ring.IsComplete();
     if (ring.empty()) return true;
     out.rings[out.count++] = ring;
     // Points with a single complete umbrella lend their normal in pass 2 (§4.4).
+    if (ring.IsComplete()) {
+      lender_[p] = 1;
+      lender_normal_[p] = RingNormal(points_, p, ring).cast<float>();
+    }
+    return true;
+  }
+
+  // The reverse kNN lists of pass 1b: q ∈ rknn(p) iff p ∈ Q_k(q) and q ∉ Q_k(p).
+  void BuildReverseKnn() {
+    const std::size_t n = points_.size();
+    auto row_has = [&](PointId q, PointId p) {
+      const PointId* row = knn_.Row(q);
+      return std::find(row, row + k_, p) != row + k_;
+    };
+    rknn_begin_.assign(n + 1, 0);
+    for (std::size_t q = 0; q < n; ++q) {
+      for (int i = 0; i < k_; ++i) {
+        const PointId p = knn_.Row(static_cast<PointId>(q))[i];
+        if (!row_has(p, static_cast<PointId>(q))) ++rknn_begin_[p + 1];
+      }
+    }
+    for (std::size_t p = 0; p < n; ++p) rknn_begin_[p + 1] += rknn_begin_[p];
+    rknn_.resize(rknn_begin_[n]);
+    std::vector<std::uint32_t> fill(rknn_begin_.begin(), rknn_begin_.end() - 1);
+    for (std::size_t q = 0; q < n; ++q) {
+      for (int i = 0; i < k_; ++i) {
+        const PointId p = knn_.Row(static_cast<PointId>(q))[i];
+        if (!row_has(p, static_cast<PointId>(q))) rknn_[fill[p]++] = static_cast<PointId>(q);
+      }
+    }
+  }
+
+  // Pass 1b: rings whose triangle removal fired, or that stayed incomplete, are built again with
+  // every point's pass-1 normal at hand, so that removal spares faces on one smooth patch
+  // (BuildOnering's `estimates`).
+  bool Reconcile(const Stage& s1, PointId p, LocalUmbrellas& out) {
+    if (!revisit_[p]) return false;
+    LocalUmbrellas old;
+    Load(s1, p, old);
+    const bool was_complete = old.count == 1 && old.rings[0].IsComplete();
+    // An incomplete ring also considers the points that have p among their k nearest neighbours
+    // but are not among p's: where sampling is anisotropic (mesh vertices in rows), Q_k(p) can
+    // lie on one side of p while the other side's samples still see p.
+    PointId nbrs[kMaxRing];
+    int k = 0;
+    for (int i = 0; i < k_; ++i) nbrs[k++] = knn_.Row(p)[i];
+    if (!was_complete) {
+      for (std::uint32_t r = rknn_begin_[p]; r < rknn_begin_[p + 1] && k < kMaxRing; ++r)
+        nbrs[k++] = rknn_[r];
+      const Eigen::Vector3d& P = points_[p];
+      std::sort(nbrs, nbrs + k, [&](PointId a, PointId b) {
+        const double da = (points_[a] - P).squaredNorm(), db = (points_[b] - P).squaredNorm();
+        return da < db || (da == db && a < b);
+      });
+    }
+    // The reference planes: p's own pass-1 normal and, for an incomplete ring, the normal of the
+    // nearest pass-1 lender (§4.4): where t_G spans two close sheets, p's own plane is wrong.
+    Eigen::Vector3d planes[2] = {estimate_[p].cast<double>(), Eigen::Vector3d::Zero()};
+    int num_planes = 1;
+    if (!was_complete) {
+      for (int i = 0; i < k_; ++i) {
+        const PointId q = knn_.Row(p)[i];
+        if (!first_lender_[q]) continue;
+        planes[num_planes++] = estimate_[q].cast<double>();
+        break;
+      }
+    }
+    // Rings are ranked: complete first, then by how many of their vertices estimated a normal
+    // within ω of the ring's (a ring on a plane spanning two sheets agrees with few), then faces.
+    const double cos_omega = std::cos(o_.omega);
+    auto agreeing = [&](const Onering& r) {
+      if (r.empty()) return -1;
+      const Eigen::Vector3d n = RingNormal(points_, p, r);
+      int count = 0;
+      for (int j = 0; j < r.size; ++j)
+        count += std::abs(estimate_[r.ids[j]].cast<double>().dot(n)) > cos_omega;
+      return count;
+    };
+    auto outranks = [&](const Onering& a, int a_agree, const Onering& b, int b_agree) {
+      if (a.empty()) return false;
+      if (b.empty() || a.IsComplete() != b.IsComplete()) return a.IsComplete() || b.empty();
+      if (a_agree != b_agree) return a_agree > b_agree;
+      return a.NumFaces() > b.NumFaces();
+    };
+    Onering ring;
+    int ring_agree = -1;
+    for (int c = 0; c < num_planes; ++c) {
+      PointId cands[kMaxRing];
+      const int count = FilterNeighbours(points_, p, nbrs, k, planes[c], r_tg_[p], o_, cands);
+      const Onering built =
+          BuildOnering(points_, p, cands, count, planes[c], r_tg_[p], o_, estimate_.data());
+      const int built_agree = agreeing(built);
+      if (outranks(built, built_agree, ring, ring_agree)) {
+        ring = built;
+        ring_agree = built_agree;
+      }
+    }
+    const Onering& before = old.count > 0 ? old.rings[0] : Onering();
+    const bool better = ring.IsComplete() ||
+                        (!was_complete && outranks(ring, ring_agree, before, agreeing(before)));
+    if (ring.empty() || !better) return false;
+    out.count = 0;
+    out.rings[out.count++] = ring;
     if (ring.IsComplete()) {
       lender_[p] = 1;
       lender_normal_[p] = RingNormal(points_, p, ring).cast<float>();
@@ -263,6 +394,21 @@ class Builder {
   void CountIncoming(const Stage& s2) {
     const std::size_t n = points_.size();
     incoming_.assign(n, 0);
+    // Reverse ring index: reverse_[reverse_begin_[v] ..) are the points whose umbrellas hold v.
+    reverse_begin_.assign(n + 1, 0);
+    for (std::size_t u = 0; u < s2.u.num_umbrellas(); ++u) {
+      for (std::uint32_t j = s2.u.ring_begin[u]; j < s2.u.ring_begin[u + 1]; ++j)
+        ++reverse_begin_[s2.u.ring[j] + 1];
+    }
+    for (std::size_t v = 0; v < n; ++v) reverse_begin_[v + 1] += reverse_begin_[v];
+    reverse_.resize(reverse_begin_[n]);
+    {
+      std::vector<std::uint32_t> fill(reverse_begin_.begin(), reverse_begin_.end() - 1);
+      for (std::size_t u = 0; u < s2.u.num_umbrellas(); ++u) {
+        for (std::uint32_t j = s2.u.ring_begin[u]; j < s2.u.ring_begin[u + 1]; ++j)
+          reverse_[fill[s2.u.ring[j]]++] = s2.u.owner[u];
+      }
+    }
     LocalUmbrellas l;
     for (std::size_t q = 0; q < n; ++q) {
       if (s2.u.umbrella_count[q] == 0) continue;
@@ -378,12 +524,18 @@ class Builder {
     }
 
     // Case two without incoming boundary edges (Figure 10b): an isolated, spurious boundary,
-    // filled with the reciprocal edges found in Q_k(p).
+    // filled with the reciprocal edges: the points whose umbrellas hold p. The paper looks for
+    // them in Q_k(p) only; on anisotropic sampling they often lie outside it (kNN is not
+    // symmetric), so every point that holds p counts.
     PointId cands[2 * kMaxRing];
     int count = 0;
     for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
-    for (int i = 0; i < k_ && count < kMaxRing; ++i)
-      if (ring.Find(nbrs[i]) < 0 && InRings(s2, nbrs[i], p)) cands[count++] = nbrs[i];
+    for (std::uint32_t r = reverse_begin_[p]; r < reverse_begin_[p + 1] && count < kMaxRing; ++r) {
+      const PointId q = reverse_[r];
+      bool have = false;
+      for (int c = 0; c < count && !have; ++c) have = cands[c] == q;
+      if (!have) cands[count++] = q;
+    }
     Onering filled = SortedFan(points_, p, cands, count, ring.normal);
     if (filled.NumFaces() >= ring.NumFaces()) ring = filled;
     return true;
@@ -399,15 +551,24 @@ class Builder {
     for (int a = 0; a < out.count; ++a) {
       const Onering& r = out.rings[a];
       int own = 0, reciprocal = 0;
+      PointId last_own = 0;
       for (int j = 0; j < r.size; ++j) {
         bool shared = false;
         for (int b = 0; b < out.count && !shared; ++b)
           shared = b != a && IsEnd(out.rings[b], r.ids[j]);
         if (shared) continue;
         ++own;
+        last_own = r.ids[j];
         reciprocal += InRings(s2, r.ids[j], p);
       }
-      keep[a] = own < 2 || reciprocal > 0;
+      // A single own vertex cannot show reciprocity reliably (a corner's third umbrella often
+      // has one); it must at least lie on a patch facing like the umbrella (pass 1's normal).
+      bool facing = true;
+      if (own == 1 && reciprocal == 0 && estimate_[last_own].squaredNorm() > 0) {
+        facing = std::abs(RingNormal(points_, p, r).dot(estimate_[last_own].cast<double>())) >
+                 std::cos(o_.omega);
+      }
+      keep[a] = (own < 2 && facing) || reciprocal > 0;
       kept += keep[a];
     }
     if (kept == 0 || kept == out.count) return;
@@ -452,7 +613,12 @@ class Builder {
   std::vector<std::uint8_t> trusted_;
   std::vector<std::uint8_t> lender_;            // pass 1 made a single complete umbrella
   std::vector<Eigen::Vector3f> lender_normal_;  // ... and this is its normal
-  std::vector<std::uint8_t> changed_;           // pass 3 changed the point's umbrellas
+  std::vector<Eigen::Vector3f> estimate_;       // pass 1's normal of every trusted point
+  std::vector<std::uint8_t> revisit_;           // pass 1b builds the point's ring again
+  std::vector<std::uint8_t> first_lender_;  // lender_ as pass 1 left it (pass 1b changes lender_)
+  std::vector<std::uint32_t> rknn_begin_;   // reverse kNN of pass 1b (BuildReverseKnn)
+  std::vector<PointId> rknn_;
+  std::vector<std::uint8_t> changed_;  // pass 3 changed the point's umbrellas
 
  private:
   bool InRings(const Stage& s, PointId q, PointId p) const {
@@ -487,6 +653,8 @@ class Builder {
   const UmbrellaOptions& o_;
   const int k_;
   std::vector<std::uint8_t> incoming_;
+  std::vector<std::uint32_t> reverse_begin_;  // the points whose umbrellas hold p (pass 3)
+  std::vector<PointId> reverse_;
 };
 
 }  // namespace
@@ -541,16 +709,74 @@ UmbrellaStats ComputeStats(const Umbrellas& u) {
 
 namespace {
 
-// The three passes on a cloud whose ids are already in spatial order (knn.spatial_order is the
+// Whether point q has face (q, a, b) or (q, b, a) in one of its umbrellas.
+bool HasFace(const Stage& s, PointId q, PointId a, PointId b) {
+  const std::size_t u0 = s.u.first_umbrella[q];
+  for (std::size_t u = u0; u < u0 + s.u.umbrella_count[q]; ++u) {
+    const std::uint32_t begin = s.u.ring_begin[u], m = s.u.ring_begin[u + 1] - begin;
+    for (std::uint32_t j = 0; j < m; ++j) {
+      if (s.u.open[begin + j]) continue;
+      const PointId x = s.u.ring[begin + j], y = s.u.ring[begin + (j + 1) % m];
+      if ((x == a && y == b) || (x == b && y == a)) return true;
+    }
+  }
+  return false;
+}
+
+// A point carries a curve when the curve crosses its Voronoi cell (§3, Figure 4). A boundary arc
+// a–b (each end has the other as an unshared boundary vertex) bounds the face (q, a, b) of a point
+// q behind it; when that face is obtuse at q its circumcentre, a vertex of q's Voronoi cell, lies
+// beyond the arc, so q's cell meets the boundary although q has no boundary edge: flag it too.
+// On uniform-random clouds these are a fifth of the true boundary points.
+void MarkVoronoiBoundary(const Points& points, const KnnGraph& knn, const Stage& s,
+                         std::vector<std::uint8_t>& flags) {
+  const std::size_t n = points.size();
+  std::vector<PointId> marked;
+  LocalUmbrellas l, m;
+  for (std::size_t a = 0; a < n; ++a) {
+    if (!(flags[a] & kBoundary)) continue;
+    Load(s, static_cast<PointId>(a), l);
+    for (int i = 0; i < l.count; ++i) {
+      const Onering& r = l.rings[i];
+      if (r.IsComplete() || r.size < 2) continue;
+      for (PointId b : {r.ids[0], r.ids[r.size - 1]}) {
+        if (b < a || !(flags[b] & kBoundary)) continue;  // each arc once, from its smaller end
+        bool open_end = true;
+        for (int j = 0; j < l.count && open_end; ++j) open_end = j == i || !IsEnd(l.rings[j], b);
+        if (!open_end) continue;
+        Load(s, b, m);
+        bool reciprocal = false;
+        for (int j = 0; j < m.count && !reciprocal; ++j) {
+          if (!IsEnd(m.rings[j], static_cast<PointId>(a))) continue;
+          reciprocal = true;
+          for (int t = 0; t < m.count && reciprocal; ++t)
+            reciprocal = t == j || !IsEnd(m.rings[t], static_cast<PointId>(a));
+        }
+        if (!reciprocal) continue;
+        const PointId* row = knn.Row(static_cast<PointId>(a));
+        for (int t = 0; t < knn.k; ++t) {
+          const PointId q = row[t];
+          if (q == b || (flags[q] & kBoundary)) continue;
+          const Eigen::Vector3d qa = points[a] - points[q], qb = points[b] - points[q];
+          if (qa.dot(qb) < 0 && HasFace(s, q, static_cast<PointId>(a), b)) marked.push_back(q);
+        }
+      }
+    }
+  }
+  for (PointId q : marked) flags[q] |= kBoundary;
+}
+
+// The passes on a cloud whose ids are already in spatial order (knn.spatial_order is the
 // identity), so that neighbours' coordinates and umbrellas are close in memory.
 Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                               const UmbrellaOptions& options, const ProgressFn& progress) {
   const std::size_t n = points.size();
-  // Progress over the three passes, serialised; a false return cancels at the next block.
+  // Progress over the four passes (1, 1b, 2, 3), serialised; a false return cancels at the next
+  // block.
   std::atomic<bool> cancelled{false};
   std::mutex progress_mutex;
   std::size_t done = 0;
-  const double total = 3.0 * std::max<std::size_t>(n, 1);
+  const double total = 4.0 * std::max<std::size_t>(n, 1);
   auto report = [&](std::size_t count) {
     if (!progress) return;
     std::lock_guard<std::mutex> lock(progress_mutex);
@@ -563,9 +789,18 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
   builder.trusted_.assign(n, 0);
   builder.lender_.assign(n, 0);
   builder.lender_normal_.assign(n, Eigen::Vector3f::Zero());
+  builder.estimate_.assign(n, Eigen::Vector3f::Zero());
+  builder.revisit_.assign(n, 0);
   builder.changed_.assign(n, 0);
   Stage s1 = RunPass(points, knn, nullptr, options.threads, cancelled, report,
                      [&](PointId p, LocalUmbrellas& l) { return builder.CreateOnering(p, l); });
+  builder.BuildReverseKnn();
+  builder.first_lender_ = builder.lender_;
+  s1 = RunPass(points, knn, &s1, options.threads, cancelled, report,
+               [&](PointId p, LocalUmbrellas& l) { return builder.Reconcile(s1, p, l); });
+  builder.rknn_ = std::vector<PointId>();
+  builder.first_lender_ = std::vector<std::uint8_t>();
+  builder.rknn_begin_ = std::vector<std::uint32_t>();
   Stage s2 =
       RunPass(points, knn, &s1, options.threads, cancelled, report,
               [&](PointId p, LocalUmbrellas& l) { return builder.FindMultiUmbrellas(s1, p, l); });
@@ -599,6 +834,7 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
       flags[p] = f;
     }
   });
+  MarkVoronoiBoundary(points, knn, s3, flags);
   Umbrellas result = std::move(s3.u);
   result.flags = std::move(flags);
   result.normals = std::move(normals);

@@ -46,8 +46,14 @@ int FilterNeighbours(const Points& points, PointId p, const PointId* nbrs, int k
 /// marked); boundary at triangles with r_t > γ·r_tG and its enlargement (samples left between two
 /// open slots are dropped). Keeps the largest contiguous fan. Returns an empty ring if no face is
 /// left.
+///
+/// With `estimates` (a unit normal per point id, zero where unknown), triangle removal spares a
+/// face whose three vertices' normals agree with each other and with the face within ω: on coarse
+/// curved parts faces tilt beyond ω from p's plane without spanning a crease or another sheet.
+/// `removed`, when given, tells whether triangle removal removed a vertex.
 Onering BuildOnering(const Points& points, PointId p, const PointId* candidates, int count,
-                     const Eigen::Vector3d& normal, double r_tg, const UmbrellaOptions& options);
+                     const Eigen::Vector3d& normal, double r_tg, const UmbrellaOptions& options,
+                     const Eigen::Vector3f* estimates = nullptr, bool* removed = nullptr);
 
 /// Turns a cyclic ring with open slots into an Onering: a complete ring as it is (needs ≥ 3
 /// vertices), otherwise the largest contiguous run of faces, rotated so its open slot is last.

@@ -97,10 +97,12 @@ struct UmbrellaStats {
 };
 UmbrellaStats ComputeStats(const Umbrellas& umbrellas);
 
-/// Builds every point's umbrellas in the three passes of Figure 5: one-rings from trusted Gabriel
-/// triangles (§4.1–4.3), multi-umbrellas from trusted neighbours' normals (§4.4), and boundary
-/// consistency through reciprocal edges (§4.5). `knn` must have k ≥ options.k (only the first
-/// options.k neighbours are used). Results are identical for any thread count.
+/// Builds every point's umbrellas in the three passes of Figure 5: one-rings on a reference plane
+/// (t_G or a better-supported triangle, gabriel.h) refined on the ring's own normal (§4.1–4.3),
+/// rebuilt once every point has such a normal where triangle removal fired (pass 1b, see
+/// BuildOnering's `estimates`), multi-umbrellas from trusted neighbours' normals (§4.4), and
+/// boundary consistency through reciprocal edges (§4.5). `knn` must have k ≥ options.k (only the
+/// first options.k neighbours are used). Results are identical for any thread count.
 Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const UmbrellaOptions& options,
                          const ProgressFn& progress = {});
 
