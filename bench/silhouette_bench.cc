@@ -3,7 +3,10 @@
 // thresholding measured in the same run. A program that prints a table, not a test.
 //
 //   ptsil-bench-silhouette [--n 1000000] [--shape sphere] [--uniform] [--naive] [--threads 0]
-//                          [--leaf 8] [--cache FILE]
+//                          [--leaf 8] [--cache FILE] [--boundary none|front|always]
+//
+// The index rows are the contour generator (BoundaryMode::kNone, what the index answers); the
+// tracker rows use --boundary (default none), which the engine adds over the boundary points.
 //
 // --cache keeps the sampled cloud and its umbrellas in a snapshot file (written when missing), so
 // repeated runs skip the sampling, which dominates the set-up at 10^6 points.
@@ -56,6 +59,8 @@ int main(int argc, char** argv) {
   std::string shape = "sphere", cache;
   bool naive = false, uniform = false;
   int threads = 0, leaf = 8;
+  ptsil::BoundaryMode tracker_mode = ptsil::BoundaryMode::kNone;
+  const char* tracker_mode_name = "none";
   for (int i = 1; i < argc; ++i) {
     if (!std::strcmp(argv[i], "--n") && i + 1 < argc) {
       n = std::strtoull(argv[++i], nullptr, 10);
@@ -71,11 +76,18 @@ int main(int argc, char** argv) {
       cache = argv[++i];
     } else if (!std::strcmp(argv[i], "--threads") && i + 1 < argc) {
       threads = std::atoi(argv[++i]);
+    } else if (!std::strcmp(argv[i], "--boundary") && i + 1 < argc &&
+               (!std::strcmp(argv[i + 1], "none") || !std::strcmp(argv[i + 1], "front") ||
+                !std::strcmp(argv[i + 1], "always"))) {
+      tracker_mode_name = argv[++i];
+      tracker_mode = !std::strcmp(argv[i], "none")    ? ptsil::BoundaryMode::kNone
+                     : !std::strcmp(argv[i], "front") ? ptsil::BoundaryMode::kFrontFacing
+                                                      : ptsil::BoundaryMode::kAlwaysOn;
     } else {
       std::fprintf(
           stderr,
           "usage: %s [--n N] [--shape NAME] [--uniform] [--naive] [--threads T] [--leaf L] "
-          "[--cache FILE]\n",
+          "[--cache FILE] [--boundary none|front|always]\n",
           argv[0]);
       return 2;
     }
@@ -133,7 +145,7 @@ int main(int argc, char** argv) {
   std::mt19937_64 rng(1);
   std::normal_distribution<double> g;
   auto random_dir = [&] { return Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized(); };
-  const BoundaryMode mode = ho.boundary_mode;
+  const BoundaryMode mode = BoundaryMode::kNone;  // the index's
 
   // Full extraction, brute force and thresholding (single thread each, as a viewer gets).
   std::vector<double> extract_ms, brute_input_ms, brute_ms, thr_ms;
@@ -222,13 +234,21 @@ int main(int argc, char** argv) {
   // The tracker on top (what a stream pays: index update or re-extraction for long jumps, plus
   // merging its sorted set).
   {
-    auto engine = std::make_shared<SilhouetteEngine>(points, umbrellas);
+    SilhouetteOptions eo;
+    eo.threads = threads;
+    auto e0 = Clock::now();
+    auto engine = std::make_shared<SilhouetteEngine>(points, umbrellas, eo);
+    std::printf(
+        "engine: build %.0f ms, index and boundary faces %.1f bytes/point, %zu boundary points; "
+        "tracker rows with --boundary %s\n",
+        Ms(e0, Clock::now()), static_cast<double>(engine->IndexBytes()) / points.size(),
+        engine->boundary_points().size(), tracker_mode_name);
     struct Orbit {
       double step, dist;  // step in degrees (-1: random jumps), eye distance in radii
     };
     for (const Orbit o : {Orbit{0.1, 3}, Orbit{0.25, 3}, Orbit{1, 3}, Orbit{5, 3}, Orbit{0.25, 2},
                           Orbit{1, 2}, Orbit{0.25, 4}, Orbit{1, 4}, Orbit{-1, 0}}) {
-      SilhouetteTracker tracker(engine, SilhouetteMethod::kSgs, 0, false);
+      SilhouetteTracker tracker(engine, SilhouetteMethod::kSgs, 0, false, tracker_mode);
       const Eigen::Vector3d axis = random_dir();
       const Eigen::Vector3d start = axis.cross(random_dir()).normalized() * o.dist * radius;
       tracker.Update(centre + start);
@@ -243,7 +263,7 @@ int main(int argc, char** argv) {
         auto b = Clock::now();
         ms.push_back(Ms(a, b));
       }
-      if (tracker.silhouette() != BruteForceSilhouette(points, umbrellas, e, mode, 0)) {
+      if (tracker.silhouette() != BruteForceSilhouette(points, umbrellas, e, tracker_mode, 0)) {
         std::fprintf(stderr, "tracker differs from brute force\n");
         return 1;
       }
@@ -263,9 +283,9 @@ int main(int argc, char** argv) {
 
   std::printf(
       "\nHough index: build %.0f ms (%d threads), %.1f bytes/point (%zu groups, %zu face "
-      "duals, %zu nodes; %zu always exact, %zu exact on visit, %zu constant)\n",
+      "duals, %zu nodes; %zu always exact, %zu exact on visit)\n",
       build_ms, ResolveThreads(threads), bytes_per_point, st.groups, st.faces, st.nodes,
-      st.always_exact, st.exact_on_visit, st.constant);
+      st.always_exact, st.exact_on_visit);
   std::printf("mean silhouette size %.0f points\n\n", silhouette_size / 7.0);
   std::printf("%-30s %12s %12s %14s %16s\n", "operation (1 thread)", "median ms", "p99 ms",
               "changed ids", "x brute force");

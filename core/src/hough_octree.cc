@@ -18,10 +18,9 @@ namespace ptsil {
 namespace {
 
 constexpr std::uint32_t kIdMask = (1u << 29) - 1;
-constexpr std::uint32_t kConstant = 1u << 29;  // status never changes (boundary, kAlwaysOn)
-constexpr std::uint32_t kSigma = 1u << 30;     // the group's faces have the origin on their
-                                               // positive side (d < 0)
-constexpr std::uint32_t kExact = 1u << 31;     // decide with the exact predicate when reached
+constexpr std::uint32_t kSigma = 1u << 30;  // the group's faces have the origin on their
+                                            // positive side (d < 0)
+constexpr std::uint32_t kExact = 1u << 31;  // decide with the exact predicate when reached
 
 // Node::count flags.
 constexpr std::uint32_t kLeaf = 1u << 31;
@@ -311,7 +310,7 @@ void HoughOctree::Traverse(const Query& q0, const Query* q1, std::size_t* work,
 
 HoughOctree::HoughOctree(const Points& points, const Umbrellas& umbrellas,
                          const HoughOctreeOptions& options)
-    : points_(&points), umbrellas_(&umbrellas), mode_(options.boundary_mode) {
+    : points_(&points), umbrellas_(&umbrellas) {
   ValidateUmbrellas(umbrellas, points.size());
   if (points.size() > kIdMask) {
     throw Error(ErrorCode::kResourceExhausted, "Hough index: " + std::to_string(points.size()) +
@@ -434,9 +433,6 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
       ++stats_.without_umbrella;
       continue;
     }
-    const bool boundary = HasBoundaryEdge(um, static_cast<PointId>(p));
-    const bool constant = boundary && mode_ == BoundaryMode::kAlwaysOn;
-    if (constant) constant_.push_back(static_cast<PointId>(p));
     if (kind[p] == kNoFaces) continue;
     if (kind[p] == kIllConditioned) {
       always_exact_.push_back(static_cast<PointId>(p));
@@ -445,13 +441,9 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
     const std::uint32_t nf = offset[p + 1] - offset[p], s1 = sigma_count[p];
     const bool mixed = s1 > 0 && s1 < nf;
     std::uint32_t flags = static_cast<std::uint32_t>(p);
-    if (constant) {
-      flags |= kConstant;
-    } else if (mixed || (boundary && mode_ == BoundaryMode::kFrontFacing)) {
+    if (mixed) {
       flags |= kExact;
       exact_on_visit_.push_back(static_cast<PointId>(p));
-      // Boundary edges under kFrontFacing need the face list: only the exact test knows it.
-      exact_decidable_.push_back(!(boundary && mode_ == BoundaryMode::kFrontFacing));
     }
     const std::uint32_t split = offset[p + 1] - s1;
     if (split > offset[p]) pending.push_back({flags, offset[p], split});
@@ -588,13 +580,11 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
   stats_.nodes = nodes_.size();
   stats_.always_exact = always_exact_.size();
   stats_.exact_on_visit = exact_on_visit_.size();
-  stats_.constant = constant_.size();
 }
 
 // A mixed point's status from its two stored groups, without the exact test when no dual is
 // within the margin: front-facing iff inside XOR σ, a silhouette iff both facings occur.
 int HoughOctree::DecideExact(std::size_t e, const Query& q) const {
-  if (!exact_decidable_[e]) return -1;
   bool front = false, back = false;
   for (int k = 0; k < 2; ++k) {
     const std::uint32_t g = exact_groups_[2 * e + k];
@@ -620,7 +610,7 @@ std::vector<PointId> HoughOctree::Extract(const Eigen::Vector3d& eye, std::size_
     faces += groups_[ge].face_begin - groups_[gb].face_begin;
     for (std::uint32_t g = gb; g < ge; ++g) {
       const std::uint32_t flags = groups_[g].point_flags;
-      if (flags & (kConstant | kExact)) continue;  // from the lists below
+      if (flags & kExact) continue;  // from the list below
       const std::uint32_t fb = groups_[g].face_begin, fe = groups_[g + 1].face_begin;
       std::uint32_t inside = 0;
 #ifdef __SSE2__
@@ -661,10 +651,9 @@ std::vector<PointId> HoughOctree::Extract(const Eigen::Vector3d& eye, std::size_
     *work += faces + 2 * exact_on_visit_.size() + kExactTestWork * exact.size();
   }
   for (PointId p : exact) {
-    if (IsSgsSilhouette(*points_, *umbrellas_, p, eye, mode_)) result.push_back(p);
+    if (IsSgsSilhouette(*points_, *umbrellas_, p, eye, BoundaryMode::kNone)) result.push_back(p);
   }
-  result.insert(result.end(), constant_.begin(), constant_.end());
-  SortUniqueIds(&result);
+  SortIds(&result);
   return result;
 }
 
@@ -699,10 +688,6 @@ HoughChange HoughOctree::Update(const Eigen::Vector3d& from, const Eigen::Vector
       if (!ambiguous && !changes) continue;
       const std::uint32_t flags = groups_[g].point_flags;
       const PointId id = flags & kIdMask;
-      if (flags & kConstant) {
-        if (want_touched) out.touched.push_back(id);
-        continue;
-      }
       if (ambiguous || (flags & kExact)) {
         exact.push_back(id);
         if (want_touched) out.touched.push_back(id);
@@ -724,8 +709,9 @@ HoughChange HoughOctree::Update(const Eigen::Vector3d& from, const Eigen::Vector
       was = DecideExact(it - exact_on_visit_.begin(), q0);
       is = DecideExact(it - exact_on_visit_.begin(), q1);
     }
-    if (was < 0) was = IsSgsSilhouette(*points_, *umbrellas_, p, from, mode_), ++tests;
-    if (is < 0) is = IsSgsSilhouette(*points_, *umbrellas_, p, to, mode_), ++tests;
+    if (was < 0)
+      was = IsSgsSilhouette(*points_, *umbrellas_, p, from, BoundaryMode::kNone), ++tests;
+    if (is < 0) is = IsSgsSilhouette(*points_, *umbrellas_, p, to, BoundaryMode::kNone), ++tests;
     if (was != is) (is ? out.entered : out.left).push_back(p);
   }
   out.work += faces + 2 * exact.size() + kExactTestWork * tests;
@@ -745,7 +731,7 @@ std::vector<PointId> HoughOctree::Candidates(const Eigen::Vector3d& from,
   Traverse(q0, &q1, nullptr, [&](std::uint32_t gb, std::uint32_t ge, bool exact_only) {
     for (std::uint32_t g = gb; g < ge; ++g) {
       const std::uint32_t flags = groups_[g].point_flags;
-      if ((flags & kConstant) || (exact_only && !(flags & kExact))) continue;
+      if (exact_only && !(flags & kExact)) continue;
       for (std::uint32_t f = groups_[g].face_begin; f < groups_[g + 1].face_begin; ++f) {
         const double p0 = Power(faces_[f], q0.v), p1 = Power(faces_[f], q1.v);
         if (std::abs(p0) <= q0.margin || std::abs(p1) <= q1.margin || (p0 > 0) != (p1 > 0)) {
@@ -763,9 +749,8 @@ std::vector<PointId> HoughOctree::Candidates(const Eigen::Vector3d& from,
 std::size_t HoughOctree::MemoryBytes() const {
   return sizeof(*this) + faces_.capacity() * sizeof(Eigen::Vector3f) +
          groups_.capacity() * sizeof(Group) + nodes_.capacity() * sizeof(Node) +
-         (always_exact_.capacity() + exact_on_visit_.capacity() + constant_.capacity()) *
-             sizeof(PointId) +
-         exact_groups_.capacity() * sizeof(std::uint32_t) + exact_decidable_.capacity();
+         (always_exact_.capacity() + exact_on_visit_.capacity()) * sizeof(PointId) +
+         exact_groups_.capacity() * sizeof(std::uint32_t);
 }
 
 }  // namespace ptsil

@@ -1,5 +1,6 @@
 #include "ptsil/sgs.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <string>
@@ -134,6 +135,36 @@ bool HasBoundaryEdge(const Umbrellas& umbrellas, PointId p) {
     }
   }
   return false;
+}
+
+void BoundaryFaces(const Umbrellas& umbrellas, PointId p, std::vector<BoundaryFace>* out) {
+  out->clear();
+  const std::size_t first = umbrellas.first_umbrella[p];
+  const std::size_t last = first + umbrellas.umbrella_count[p];
+  std::vector<PointId> ends;  // the far ends of p's boundary edges
+  for (std::size_t u = first; u < last; ++u) {
+    for (std::size_t j = 0; j < umbrellas.RingSize(u); ++j) {
+      if (IsBoundaryEdge(umbrellas, u, j))
+        ends.push_back(umbrellas.ring[umbrellas.ring_begin[u] + j]);
+    }
+  }
+  if (ends.empty()) return;
+  auto is_end = [&](PointId q) { return std::find(ends.begin(), ends.end(), q) != ends.end(); };
+  for (std::size_t u = first; u < last; ++u) {
+    const std::uint32_t begin = umbrellas.ring_begin[u];
+    const std::uint32_t m = umbrellas.ring_begin[u + 1] - begin;
+    for (std::uint32_t j = 0; j < m; ++j) {
+      if (umbrellas.open[begin + j]) continue;
+      const std::uint32_t next = (j + 1) % m;
+      // As in IsSgsSilhouette: radial edge j is open in u iff slot j − 1 is, edge j + 1 iff slot
+      // j + 1 is.
+      const bool decides =
+          (umbrellas.open[begin + (j + m - 1) % m] && IsBoundaryEdge(umbrellas, u, j)) ||
+          (umbrellas.open[begin + next] && IsBoundaryEdge(umbrellas, u, next));
+      const PointId a = umbrellas.ring[begin + j], b = umbrellas.ring[begin + next];
+      if (decides || is_end(a) || is_end(b)) out->push_back({a, b, decides});
+    }
+  }
 }
 
 bool IsSgsSilhouette(const Points& points, const Umbrellas& umbrellas, PointId p,

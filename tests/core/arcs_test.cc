@@ -72,26 +72,45 @@ TEST(ConsensusArcs, AreTheMeshSilhouetteEdgesOnAClosedMesh) {
 }
 
 TEST(ConsensusArcs, BoundaryEdgesFollowTheBoundaryMode) {
-  Points points;
-  std::vector<Tri> triangles;
-  TorusMesh(40, 20, true, &points, &triangles);
-  const Umbrellas u = UmbrellasFromMesh(points, triangles);
   std::mt19937_64 rng(2);
   std::uniform_int_distribution<long long> coord(-40000, 40000);
-  for (BoundaryMode mode :
-       {BoundaryMode::kNone, BoundaryMode::kFrontFacing, BoundaryMode::kAlwaysOn}) {
-    for (int view = 0; view < 30; ++view) {
-      const Eigen::Vector3d e(coord(rng), coord(rng), coord(rng));
-      std::vector<Arc> truth;
-      for (const auto& [edge, f] : EdgesOf(points, triangles, e).faces) {
-        const bool on = f.size() == 2                        ? f[0] != f[1]
-                        : mode == BoundaryMode::kAlwaysOn    ? true
-                        : mode == BoundaryMode::kFrontFacing ? f[0]
-                                                             : false;
-        if (on) truth.push_back(edge);
+  for (const bool cylinder : {false, true}) {
+    Points points;
+    std::vector<Tri> triangles;
+    if (cylinder) {
+      testing::CylinderMesh(40, 5, /*inward=*/true, &points, &triangles);
+    } else {
+      TorusMesh(40, 20, true, &points, &triangles);
+    }
+    const Umbrellas u = UmbrellasFromMesh(points, triangles);
+    for (BoundaryMode mode :
+         {BoundaryMode::kNone, BoundaryMode::kFrontFacing, BoundaryMode::kAlwaysOn}) {
+      for (int view = 0; view < 30; ++view) {
+        const Eigen::Vector3d e(coord(rng), coord(rng), coord(rng));
+        std::vector<Arc> truth;
+        for (const auto& [edge, f] : EdgesOf(points, triangles, e).faces) {
+          const bool on = f.size() == 2                        ? f[0] != f[1]
+                          : mode == BoundaryMode::kAlwaysOn    ? true
+                          : mode == BoundaryMode::kFrontFacing ? f[0]
+                                                               : false;
+          if (on) truth.push_back(edge);
+        }
+        const std::vector<PointId> s = BruteForceSilhouette(points, u, e, mode);
+        EXPECT_EQ(ConsensusArcs(points, u, s, e, mode), truth) << static_cast<int>(mode);
+        // The arcs at the boundary points are the true arcs touching them.
+        std::vector<PointId> at;
+        for (PointId p : s) {
+          if (HasBoundaryEdge(u, p)) at.push_back(p);
+        }
+        std::vector<Arc> expected;
+        for (const Arc& a : truth) {
+          if (std::binary_search(at.begin(), at.end(), a[0]) ||
+              std::binary_search(at.begin(), at.end(), a[1])) {
+            expected.push_back(a);
+          }
+        }
+        EXPECT_EQ(ConsensusArcsAt(points, u, at, s, e, mode), expected) << static_cast<int>(mode);
       }
-      const std::vector<PointId> s = BruteForceSilhouette(points, u, e, mode);
-      EXPECT_EQ(ConsensusArcs(points, u, s, e, mode), truth) << static_cast<int>(mode);
     }
   }
 }

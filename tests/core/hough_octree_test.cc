@@ -19,18 +19,10 @@
 namespace ptsil {
 namespace {
 
+using testing::Includes;
+using testing::Minus;
 using testing::TorusMesh;
 using testing::Tri;
-
-std::vector<PointId> Minus(const std::vector<PointId>& a, const std::vector<PointId>& b) {
-  std::vector<PointId> out;
-  std::set_difference(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(out));
-  return out;
-}
-
-bool Includes(const std::vector<PointId>& big, const std::vector<PointId>& small) {
-  return std::includes(big.begin(), big.end(), small.begin(), small.end());
-}
 
 // Views of every kind issue 3 asks for, in one sequence (consecutive pairs are the updates).
 std::vector<Eigen::Vector3d> Views(const Points& points, const Umbrellas& umbrellas,
@@ -84,42 +76,46 @@ std::vector<Eigen::Vector3d> Views(const Points& points, const Umbrellas& umbrel
   return eyes;
 }
 
-void ExpectIncrementalEqualsBruteForce(const Points& points, const Umbrellas& umbrellas,
-                                       BoundaryMode mode, std::uint64_t seed, int leaf_size = 8) {
+// The index answers the contour generator: BoundaryMode::kNone throughout. Returns how many
+// status changes the views made.
+std::size_t ExpectIncrementalEqualsBruteForce(const Points& points, const Umbrellas& umbrellas,
+                                              std::uint64_t seed, int leaf_size = 8) {
+  constexpr BoundaryMode mode = BoundaryMode::kNone;
   HoughOctreeOptions options;
-  options.boundary_mode = mode;
   options.threads = 2;
   options.leaf_size = leaf_size;
   const HoughOctree index(points, umbrellas, options);
   const std::vector<Eigen::Vector3d> eyes = Views(points, umbrellas, seed);
-  ASSERT_GE(eyes.size(), 1000u);
+  EXPECT_GE(eyes.size(), 1000u);
   std::vector<PointId> prev = BruteForceSilhouette(points, umbrellas, eyes[0], mode);
-  ASSERT_EQ(index.Extract(eyes[0]), prev);
+  EXPECT_EQ(index.Extract(eyes[0]), prev);
   std::size_t changes = 0;
   std::vector<PointId> edges0, edges1;
   for (std::size_t i = 1; i < eyes.size(); ++i) {
     const std::vector<PointId> now = BruteForceSilhouette(points, umbrellas, eyes[i], mode);
     const HoughChange change = index.Update(eyes[i - 1], eyes[i], /*want_touched=*/true);
-    ASSERT_EQ(change.entered, Minus(now, prev)) << "view " << i;
-    ASSERT_EQ(change.left, Minus(prev, now)) << "view " << i;
+    EXPECT_EQ(change.entered, Minus(now, prev)) << "view " << i;
+    EXPECT_EQ(change.left, Minus(prev, now)) << "view " << i;
     const std::vector<PointId> candidates = index.Candidates(eyes[i - 1], eyes[i]);
-    ASSERT_TRUE(Includes(candidates, change.entered) && Includes(candidates, change.left));
-    ASSERT_TRUE(Includes(change.touched, change.entered) && Includes(change.touched, change.left));
+    EXPECT_TRUE(Includes(candidates, change.entered) && Includes(candidates, change.left));
+    EXPECT_TRUE(Includes(change.touched, change.entered) && Includes(change.touched, change.left));
     if (i % 10 == 0) {
-      ASSERT_EQ(index.Extract(eyes[i]), now) << "view " << i;
+      EXPECT_EQ(index.Extract(eyes[i]), now) << "view " << i;
     }
+    if (::testing::Test::HasFailure()) return 0;
     if (i % 50 == 0) {  // untouched points keep their silhouette edges
       for (PointId p = 0; p < points.size(); ++p) {
         if (std::binary_search(change.touched.begin(), change.touched.end(), p)) continue;
         SilhouetteEdges(points, umbrellas, p, eyes[i - 1], mode, &edges0);
         SilhouetteEdges(points, umbrellas, p, eyes[i], mode, &edges1);
-        ASSERT_EQ(edges0, edges1) << "point " << p << " view " << i;
+        EXPECT_EQ(edges0, edges1) << "point " << p << " view " << i;
+        if (edges0 != edges1) return 0;
       }
     }
     changes += change.entered.size() + change.left.size();
     prev = now;
   }
-  EXPECT_GT(changes, eyes.size());  // the views really move the silhouette
+  return changes;
 }
 
 Umbrellas Naive(const Points& points) {
@@ -162,10 +158,10 @@ Umbrellas TorusUmbrellas(int nu, int nv, Points* points) {
 TEST(HoughOctree, IncrementalEqualsBruteForceOnTorusMesh) {
   Points points;
   const Umbrellas u = TorusUmbrellas(64, 32, &points);
-  const HoughOctree index(points, u, {BoundaryMode::kNone, 8, 1});
+  const HoughOctree index(points, u, {8, 1});
   // The torus is centred on the origin: planes through it and mixed-σ points exist.
   EXPECT_GT(index.stats().exact_on_visit, 0u);
-  ExpectIncrementalEqualsBruteForce(points, u, BoundaryMode::kNone, 1);
+  EXPECT_GT(ExpectIncrementalEqualsBruteForce(points, u, 1), 1000u);  // the views really move it
 }
 
 TEST(HoughOctree, IncrementalEqualsBruteForceForOtherLeafSizes) {
@@ -174,13 +170,13 @@ TEST(HoughOctree, IncrementalEqualsBruteForceForOtherLeafSizes) {
   Points points;
   const Umbrellas u = TorusUmbrellas(48, 24, &points);
   for (int leaf : {1, 3, 64})
-    ExpectIncrementalEqualsBruteForce(points, u, BoundaryMode::kNone, 20, leaf);
+    EXPECT_GT(ExpectIncrementalEqualsBruteForce(points, u, 20, leaf), 1000u);
 }
 
 TEST(HoughOctree, ReportsWorkWithoutChangingAnswers) {
   Points points;
   const Umbrellas u = TorusUmbrellas(48, 24, &points);
-  const HoughOctree index(points, u, {BoundaryMode::kNone, 8, 1});
+  const HoughOctree index(points, u, {8, 1});
   const Eigen::Vector3d a(30000, 5000, 8000), b(29990, 5200, 8000);
   std::size_t work = 7;
   EXPECT_EQ(index.Extract(a, &work), index.Extract(a));
@@ -198,30 +194,30 @@ TEST(HoughOctree, IncrementalEqualsBruteForceWithDegenerateFaces) {
   points[45] = points[46];  // zero-area faces: always tested exactly
   points[300] = 0.5 * (points[299] + points[301]);
   const Umbrellas u = UmbrellasFromMesh(points, triangles);
-  const HoughOctree index(points, u, {BoundaryMode::kNone, 8, 1});
+  const HoughOctree index(points, u, {8, 1});
   EXPECT_GT(index.stats().always_exact, 0u);
-  ExpectIncrementalEqualsBruteForce(points, u, BoundaryMode::kNone, 2);
+  EXPECT_GT(ExpectIncrementalEqualsBruteForce(points, u, 2), 1000u);
 }
 
 TEST(HoughOctree, IncrementalEqualsBruteForceOnNaiveSphere) {
   const Points points = RandomSphere(3000, 3);
-  ExpectIncrementalEqualsBruteForce(points, Naive(points), BoundaryMode::kAlwaysOn, 3);
+  EXPECT_GT(ExpectIncrementalEqualsBruteForce(points, Naive(points), 3), 1000u);
 }
 
 TEST(HoughOctree, IncrementalEqualsBruteForceOnGridCubeWithEyesOnFacePlanes) {
   const Points points = GridCube(10);
   const Umbrellas u = Naive(points);
-  ExpectIncrementalEqualsBruteForce(points, u, BoundaryMode::kAlwaysOn, 4);
+  EXPECT_GT(ExpectIncrementalEqualsBruteForce(points, u, 4), 1000u);
   // Eyes exactly on the cube's face planes, moving within and across them.
   const HoughOctree index(points, u, {});
   std::mt19937_64 rng(9);
   std::uniform_int_distribution<int> coord(-40, 40), axis(0, 2), sign(0, 1);
   Eigen::Vector3d prev(25, 3, 1);
-  std::vector<PointId> prev_set = BruteForceSilhouette(points, u, prev, BoundaryMode::kAlwaysOn);
+  std::vector<PointId> prev_set = BruteForceSilhouette(points, u, prev, BoundaryMode::kNone);
   for (int k = 0; k < 1000; ++k) {
     Eigen::Vector3d e(coord(rng), coord(rng), coord(rng));
     e[axis(rng)] = sign(rng) ? 10 : -10;
-    const std::vector<PointId> now = BruteForceSilhouette(points, u, e, BoundaryMode::kAlwaysOn);
+    const std::vector<PointId> now = BruteForceSilhouette(points, u, e, BoundaryMode::kNone);
     const HoughChange change = index.Update(prev, e);
     ASSERT_EQ(change.entered, Minus(now, prev_set));
     ASSERT_EQ(change.left, Minus(prev_set, now));
@@ -230,8 +226,8 @@ TEST(HoughOctree, IncrementalEqualsBruteForceOnGridCubeWithEyesOnFacePlanes) {
   }
 }
 
-TEST(HoughOctree, IncrementalEqualsBruteForceOnOpenSurfaceInEveryBoundaryMode) {
-  // A half torus tube: open, with two boundary loops.
+TEST(HoughOctree, IncrementalEqualsBruteForceOnOpenSurface) {
+  // A half torus tube: open, with two boundary loops (ignored by the index: kNone).
   Points points;
   std::vector<Tri> all, half;
   TorusMesh(48, 24, false, &points, &all);
@@ -244,11 +240,7 @@ TEST(HoughOctree, IncrementalEqualsBruteForceOnOpenSurfaceInEveryBoundaryMode) {
   }
   const Umbrellas u = UmbrellasFromMesh(points, half);
   ASSERT_GT(BoundaryArcs(u).size(), 0u);
-  int seed = 10;
-  for (BoundaryMode mode :
-       {BoundaryMode::kNone, BoundaryMode::kFrontFacing, BoundaryMode::kAlwaysOn}) {
-    ExpectIncrementalEqualsBruteForce(points, u, mode, seed++);
-  }
+  EXPECT_GT(ExpectIncrementalEqualsBruteForce(points, u, 10), 1000u);
 }
 
 TEST(HoughOctree, PlanarCloudMovesTheOriginOffItsPlane) {
@@ -263,15 +255,15 @@ TEST(HoughOctree, PlanarCloudMovesTheOriginOffItsPlane) {
   const HoughOctree index(points, u, {});
   EXPECT_GT(std::abs(index.origin().z()), 0.1);  // the centre lies on every plane
   EXPECT_EQ(index.stats().always_exact, 0u);
-  // Flat: only the boundary changes, as the eye crosses the plane.
-  ExpectIncrementalEqualsBruteForce(points, u, BoundaryMode::kFrontFacing, 6);
+  // Flat: every point's faces share one plane, so the contour generator is always empty.
+  EXPECT_EQ(ExpectIncrementalEqualsBruteForce(points, u, 6), 0u);
 }
 
 TEST(HoughOctree, IndexIsSmallAndSameForAnyThreadCount) {
   const Points points = RandomSphere(20000, 8);
   const Umbrellas u = Naive(points);
-  const HoughOctree one(points, u, {BoundaryMode::kAlwaysOn, 8, 1});
-  const HoughOctree two(points, u, {BoundaryMode::kAlwaysOn, 8, 2});
+  const HoughOctree one(points, u, {8, 1});
+  const HoughOctree two(points, u, {8, 2});
   const double per_point = static_cast<double>(one.MemoryBytes()) / points.size();
   EXPECT_LE(per_point, 150.0);
   EXPECT_EQ(one.stats().faces, two.stats().faces);

@@ -96,26 +96,8 @@ Mesh TorusMesh(int nu, int nv, bool open = false) {
 
 // Mesh truth: vertex silhouette flags for eye e and a boundary mode, from the triangle list.
 std::vector<bool> MeshTruth(const Mesh& m, const Eigen::Vector3d& e, BoundaryMode mode) {
-  const std::size_t n = m.points.size();
-  std::vector<int> front(n, 0), back(n, 0);
-  std::vector<bool> out(n, false);
-  std::set<std::pair<PointId, PointId>> directed;
-  for (const Tri& t : m.triangles) {
-    for (int c = 0; c < 3; ++c) directed.insert({t[c], t[(c + 1) % 3]});
-  }
-  for (const Tri& t : m.triangles) {
-    const bool f = IntOrient(m.points[t[0]], m.points[t[1]], m.points[t[2]], e) > 0;
-    for (int c = 0; c < 3; ++c) ++(f ? front : back)[t[c]];
-    for (int c = 0; c < 3; ++c) {
-      const PointId a = t[c], b = t[(c + 1) % 3];
-      const bool boundary = !directed.count({b, a});
-      if (!boundary) continue;
-      if (mode == BoundaryMode::kAlwaysOn || (mode == BoundaryMode::kFrontFacing && f)) {
-        out[a] = out[b] = true;
-      }
-    }
-  }
-  for (std::size_t v = 0; v < n; ++v) out[v] = out[v] || (front[v] > 0 && back[v] > 0);
+  std::vector<bool> out(m.points.size(), false);
+  for (PointId v : testing::MeshSilhouette(m.points, m.triangles, e, mode)) out[v] = true;
   return out;
 }
 
@@ -173,6 +155,48 @@ TEST(SgsSilhouette, BoundaryModesMatchMeshTruthOnOpenSurface) {
         ASSERT_EQ(IsSgsSilhouette(m.points, u, p, e, mode), truth[p])
             << "point " << p << " mode " << static_cast<int>(mode);
       }
+    }
+  }
+}
+
+TEST(BoundaryFaces, AreTheMeshFacesOnBoundaryEdgesAndDecideFrontFacing) {
+  Points points;
+  std::vector<Tri> triangles;
+  testing::CylinderMesh(24, 3, false, &points, &triangles);
+  const Umbrellas u = UmbrellasFromMesh(points, triangles);
+  std::set<std::pair<PointId, PointId>> directed;
+  for (const Tri& t : triangles) {
+    for (int c = 0; c < 3; ++c) directed.insert({t[c], t[(c + 1) % 3]});
+  }
+  std::vector<BoundaryFace> faces;
+  std::mt19937_64 rng(8);
+  std::uniform_int_distribution<long long> coord(-30000, 30000);
+  for (PointId p = 0; p < points.size(); ++p) {
+    // Truth: the mesh triangles at p with an edge at p that has no opposite edge.
+    std::set<std::set<PointId>> expected;
+    for (const Tri& t : triangles) {
+      for (int c = 0; c < 3; ++c) {
+        const PointId a = t[c], b = t[(c + 1) % 3];
+        if ((a == p || b == p) && !directed.count({b, a})) expected.insert({t[0], t[1], t[2]});
+      }
+    }
+    BoundaryFaces(u, p, &faces);
+    EXPECT_EQ(faces.empty(), !HasBoundaryEdge(u, p)) << p;
+    std::set<std::set<PointId>> found;
+    for (const BoundaryFace& f : faces) {
+      found.insert({p, f.a, f.b});
+      EXPECT_TRUE(f.decides);  // one umbrella per vertex: the edge is open in the face's own
+    }
+    EXPECT_EQ(found, expected) << p;
+    // kFrontFacing is kNone or a front-facing deciding face.
+    for (int k = 0; k < 20; ++k) {
+      const Eigen::Vector3d e(coord(rng), coord(rng), coord(rng));
+      bool front = false;
+      for (const BoundaryFace& f : faces)
+        front |= f.decides && FrontFacing(points[p], points[f.a], points[f.b], e);
+      EXPECT_EQ(IsSgsSilhouette(points, u, p, e, BoundaryMode::kFrontFacing),
+                IsSgsSilhouette(points, u, p, e, BoundaryMode::kNone) || front)
+          << p;
     }
   }
 }

@@ -13,6 +13,10 @@
 // decide, with a margin that bounds every rounding error; anything within the margin, near the
 // origin, ill-conditioned or with mixed σ goes to the exact predicate of sgs.h. Results therefore
 // equal the brute-force classifier by construction.
+//
+// The index answers BoundaryMode::kNone only (faces decide; boundary edges are ignored): the
+// silhouette engine (silhouette.h) adds the boundary points of the other modes per view, so one
+// index serves every mode.
 
 #include <cstddef>
 #include <cstdint>
@@ -28,7 +32,6 @@ namespace ptsil {
 
 /// Options of the Hough index.
 struct HoughOctreeOptions {
-  BoundaryMode boundary_mode = BoundaryMode::kAlwaysOn;  // as in IsSgsSilhouette (sgs.h)
   int leaf_size = 8;  // groups per octree leaf at most (unless the Morton codes are equal)
   int threads = 0;    // worker threads for the build, 0 = all cores
 };
@@ -40,9 +43,8 @@ struct HoughOctreeStats {
   std::size_t nodes = 0;             // octree nodes
   std::size_t always_exact = 0;      // points tested exactly on every query (near-origin or
                                      // ill-conditioned faces)
-  std::size_t exact_on_visit = 0;    // points tested exactly when one of their groups is reached
-                                     // (mixed σ; boundary points under kFrontFacing)
-  std::size_t constant = 0;          // points always on the silhouette (boundary, kAlwaysOn)
+  std::size_t exact_on_visit = 0;    // points decided from both their groups (mixed σ) when one
+                                     // is reached, tested exactly when a dual is within a margin
   std::size_t without_umbrella = 0;  // points with no umbrella (never silhouettes)
 };
 
@@ -66,7 +68,7 @@ class HoughOctree {
   HoughOctree(const Points& points, const Umbrellas& umbrellas,
               const HoughOctreeOptions& options = {});
 
-  /// Sorted silhouette for `eye` (equal to BruteForceSilhouette).
+  /// Sorted silhouette for `eye` (equal to BruteForceSilhouette with BoundaryMode::kNone).
   std::vector<PointId> Extract(const Eigen::Vector3d& eye) const;
   /// The same, adding the work done (as in HoughChange::work) to *work.
   std::vector<PointId> Extract(const Eigen::Vector3d& eye, std::size_t* work) const;
@@ -86,13 +88,12 @@ class HoughOctree {
   /// near it (a planar cloud through its centre), then the best of six shifted candidates.
   const Eigen::Vector3d& origin() const { return origin_; }
   const HoughOctreeStats& stats() const { return stats_; }
-  BoundaryMode boundary_mode() const { return mode_; }
   /// Bytes held by the index (duals, groups, nodes, lists), excluding points and umbrellas.
   std::size_t MemoryBytes() const;
 
  private:
   struct Group {
-    std::uint32_t point_flags;  // point id in the low 29 bits, then kConstant, kSigma, kExact
+    std::uint32_t point_flags;  // point id in the low 29 bits, then kSigma, kExact
     std::uint32_t face_begin;   // first dual in faces_; the next group's face_begin ends it
   };
   struct Node {
@@ -110,18 +111,15 @@ class HoughOctree {
 
   const Points* points_;
   const Umbrellas* umbrellas_;
-  BoundaryMode mode_;
   Eigen::Vector3d origin_ = Eigen::Vector3d::Zero();
   double max_h_ = 0;    // largest |h| over the stored duals
   double delta_h_ = 0;  // bound on |stored dual − exact dual|
   std::vector<Eigen::Vector3f> faces_;
   std::vector<Group> groups_;  // plus a sentinel holding faces_.size()
   std::vector<Node> nodes_;    // nodes_[0] is the root; children are contiguous
-  std::vector<PointId> always_exact_, exact_on_visit_, constant_;  // sorted
-  // Per exact_on_visit_ point: its σ = 0 and σ = 1 groups, and whether those decide it (mixed,
-  // no boundary edge that counts by facing).
-  std::vector<std::uint32_t> exact_groups_;
-  std::vector<std::uint8_t> exact_decidable_;
+  std::vector<PointId> always_exact_, exact_on_visit_;  // sorted
+  std::vector<std::uint32_t>
+      exact_groups_;  // per exact_on_visit_ point: its σ = 0 and σ = 1 groups
   HoughOctreeStats stats_;
 };
 

@@ -4,14 +4,16 @@
 // predicate, the per-point SGS test and the brute-force reference classifier.
 //
 // Boundary edges (§3). A partial umbrella has boundary edges whose silhouette status must be
-// chosen explicitly. ptsil's default is BoundaryMode::kAlwaysOn: a point with a boundary edge is
-// always on the silhouette. The umbrellas are unoriented (each point's faces are oriented
-// consistently with each other, not with the neighbours' faces), so "front-facing" in
-// BoundaryMode::kFrontFacing refers to an arbitrary per-point orientation and can light up half of
-// a boundary curve; always-on is deterministic, view-independent and draws open boundaries as
-// contours, the usual convention for open surfaces. kFrontFacing uses the umbrella's own
-// orientation: the face (p, q_j, q_{j+1}) is front-facing iff (e − p)·((q_j − p)×(q_{j+1} − p)) >
-// 0.
+// chosen explicitly, per view (BoundaryMode). ptsil's default is BoundaryMode::kNone: boundary
+// edges are ignored and the silhouette is the contour generator, the points whose umbrella faces
+// are both front- and back-facing; boundaries stay a curve class of their own (flags, boundary
+// arcs), drawn whatever the view. kAlwaysOn puts every point with a boundary edge on the
+// silhouette (an implied back-facing face: open boundaries drawn as contours); kFrontFacing only
+// those with a boundary edge whose face is front-facing, in the umbrella's own orientation: the
+// face (p, q_j, q_{j+1}) is front-facing iff (e − p)·((q_j − p)×(q_{j+1} − p)) > 0. The umbrellas
+// are unoriented (each point's faces are oriented consistently with each other, not with the
+// neighbours' faces), so kFrontFacing can light up an arbitrary part of a boundary curve. The
+// Hough index answers kNone; the engine (silhouette.h) adds the boundary points per view.
 
 #include <cstddef>
 #include <vector>
@@ -53,6 +55,19 @@ bool IsBoundaryEdge(const Umbrellas& umbrellas, std::size_t u, std::size_t j);
 
 /// Whether point p has a boundary edge (IsBoundaryEdge) in any of its umbrellas.
 bool HasBoundaryEdge(const Umbrellas& umbrellas, PointId p);
+
+/// A face (p, a, b) of one of p's umbrellas that touches a boundary edge of p (p–a or p–b).
+struct BoundaryFace {
+  PointId a, b;
+  bool decides;  // the boundary edge is open in this face's own umbrella: under kFrontFacing,
+                 // p is on the silhouette when this face is front-facing (IsSgsSilhouette)
+};
+
+/// Replaces *out with the faces of p's umbrellas touching a boundary edge of p, in umbrella and
+/// slot order; empty when p has no boundary edge. Under kFrontFacing, whether p's boundary puts it
+/// on the silhouette and which boundary edges are silhouette edges (SilhouetteEdges in arcs.h)
+/// depend on the facing of these faces only.
+void BoundaryFaces(const Umbrellas& umbrellas, PointId p, std::vector<BoundaryFace>* out);
 
 /// The SGS test for point p and eye e (§3): p is on the silhouette iff, over the faces of all its
 /// umbrellas, one is front-facing and one back-facing; or, per `mode`, it has a boundary edge
