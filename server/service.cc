@@ -76,14 +76,16 @@ struct ViewSpec {
   SilhouetteMethod method = SilhouetteMethod::kSgs;
   double threshold = kDefaultThreshold;
   bool arcs = false;
+  BoundaryMode boundary = BoundaryMode::kNone;
 
   bool SameConfig(const ViewSpec& o) const {
-    return method == o.method && threshold == o.threshold && arcs == o.arcs;
+    return method == o.method && threshold == o.threshold && arcs == o.arcs &&
+           boundary == o.boundary;
   }
 };
 
 ViewSpec ParseView(const std::string& where, bool has_eye, const v1::Vec3& eye, int method,
-                   bool has_threshold, double threshold, bool arcs) {
+                   bool has_threshold, double threshold, bool arcs, int boundary) {
   ViewSpec v;
   if (!has_eye) Invalid(where + "field 'eye' is missing");
   v.eye = Eigen::Vector3d(eye.x(), eye.y(), eye.z());
@@ -101,6 +103,19 @@ ViewSpec ParseView(const std::string& where, bool has_eye, const v1::Vec3& eye, 
       break;
     default:
       Invalid(where + "field 'method' has unknown value " + std::to_string(method));
+  }
+  switch (boundary) {
+    case v1::BOUNDARY_NONE:
+      v.boundary = BoundaryMode::kNone;
+      break;
+    case v1::BOUNDARY_FRONT:
+      v.boundary = BoundaryMode::kFrontFacing;
+      break;
+    case v1::BOUNDARY_ALWAYS:
+      v.boundary = BoundaryMode::kAlwaysOn;
+      break;
+    default:
+      Invalid(where + "field 'boundary' has unknown value " + std::to_string(boundary));
   }
   if (has_threshold) {
     if (!(threshold > 0 && threshold < 1)) {
@@ -491,7 +506,7 @@ class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::Si
     Pending p;
     p.seq = r.seq();
     p.view = ParseView(where, r.has_eye(), r.eye(), r.method(), r.has_threshold(), r.threshold(),
-                       r.arcs());
+                       r.arcs(), r.boundary());
     p.resync = r.resync();
     if (pending_) {
       ++coalesced_;
@@ -536,7 +551,7 @@ class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::Si
       bool resync = p.resync;
       if (!tracker_ || !config_.SameConfig(p.view)) {
         tracker_ = std::make_unique<SilhouetteTracker>(engine_, p.view.method, p.view.threshold,
-                                                       p.view.arcs);
+                                                       p.view.arcs, p.view.boundary);
         config_ = p.view;
         resync = true;
       } else if (resync) {
@@ -738,7 +753,8 @@ grpc::ServerUnaryReactor* SilhouettesService::GetSilhouette(grpc::CallbackServer
   const grpc::Status status = Guard([&] {
     engine = ReadyEngine(*registry_, request->dataset());
     view = ParseView("", request->has_eye(), request->eye(), request->method(),
-                     request->has_threshold(), request->threshold(), request->arcs());
+                     request->has_threshold(), request->threshold(), request->arcs(),
+                     request->boundary());
   });
   if (!status.ok()) {
     reactor->Finish(status);
@@ -749,10 +765,12 @@ grpc::ServerUnaryReactor* SilhouettesService::GetSilhouette(grpc::CallbackServer
     const auto t0 = std::chrono::steady_clock::now();
     reactor->Finish(Guard([&] {
       const std::vector<PointId> s = view.method == SilhouetteMethod::kSgs
-                                         ? engine->Extract(view.eye)
+                                         ? engine->Extract(view.eye, view.boundary)
                                          : engine->Threshold(view.eye, view.threshold);
       response->mutable_silhouette()->Add(s.begin(), s.end());
-      if (view.arcs) AppendArcs(engine->ConsensusArcs(s, view.eye), response->mutable_arcs());
+      if (view.arcs) {
+        AppendArcs(engine->ConsensusArcs(s, view.eye, view.boundary), response->mutable_arcs());
+      }
       response->set_server_ms(MillisecondsSince(t0));
       if (response->ByteSizeLong() > max_bytes) {
         throw Error(ErrorCode::kResourceExhausted,

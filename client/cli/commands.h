@@ -19,20 +19,23 @@ namespace ptsil::cli {
 bool HasOption(const std::vector<std::string>& args, const std::string& option);
 
 /// `render --dataset NAME --view "..." --out FILE.png|FILE.svg [--method sgs|threshold]
-/// [--threshold T] [--show LAYERS] [--size WxH] [--compare]`.
+/// [--threshold T] [--boundary none|front|always] [--show LAYERS] [--size WxH] [--compare]`.
 int Render(Client& client, const std::vector<std::string>& args);
 
 /// `--stream-views FILE --render-dir DIR [--dataset demo] [--method ...] [--threshold T]
-/// [--show LAYERS] [--size WxH] [--compare] [--format png|svg]`: one picture per view.
+/// [--boundary ...] [--show LAYERS] [--size WxH] [--compare] [--format png|svg]`: one picture per
+/// view.
 int RenderViews(Client& client, const std::string& views_file,
                 const std::vector<std::string>& args);
 
 /// `load [--dataset demo] [--viewers 16] [--rate 60] [--duration 10] [--views FILE]
-/// [--channels C] [--method sgs|threshold] [--threshold T] [--orbit-deg-per-s 30] [--churn S]
-/// [--json]` against `server`: exit 0 when every stream ended OK and verified, else 1.
+/// [--channels C] [--method sgs|threshold] [--threshold T] [--boundary none|front|always]
+/// [--orbit-deg-per-s 30] [--churn S] [--json]` against `server`: exit 0 when every stream ended OK
+/// and verified, else 1.
 int Load(const std::string& server, const std::vector<std::string>& args);
 
-/// `export NAME --lines FILE.ply|FILE.obj [--view "ex ey ez"] [--feature-threshold W]`.
+/// `export NAME --lines FILE.ply|FILE.obj [--view "ex ey ez"] [--boundary ...]
+/// [--feature-threshold W]`.
 int ExportLines(Client& client, const std::vector<std::string>& args);
 
 /// Prints "ptsil-client: MESSAGE" and the --help hint to stderr and exits with status 2.
@@ -52,6 +55,8 @@ class Options {
   /// --method sgs|threshold (default sgs) and --threshold T in (0, 1); usage errors otherwise.
   SilhouetteMethod method() const;
   std::optional<double> threshold() const;
+  /// --boundary none|front|always (default none); a usage error otherwise.
+  BoundaryMode boundary() const;
 
  private:
   std::vector<std::string> positional_;

@@ -23,7 +23,7 @@ void Append(const std::vector<Arc>& arcs, LineKind kind, std::vector<Line>* line
 }  // namespace
 
 int ExportLines(Client& client, const std::vector<std::string>& args) {
-  const Options o(args, {"--lines", "--view", "--feature-threshold"}, {});
+  const Options o(args, {"--lines", "--view", "--boundary", "--feature-threshold"}, {});
   if (o.positional().size() != 1) Usage("export needs exactly one NAME");
   const std::string name = o.positional()[0];
   const std::string path = *o.value("--lines");
@@ -36,6 +36,7 @@ int ExportLines(Client& client, const std::vector<std::string>& args) {
       Usage("--feature-threshold must be a number in (0, 1], got '" + *t + "'");
     }
   }
+  const BoundaryMode boundary = o.boundary();
   std::optional<Camera> camera;
   if (const auto view = o.value("--view")) {
     try {
@@ -52,6 +53,7 @@ int ExportLines(Client& client, const std::vector<std::string>& args) {
   if (camera) {
     ViewOptions v;
     v.arcs = true;
+    v.boundary = boundary;
     client.GetSilhouette(name, camera->eye, v, &silhouette_arcs);
     Append(silhouette_arcs, LineKind::kSilhouette, &lines);
   }

@@ -52,7 +52,7 @@ void PrintReport(const LoadOptions& o, const LoadReport& r) {
 int Load(const std::string& server, const std::vector<std::string>& args) {
   const Options o(args,
                   {"--dataset", "--viewers", "--rate", "--duration", "--views", "--channels",
-                   "--method", "--threshold", "--orbit-deg-per-s", "--churn"},
+                   "--method", "--threshold", "--boundary", "--orbit-deg-per-s", "--churn"},
                   {"--json"});
   if (!o.positional().empty()) Usage("unexpected argument '" + o.positional()[0] + "' for load");
   LoadOptions l;
@@ -70,6 +70,7 @@ int Load(const std::string& server, const std::vector<std::string>& args) {
   }
   l.method = o.method();
   l.threshold = o.threshold();
+  l.boundary = o.boundary();
   if (const auto v = o.number("--orbit-deg-per-s")) l.orbit_deg_per_s = *v;
   if (const auto v = o.number("--churn")) {
     if (!(*v >= 0)) Usage("--churn must be >= 0 seconds");

@@ -61,6 +61,14 @@ SilhouetteMethod Options::method() const {
   Usage("--method must be sgs or threshold, got '" + method + "'");
 }
 
+BoundaryMode Options::boundary() const {
+  const std::string boundary = value("--boundary").value_or("none");
+  if (boundary == "none") return BoundaryMode::kNone;
+  if (boundary == "front") return BoundaryMode::kFrontFacing;
+  if (boundary == "always") return BoundaryMode::kAlwaysOn;
+  Usage("--boundary must be none, front or always, got '" + boundary + "'");
+}
+
 std::optional<double> Options::threshold() const {
   const auto t = value("--threshold");
   if (!t) return std::nullopt;

@@ -35,14 +35,19 @@ constexpr char kUsage[] = R"(usage: ptsil-client [--server HOST:PORT] COMMAND [o
   export NAME --out FILE.ply [--faces]
       Write one vertex per point (x y z nx ny nz boundary feature umbrellas); with --faces
       also every umbrella triangle.
-  --stream-views FILE [--dataset demo] [--method sgs|threshold] [--threshold T] [--full]
-                 [--arcs] [--out FILE.jsonl]
+  --stream-views FILE [--dataset demo] [--method sgs|threshold] [--threshold T]
+                 [--boundary none|front|always] [--full] [--arcs] [--out FILE.jsonl]
       Send each view of FILE (lines "ex ey ez [tx ty tz [ux uy uz [fov_deg]]]") on one
       stream and write one JSON object per view.
+      --boundary: how boundary edges take part in the silhouette test (paper §3). none (the
+      default): the silhouette is the contour generator, the points whose umbrella faces are
+      both front- and back-facing; boundaries are their own curve class (export flags,
+      boundary arcs, pictures). front: also points with a boundary edge whose face is
+      front-facing. always: also every point with a boundary edge.
 
   load [--dataset demo] [--viewers 16] [--rate 60] [--duration 10] [--views FILE]
-       [--channels C] [--method sgs|threshold] [--threshold T] [--orbit-deg-per-s 30]
-       [--churn S] [--json]
+       [--channels C] [--method sgs|threshold] [--threshold T]
+       [--boundary none|front|always] [--orbit-deg-per-s 30] [--churn S] [--json]
       N concurrent view streams sending views at HZ each for S seconds (an orbit around the
       dataset, each viewer at its own phase, distance and elevation, or FILE's views), then
       a report: views sent and answered, achieved rate, latency from view sent to delta
@@ -287,7 +292,8 @@ std::vector<T> Minus(const std::vector<T>& a, const std::vector<T>& b) {
 
 int StreamViews(ptsil::Client& client, const std::string& views_file,
                 const std::vector<std::string>& argv) {
-  const Args args(argv, {"--dataset", "--method", "--threshold", "--out"}, {"--full", "--arcs"});
+  const Args args(argv, {"--dataset", "--method", "--threshold", "--boundary", "--out"},
+                  {"--full", "--arcs"});
   if (!args.positional().empty()) {
     Usage("unexpected argument '" + args.positional()[0] + "' with --stream-views");
   }
@@ -295,6 +301,7 @@ int StreamViews(ptsil::Client& client, const std::string& views_file,
   options.method = args.method();
   options.threshold = args.threshold();
   options.arcs = args.flag("--arcs");
+  options.boundary = args.boundary();
   const bool full = args.flag("--full");
   const std::string dataset = args.value("--dataset").value_or("demo");
 

@@ -25,15 +25,17 @@ namespace ptsil::cli {
 const char kPictureUsage[] = R"(
 Pictures and lines:
   render --dataset NAME --view "ex ey ez [tx ty tz [ux uy uz [fov_deg]]]" --out FILE.png|FILE.svg
-         [--method sgs|threshold] [--threshold T] [--show points,silhouette,arcs,boundary,features]
-         [--size WxH] [--compare]
+         [--method sgs|threshold] [--threshold T] [--boundary none|front|always]
+         [--show points,silhouette,arcs,boundary,features] [--size WxH] [--compare]
       A perspective picture from that view (target: the cloud's centre, up: +z, fov: 40°).
       --compare: normal thresholding on the left, SGS on the right, counts under each.
       --size defaults to 1200x900 (1600x700 with --compare).
   --stream-views FILE --render-dir DIR [--dataset demo] [--method sgs|threshold] [--threshold T]
-                 [--show ...] [--size WxH] [--compare] [--format png|svg]
+                 [--boundary none|front|always] [--show ...] [--size WxH] [--compare]
+                 [--format png|svg]
       One picture per view of FILE, DIR/view_0000.png, DIR/view_0001.png, ...
-  export NAME --lines FILE.ply|FILE.obj [--view "ex ey ez"] [--feature-threshold 0.5]
+  export NAME --lines FILE.ply|FILE.obj [--view "ex ey ez"] [--boundary none|front|always]
+         [--feature-threshold 0.5]
       Boundary arcs, sharp-feature edges (both ends with feature weight >= the threshold) and,
       with --view, the consensus silhouette arcs, as PLY edges or OBJ lines.
 )";
@@ -56,6 +58,7 @@ namespace {
 struct PictureSettings {
   SilhouetteMethod method = SilhouetteMethod::kSgs;
   std::optional<double> threshold;
+  BoundaryMode boundary = BoundaryMode::kNone;
   bool compare = false;
   RenderOptions render;
 };
@@ -64,6 +67,7 @@ PictureSettings ParseSettings(const Options& o) {
   PictureSettings s;
   s.method = o.method();
   if (const auto t = o.threshold()) s.threshold = *t;
+  s.boundary = o.boundary();
   s.compare = o.flag("--compare");
   if (s.compare && o.value("--method")) Usage("--compare draws both methods; drop --method");
   s.render.width = s.compare ? 1600 : 1200;
@@ -116,6 +120,7 @@ ViewOptions MakeViewOptions(const PictureSettings& s, SilhouetteMethod method) {
   v.method = method;
   v.threshold = s.threshold;
   v.arcs = true;
+  v.boundary = s.boundary;
   return v;
 }
 
@@ -130,9 +135,10 @@ void PrintPicture(const std::string& path, const std::vector<Panel>& panels) {
 }  // namespace
 
 int Render(Client& client, const std::vector<std::string>& args) {
-  const Options o(args,
-                  {"--dataset", "--view", "--out", "--method", "--threshold", "--show", "--size"},
-                  {"--compare"});
+  const Options o(
+      args,
+      {"--dataset", "--view", "--out", "--method", "--threshold", "--boundary", "--show", "--size"},
+      {"--compare"});
   if (!o.positional().empty()) Usage("unexpected argument '" + o.positional()[0] + "' to render");
   const auto dataset = o.value("--dataset");
   const auto view = o.value("--view");
@@ -167,10 +173,10 @@ int Render(Client& client, const std::vector<std::string>& args) {
 
 int RenderViews(Client& client, const std::string& views_file,
                 const std::vector<std::string>& args) {
-  const Options o(
-      args,
-      {"--render-dir", "--dataset", "--method", "--threshold", "--show", "--size", "--format"},
-      {"--compare"});
+  const Options o(args,
+                  {"--render-dir", "--dataset", "--method", "--threshold", "--boundary", "--show",
+                   "--size", "--format"},
+                  {"--compare"});
   if (!o.positional().empty()) {
     Usage("unexpected argument '" + o.positional()[0] + "' with --render-dir");
   }

@@ -26,10 +26,6 @@ v1::Vec3 ToProto(const Eigen::Vector3d& v) {
   return out;
 }
 
-v1::Method ToProto(SilhouetteMethod m) {
-  return m == SilhouetteMethod::kThreshold ? v1::METHOD_THRESHOLD : v1::METHOD_SGS;
-}
-
 std::vector<Arc> ArcsFromFlat(const google::protobuf::RepeatedField<std::uint32_t>& flat) {
   if (flat.size() % 2 != 0) {
     throw ClientError(grpc::StatusCode::INTERNAL, "the server sent an odd-length arc list");
@@ -73,6 +69,22 @@ void ApplySorted(std::vector<T>* held, const T* added, std::size_t num_added, co
 }
 
 }  // namespace
+
+v1::Method MethodToProto(SilhouetteMethod method) {
+  return method == SilhouetteMethod::kThreshold ? v1::METHOD_THRESHOLD : v1::METHOD_SGS;
+}
+
+v1::Boundary BoundaryToProto(BoundaryMode boundary) {
+  switch (boundary) {
+    case BoundaryMode::kFrontFacing:
+      return v1::BOUNDARY_FRONT;
+    case BoundaryMode::kAlwaysOn:
+      return v1::BOUNDARY_ALWAYS;
+    case BoundaryMode::kNone:
+      break;
+  }
+  return v1::BOUNDARY_NONE;
+}
 
 const char* StatusCodeName(int code) {
   switch (code) {
@@ -164,9 +176,10 @@ bool ViewStream::Send(const Eigen::Vector3d& eye, std::uint64_t seq, bool resync
   first_ = false;
   request.set_seq(seq);
   *request.mutable_eye() = ToProto(eye);
-  request.set_method(ToProto(options_.method));
+  request.set_method(MethodToProto(options_.method));
   if (options_.threshold) request.set_threshold(*options_.threshold);
   request.set_arcs(options_.arcs);
+  request.set_boundary(BoundaryToProto(options_.boundary));
   request.set_resync(resync);
   return stream_->Write(request);
 }
@@ -339,9 +352,10 @@ std::vector<PointId> Client::GetSilhouette(const std::string& dataset, const Eig
   v1::GetSilhouetteRequest request;
   request.set_dataset(dataset);
   *request.mutable_eye() = ToProto(eye);
-  request.set_method(ToProto(options.method));
+  request.set_method(MethodToProto(options.method));
   if (options.threshold) request.set_threshold(*options.threshold);
   request.set_arcs(arcs != nullptr);
+  request.set_boundary(BoundaryToProto(options.boundary));
   v1::GetSilhouetteResponse response;
   Check(stub_->GetSilhouette(&context, request, &response));
   if (arcs) *arcs = ArcsFromFlat(response.arcs());

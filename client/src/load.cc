@@ -32,10 +32,6 @@ constexpr auto kDrainTimeout = std::chrono::seconds(30);
 
 double Ms(Clock::duration d) { return std::chrono::duration<double, std::milli>(d).count(); }
 
-v1::Method MethodToProto(SilhouetteMethod m) {
-  return m == SilhouetteMethod::kThreshold ? v1::METHOD_THRESHOLD : v1::METHOD_SGS;
-}
-
 void SetEye(const Eigen::Vector3d& e, v1::Vec3* out) {
   out->set_x(e.x());
   out->set_y(e.y());
@@ -72,6 +68,7 @@ class ViewerStream : public grpc::ClientBidiReactor<v1::ViewRequest, v1::Silhoue
     request_.set_dataset(options.dataset);
     request_.set_method(MethodToProto(options.method));
     if (options.threshold) request_.set_threshold(*options.threshold);
+    request_.set_boundary(BoundaryToProto(options.boundary));
     stub->async()->StreamSilhouettes(&context_, this);
     AddHold();
     StartRead(&delta_);
@@ -250,6 +247,7 @@ class Verifier {
       SetEye(job.eye, request.mutable_eye());
       request.set_method(MethodToProto(options_.method));
       if (options_.threshold) request.set_threshold(*options_.threshold);
+      request.set_boundary(BoundaryToProto(options_.boundary));
       v1::GetSilhouetteResponse response;
       const grpc::Status status = stub_->GetSilhouette(&context, request, &response);
       if (!status.ok()) {

@@ -288,6 +288,56 @@ TEST_F(CliTest, StreamViewsWritesOneJsonObjectPerViewThatReproducesTheSilhouette
   EXPECT_EQ(first.find("silhouette"), std::string::npos) << "no --full, no silhouette";
 }
 
+TEST_F(CliTest, StreamViewsBoundaryOptionSelectsTheModeAndRejectsOtherValues) {
+  SyntheticOptions o;
+  o.n = 2000;
+  o.seed = 9;
+  const Points half = MakeShape("hemisphere", o).points;
+  const auto half_truth = LocalEngine(half);
+  server_->client->Ingest("half", half);
+  server_->client->Watch("half");
+  const std::string views = File("views.txt");
+  WriteText(views, "3 0 1\n2.9 0.4 1\n0 -3 2\n0.5 0.5 -2\n");
+  const std::vector<Eigen::Vector3d> eyes = {{3, 0, 1}, {2.9, 0.4, 1}, {0, -3, 2}, {0.5, 0.5, -2}};
+  std::vector<std::vector<long>> none_sets;
+  for (const auto& [flag, mode] : std::vector<std::pair<std::string, BoundaryMode>>{
+           {"", BoundaryMode::kNone},
+           {" --boundary none", BoundaryMode::kNone},
+           {" --boundary front", BoundaryMode::kFrontFacing},
+           {" --boundary always", BoundaryMode::kAlwaysOn}}) {
+    const CliRun r = Client("--stream-views " + views + " --dataset half --full" + flag);
+    ASSERT_EQ(r.status, 0) << flag << ": " << r.err;
+    std::istringstream lines(r.out);
+    std::string line;
+    std::size_t seq = 0;
+    for (; std::getline(lines, line); ++seq) {
+      ASSERT_LT(seq, eyes.size());
+      const auto brute = half_truth->BruteForce(eyes[seq], mode);
+      EXPECT_EQ(JsonArray(line, "silhouette"), std::vector<long>(brute.begin(), brute.end()))
+          << flag << " view " << seq;
+      if (mode == BoundaryMode::kNone) {
+        none_sets.push_back(JsonArray(line, "silhouette"));
+      } else {
+        EXPECT_NE(JsonArray(line, "silhouette"), none_sets[seq]) << flag << " view " << seq;
+      }
+    }
+    EXPECT_EQ(seq, eyes.size()) << flag;
+  }
+  // Other values are usage errors naming the flag and the value, for every command taking it.
+  for (const std::string& command :
+       {"--stream-views " + views + " --dataset half",
+        std::string("render --dataset half --view \"3 0 1\" --out ") + File("x.png"),
+        std::string("load --dataset half --duration 1")}) {
+    const CliRun r = Client(command + " --boundary sometimes");
+    EXPECT_EQ(r.status, 2) << command;
+    EXPECT_NE(r.err.find("--boundary"), std::string::npos) << r.err;
+    EXPECT_NE(r.err.find("'sometimes'"), std::string::npos) << r.err;
+  }
+  const CliRun help = Client("--help");
+  EXPECT_NE(help.out.find("--boundary none|front|always"), std::string::npos);
+  EXPECT_NE(help.out.find("contour generator"), std::string::npos);
+}
+
 TEST_F(CliTest, ExportWritesOneVertexPerPointInInputOrder) {
   server_->client->Ingest("t", *points_);
   server_->client->Watch("t");

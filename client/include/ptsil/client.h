@@ -55,11 +55,16 @@ struct ExportedDataset {
 void ApplyDelta(const v1::SilhouetteDelta& delta, std::vector<PointId>* ids,
                 std::vector<Arc>* arcs);
 
+/// The wire values of the core enums.
+v1::Method MethodToProto(SilhouetteMethod method);
+v1::Boundary BoundaryToProto(BoundaryMode boundary);
+
 /// Per-stream view settings.
 struct ViewOptions {
   SilhouetteMethod method = SilhouetteMethod::kSgs;
-  std::optional<double> threshold;  // for kThreshold, (0, 1); unset = the server's 0.1
-  bool arcs = false;                // also track consensus arcs
+  std::optional<double> threshold;              // for kThreshold, (0, 1); unset = the server's 0.1
+  bool arcs = false;                            // also track consensus arcs
+  BoundaryMode boundary = BoundaryMode::kNone;  // how boundary edges count (kSgs; see sgs.h)
 };
 
 /// One StreamSilhouettes stream. Not thread-safe; Send and Receive may be interleaved freely
@@ -126,7 +131,8 @@ class Client {
   void DeleteDataset(const std::string& name);
   /// Downloads every point's attributes (and umbrellas, if asked).
   ExportedDataset Export(const std::string& name, bool include_umbrellas);
-  /// The whole silhouette at `eye` (sorted ids); with `arcs`, also the consensus arcs.
+  /// The whole silhouette at `eye` (sorted ids) for options' method, threshold and boundary;
+  /// with `arcs`, also the consensus arcs.
   std::vector<PointId> GetSilhouette(const std::string& dataset, const Eigen::Vector3d& eye,
                                      const ViewOptions& options = {},
                                      std::vector<Arc>* arcs = nullptr);

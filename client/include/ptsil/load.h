@@ -28,6 +28,7 @@ struct LoadOptions {
                            // 0 = min(viewers, 4)
   SilhouetteMethod method = SilhouetteMethod::kSgs;
   std::optional<double> threshold;  // for kThreshold, (0, 1); unset = the server's default
+  BoundaryMode boundary = BoundaryMode::kNone;  // how boundary edges count (kSgs)
   // Views each viewer walks through cyclically, viewer i starting at i·size/viewers. Empty: an
   // orbit around the dataset's bounding box, viewer i at its own phase (2πi/viewers), distance
   // (2–4 half-diagonals from the centre) and elevation (within ±45°).
