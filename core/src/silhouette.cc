@@ -1,6 +1,7 @@
 #include "ptsil/silhouette.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <iterator>
 #include <string>
@@ -46,6 +47,10 @@ std::vector<T> Union(const std::vector<T>& a, const std::vector<T>& b) {
 // Index work units (one octree node or face dual evaluated) per boundary face facing test and per
 // exact point test, for the tracker's cost model.
 constexpr std::size_t kBoundaryFaceWork = 2;
+
+// A stored boundary face (p, a, b): a and b, with BoundaryFace::decides in the top bit of a (ids
+// are below 2^29, the Hough index's limit).
+constexpr PointId kDecides = 1u << 31;
 constexpr std::size_t kExactTestWork = 15;
 
 }  // namespace
@@ -67,8 +72,8 @@ struct SilhouetteEngine::Impl {
   std::vector<Arc> boundary_arcs;
   std::vector<PointId> boundary;                   // B, sorted
   std::vector<std::uint32_t> boundary_face_begin;  // per B point into boundary_faces, plus the end
-  std::vector<BoundaryFace> boundary_faces;        // BoundaryFaces of each B point
-  std::unique_ptr<HoughOctree> index;              // points to `points` and `umbrellas` above
+  std::vector<std::array<PointId, 2>> boundary_faces;  // BoundaryFaces of each B point (kDecides)
+  std::unique_ptr<HoughOctree> index;                  // points to `points` and `umbrellas` above
 };
 
 std::size_t SilhouetteEngine::Impl::FrontBoundary(const Eigen::Vector3d& e0,
@@ -80,12 +85,14 @@ std::size_t SilhouetteEngine::Impl::FrontBoundary(const Eigen::Vector3d& e0,
     const Eigen::Vector3d& p = points[boundary[i]];
     bool f0 = false, f1 = false, flip = false;
     for (std::uint32_t k = boundary_face_begin[i]; k < boundary_face_begin[i + 1]; ++k) {
-      const BoundaryFace& f = boundary_faces[k];
-      const bool a = FrontFacing(p, points[f.a], points[f.b], e0);
-      f0 |= f.decides && a;
+      const bool decides = (boundary_faces[k][0] & kDecides) != 0;
+      const Eigen::Vector3d& qa = points[boundary_faces[k][0] & ~kDecides];
+      const Eigen::Vector3d& qb = points[boundary_faces[k][1]];
+      const bool a = FrontFacing(p, qa, qb, e0);
+      f0 |= decides && a;
       if (e1 == nullptr) continue;
-      const bool b = FrontFacing(p, points[f.a], points[f.b], *e1);
-      f1 |= f.decides && b;
+      const bool b = FrontFacing(p, qa, qb, *e1);
+      f1 |= decides && b;
       flip |= a != b;
     }
     if (f0) front0->push_back(boundary[i]);
@@ -115,7 +122,9 @@ SilhouetteEngine::SilhouetteEngine(Points points, Umbrellas umbrellas,
     if (!HasBoundaryEdge(m.umbrellas, p)) continue;
     BoundaryFaces(m.umbrellas, p, &faces);
     m.boundary.push_back(p);
-    m.boundary_faces.insert(m.boundary_faces.end(), faces.begin(), faces.end());
+    for (const BoundaryFace& f : faces) {
+      m.boundary_faces.push_back({f.a | (f.decides ? kDecides : 0), f.b});
+    }
     m.boundary_face_begin.push_back(static_cast<std::uint32_t>(m.boundary_faces.size()));
   }
   m.boundary.shrink_to_fit();
@@ -134,7 +143,7 @@ std::size_t SilhouetteEngine::IndexBytes() const {
   return impl_->index->MemoryBytes() +
          (impl_->boundary.capacity() + impl_->boundary_face_begin.capacity()) *
              sizeof(std::uint32_t) +
-         impl_->boundary_faces.capacity() * sizeof(BoundaryFace);
+         impl_->boundary_faces.capacity() * sizeof(impl_->boundary_faces[0]);
 }
 std::size_t SilhouetteEngine::points_without_umbrella() const {
   return impl_->index->stats().without_umbrella;
