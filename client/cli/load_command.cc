@@ -21,9 +21,13 @@ int PositiveInt(const Options& o, const std::string& name, int fallback, int max
 }
 
 void PrintReport(const LoadOptions& o, const LoadReport& r) {
-  std::printf("load: %d viewers on %d channels, %g Hz each for %.1f s, dataset %s (%s)\n",
-              r.viewers, r.channels, r.rate_hz, r.duration_s, o.dataset.c_str(),
-              o.method == SilhouetteMethod::kSgs ? "sgs" : "threshold");
+  const char* boundary = o.boundary == BoundaryMode::kAlwaysOn      ? "always"
+                         : o.boundary == BoundaryMode::kFrontFacing ? "front"
+                                                                    : "none";
+  std::printf(
+      "load: %d viewers on %d channels, %g Hz each for %.1f s, dataset %s (%s, boundary %s)\n",
+      r.viewers, r.channels, r.rate_hz, r.duration_s, o.dataset.c_str(),
+      o.method == SilhouetteMethod::kSgs ? "sgs" : "threshold", boundary);
   std::printf(
       "  views       %llu sent, %llu answered (%.1f Hz per viewer), %llu coalesced by "
       "the server, %llu skipped by the client\n",
