@@ -36,6 +36,17 @@ std::vector<T> Difference(const std::vector<T>& a, const std::vector<T>& b) {
   return out;
 }
 
+// The ids of `ids` that are (in = true) or are not in the sorted `set`, in order; by binary search,
+// since `ids` (a change) is usually much smaller than `set` (the boundary points).
+std::vector<PointId> Select(const std::vector<PointId>& ids, const std::vector<PointId>& set,
+                            bool in) {
+  std::vector<PointId> out;
+  for (PointId id : ids) {
+    if (Contains(set, id) == in) out.push_back(id);
+  }
+  return out;
+}
+
 template <typename T>
 std::vector<T> Union(const std::vector<T>& a, const std::vector<T>& b) {
   std::vector<T> out;
@@ -207,8 +218,8 @@ void SilhouetteEngine::Changes(const Eigen::Vector3d& from, const Eigen::Vector3
   } else if (mode == BoundaryMode::kAlwaysOn) {
     // B is on the silhouette at both eyes; its points' silhouette edges change only when a face
     // changes facing at a point on sil_none at either eye, as the index's touched set says.
-    *entered = Difference(change.entered, m.boundary);
-    *left = Difference(change.left, m.boundary);
+    *entered = Select(change.entered, m.boundary, false);
+    *left = Select(change.left, m.boundary, false);
   } else {
     // sil(b) = sil_none(b) || b ∈ F for b ∈ B: only points in F(from) Δ F(to), or whose
     // sil_none changes, may change.
@@ -218,10 +229,10 @@ void SilhouetteEngine::Changes(const Eigen::Vector3d& from, const Eigen::Vector3
     std::vector<PointId> maybe;
     std::set_symmetric_difference(front0.begin(), front0.end(), front1.begin(), front1.end(),
                                   std::back_inserter(maybe));
-    std::set_intersection(change.entered.begin(), change.entered.end(), m.boundary.begin(),
-                          m.boundary.end(), std::back_inserter(maybe));
-    std::set_intersection(change.left.begin(), change.left.end(), m.boundary.begin(),
-                          m.boundary.end(), std::back_inserter(maybe));
+    for (const std::vector<PointId>* changed : {&change.entered, &change.left}) {
+      const std::vector<PointId> b = Select(*changed, m.boundary, true);
+      maybe.insert(maybe.end(), b.begin(), b.end());
+    }
     std::sort(maybe.begin(), maybe.end());
     maybe.erase(std::unique(maybe.begin(), maybe.end()), maybe.end());
     std::vector<PointId> boundary_entered, boundary_left;
@@ -238,8 +249,8 @@ void SilhouetteEngine::Changes(const Eigen::Vector3d& from, const Eigen::Vector3
       const bool was = none0 || Contains(front0, b), is = none1 || Contains(front1, b);
       if (was != is) (is ? boundary_entered : boundary_left).push_back(b);
     }
-    *entered = Union(Difference(change.entered, m.boundary), boundary_entered);
-    *left = Union(Difference(change.left, m.boundary), boundary_left);
+    *entered = Union(Select(change.entered, m.boundary, false), boundary_entered);
+    *left = Union(Select(change.left, m.boundary, false), boundary_left);
     // A boundary point's silhouette edges also change when one of its boundary faces changes
     // facing (a boundary edge counts when a face touching it is front-facing).
     if (touched != nullptr) change.touched = Union(change.touched, flipped);
