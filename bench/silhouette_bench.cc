@@ -274,6 +274,8 @@ int main(int argc, char** argv) {
         std::snprintf(what, sizeof what, "tracker, random jump");
       }
       lines.push_back({what, Quantile(ms, 0.5), Quantile(ms, 0.99), 0});
+      std::printf("%s: %zu incremental updates, %zu extractions\n", what,
+                  tracker.incremental_updates(), tracker.extractions());
       if (o.step == 1.0 && o.dist == 3) {
         std::printf("tracker memory at 1 deg: %zu bytes (silhouette %zu ids)\n",
                     tracker.MemoryBytes(), tracker.silhouette().size());

@@ -9,7 +9,8 @@
 // p than to any of p's 16 neighbours). A sample on two or more patches (a sharp edge or corner) is
 // also one when its patches face differently (for the cube: exactly one of the two faces at an
 // edge is front-facing). Boundary samples (the cloud's own flag: the cell meets a boundary curve)
-// are truth silhouettes under ptsil's default kAlwaysOn convention. A patch's normal at a sample
+// are truth silhouettes under the kAlwaysOn convention, which this comparison uses (ptsil's default
+// is kNone, the contour generator; the mode is chosen per view). A patch's normal at a sample
 // on several patches is taken from its nearest neighbour lying on that patch only.
 
 #include <Eigen/Geometry>

@@ -323,6 +323,16 @@ TEST_F(CliTest, StreamViewsBoundaryOptionSelectsTheModeAndRejectsOtherValues) {
     }
     EXPECT_EQ(seq, eyes.size()) << flag;
   }
+  // render takes it too: its caption counts the silhouette under the mode.
+  for (const auto& [flag, mode] : std::vector<std::pair<std::string, BoundaryMode>>{
+           {"", BoundaryMode::kNone}, {" --boundary always", BoundaryMode::kAlwaysOn}}) {
+    const CliRun r =
+        Client("render --dataset half --view \"3 0 1\" --out " + File("half.png") + flag);
+    ASSERT_EQ(r.status, 0) << r.err;
+    const std::size_t n = half_truth->BruteForce(eyes[0], mode).size();
+    EXPECT_NE(r.out.find("SGS: " + std::to_string(n) + " silhouette points"), std::string::npos)
+        << flag << ": " << r.out;
+  }
   // Other values are usage errors naming the flag and the value, for every command taking it.
   for (const std::string& command :
        {"--stream-views " + views + " --dataset half",
