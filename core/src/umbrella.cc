@@ -709,6 +709,36 @@ UmbrellaStats ComputeStats(const Umbrellas& u) {
 
 namespace {
 
+// Whether umbrella `a` of l has v as an open end: a boundary vertex no other umbrella shares.
+bool IsOpenEndOf(const LocalUmbrellas& l, int a, PointId v) {
+  if (!IsEnd(l.rings[a], v)) return false;
+  for (int b = 0; b < l.count; ++b)
+    if (b != a && IsEnd(l.rings[b], v)) return false;
+  return true;
+}
+
+// Whether a point (umbrellas l) has a boundary edge p–v that v confirms by lying on a boundary
+// too (v has an open end of its own). A gap that the neighbours across it do not see is a
+// sampling artefact of p alone, and p does not lie on a surface boundary. (Requiring v to have p
+// itself as an open end loses boundary points where sparse rims make neighbours disagree, §4.5.)
+bool HasConfirmedBoundary(const Stage& s, const LocalUmbrellas& l) {
+  LocalUmbrellas m;
+  for (int a = 0; a < l.count; ++a) {
+    const Onering& r = l.rings[a];
+    if (r.IsComplete() || r.size < 2) continue;
+    for (PointId v : {r.ids[0], r.ids[r.size - 1]}) {
+      if (!IsOpenEndOf(l, a, v) || s.u.umbrella_count[v] == 0) continue;
+      Load(s, v, m);
+      for (int b = 0; b < m.count; ++b) {
+        const Onering& rv = m.rings[b];
+        if (rv.IsComplete() || rv.size < 2) continue;
+        if (IsOpenEndOf(m, b, rv.ids[0]) || IsOpenEndOf(m, b, rv.ids[rv.size - 1])) return true;
+      }
+    }
+  }
+  return false;
+}
+
 // Whether point q has face (q, a, b) or (q, b, a) in one of its umbrellas.
 bool HasFace(const Stage& s, PointId q, PointId a, PointId b) {
   const std::size_t u0 = s.u.first_umbrella[q];
@@ -741,17 +771,11 @@ void MarkVoronoiBoundary(const Points& points, const KnnGraph& knn, const Stage&
       if (r.IsComplete() || r.size < 2) continue;
       for (PointId b : {r.ids[0], r.ids[r.size - 1]}) {
         if (b < a || !(flags[b] & kBoundary)) continue;  // each arc once, from its smaller end
-        bool open_end = true;
-        for (int j = 0; j < l.count && open_end; ++j) open_end = j == i || !IsEnd(l.rings[j], b);
-        if (!open_end) continue;
+        if (!IsOpenEndOf(l, i, b)) continue;
         Load(s, b, m);
         bool reciprocal = false;
-        for (int j = 0; j < m.count && !reciprocal; ++j) {
-          if (!IsEnd(m.rings[j], static_cast<PointId>(a))) continue;
-          reciprocal = true;
-          for (int t = 0; t < m.count && reciprocal; ++t)
-            reciprocal = t == j || !IsEnd(m.rings[t], static_cast<PointId>(a));
-        }
+        for (int j = 0; j < m.count && !reciprocal; ++j)
+          reciprocal = IsOpenEndOf(m, j, static_cast<PointId>(a));
         if (!reciprocal) continue;
         const PointId* row = knn.Row(static_cast<PointId>(a));
         for (int t = 0; t < knn.k; ++t) {
@@ -828,7 +852,7 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
       }
       Load(s3, static_cast<PointId>(p), l);
       if (l.count >= 2) f |= kMultiUmbrella;
-      if (l.count > 0 && HasOpenBoundary(l)) f |= kBoundary;
+      if (l.count > 0 && HasConfirmedBoundary(s3, l)) f |= kBoundary;
       if (l.count > 0)
         normals[p] = RingNormal(points, static_cast<PointId>(p), l.rings[0]).cast<float>();
       flags[p] = f;

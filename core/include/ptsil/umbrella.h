@@ -33,8 +33,10 @@ void ValidateOptions(const UmbrellaOptions& options);
 /// Per-point flags of Umbrellas::flags.
 enum PointFlag : std::uint8_t {
   kTrusted = 1,        // the canonical Gabriel triangle t_G(p) passed the trust test (§4.4)
-  kBoundary = 2,       // p lies on a surface boundary: an umbrella boundary edge that no other
-                       // umbrella of p shares (after §4.5)
+  kBoundary = 2,       // p lies on a surface boundary (after §4.5): it has a boundary edge p–v
+                       // (no other umbrella of p shares v) that v confirms by having a boundary
+                       // edge too; or its Voronoi cell meets a boundary arc (a face behind the
+                       // arc is obtuse at p), as §3 defines the curves a point carries
   kMultiUmbrella = 4,  // p has two or more (partial) umbrellas: a sharp feature
 };
 
