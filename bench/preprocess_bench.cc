@@ -295,7 +295,7 @@ int main(int argc, char** argv) {
   // cpu_use: CPU seconds / (wall seconds x threads) of kNN + umbrellas; near 1 when the run had
   // its cores to itself.
   Table main_table({"shape", "n", "threads", "knn_s", "umbrellas_s", "pca_s", "total_s",
-                    "points_per_s", "umbrellas/knn", "cpu_use"},
+                    "points_per_s", "umbrellas/knn", "cpu_use", "boundary_pct"},
                    flags.markdown);
   Table baseline_table({"shape", "n", "threads", "nanoflann_input_order_s", "knn_s", "speedup"},
                        flags.markdown);
@@ -312,11 +312,15 @@ int main(int argc, char** argv) {
           const Timing knn_t =
               Best(flags.repeats, [&] { knn = ptsil::ComputeKnn(points, knn_options); });
           Timing umbrellas_t{0, 0};
+          double boundary_pct = 0;  // points flagged kBoundary; both shapes are closed surfaces
           if (umbrellas) {
             ptsil::UmbrellaOptions options;
             options.k = flags.k;
             options.threads = static_cast<int>(threads);
-            umbrellas_t = Best(flags.repeats, [&] { ptsil::BuildUmbrellas(points, knn, options); });
+            ptsil::Umbrellas built;
+            umbrellas_t =
+                Best(flags.repeats, [&] { built = ptsil::BuildUmbrellas(points, knn, options); });
+            boundary_pct = 100.0 * ptsil::ComputeStats(built).boundary / std::max(1L, n);
           }
           Timing pca_t{0, 0};
           if (flags.pca) {
@@ -326,11 +330,12 @@ int main(int argc, char** argv) {
           }
           const double total_s = knn_t.wall_s + umbrellas_t.wall_s;
           const double cpu_use = (knn_t.cpu_s + umbrellas_t.cpu_s) / (total_s * threads);
-          main_table.Add(
-              {shape, Count(n), std::to_string(threads), Fixed(knn_t.wall_s, 3),
-               umbrellas ? Fixed(umbrellas_t.wall_s, 3) : "-",
-               flags.pca ? Fixed(pca_t.wall_s, 3) : "-", Fixed(total_s, 3), Count(n / total_s),
-               umbrellas ? Fixed(umbrellas_t.wall_s / knn_t.wall_s, 2) : "-", Fixed(cpu_use, 2)});
+          main_table.Add({shape, Count(n), std::to_string(threads), Fixed(knn_t.wall_s, 3),
+                          umbrellas ? Fixed(umbrellas_t.wall_s, 3) : "-",
+                          flags.pca ? Fixed(pca_t.wall_s, 3) : "-", Fixed(total_s, 3),
+                          Count(n / total_s),
+                          umbrellas ? Fixed(umbrellas_t.wall_s / knn_t.wall_s, 2) : "-",
+                          Fixed(cpu_use, 2), umbrellas ? Fixed(boundary_pct, 2) : "-"});
           if (flags.baseline) {
             const Timing plain =
                 PlainNanoflann(points, flags.k, static_cast<int>(threads), flags.repeats);
