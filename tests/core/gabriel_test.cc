@@ -109,5 +109,42 @@ TEST(GabrielTest, CoincidentAndCollinearNeighboursAreSkipped) {
   EXPECT_FALSE(CanonicalGabrielTriangle(line, 0, ln.data(), 3).valid);
 }
 
+// A t_G whose plane few neighbours lie near (the sliver of mesh-vertex rows, where u sits beside
+// q and [p, q, u] stands across the surface): the reference plane is the neighbours' plane.
+TEST(GabrielTest, ReferencePlaneReplacesAPoorlySupportedTriangleByTheSurfacePlane) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> c(-1, 1);
+  const Eigen::Vector3d surface = Eigen::Vector3d(0.2, -0.1, 1).normalized();
+  const Eigen::Vector3d e1 = surface.cross(Eigen::Vector3d::UnitX()).normalized();
+  const Eigen::Vector3d e2 = surface.cross(e1);
+  Points around;
+  for (int i = 0; i < 16; ++i)
+    around.push_back(c(rng) * e1 + c(rng) * e2 + 0.02 * c(rng) * surface);
+  const Neighbourhood h = Sorted(around);
+  GabrielTriangle sliver;
+  sliver.valid = true;
+  sliver.normal = e1;  // a plane standing across the surface
+  ASSERT_FALSE(IsTrustworthy(h.points, 0, h.nbrs.data(), 16, sliver.normal, kPi / 6));
+  const Eigen::Vector3d n =
+      ReferencePlane(h.points, 0, h.nbrs.data(), 16, sliver, kPi / 6 - kPi / 18);
+  EXPECT_GT(std::abs(n.dot(surface)), std::cos(10 * kPi / 180));
+  EXPECT_TRUE(IsTrustworthy(h.points, 0, h.nbrs.data(), 16, n, kPi / 6));
+}
+
+TEST(GabrielTest, ReferencePlaneKeepsAWellSupportedGabrielTriangle) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> c(-1, 1);
+  Points around;
+  for (int i = 0; i < 16; ++i) around.emplace_back(c(rng), c(rng), 0.01 * c(rng));
+  const Neighbourhood h = Sorted(around);
+  const GabrielTriangle t = CanonicalGabrielTriangle(h.points, 0, h.nbrs.data(), 16);
+  ASSERT_TRUE(t.valid);
+  const Eigen::Vector3d n = ReferencePlane(h.points, 0, h.nbrs.data(), 16, t, kPi / 6 - kPi / 18);
+  EXPECT_GT(std::abs(n.z()), std::cos(5 * kPi / 180));
+  GabrielTriangle invalid;
+  EXPECT_EQ(ReferencePlane(h.points, 0, h.nbrs.data(), 16, invalid, kPi / 9),
+            Eigen::Vector3d::Zero());
+}
+
 }  // namespace
 }  // namespace ptsil

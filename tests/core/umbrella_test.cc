@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <random>
+#include <string>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -9,6 +10,8 @@
 
 #include "ptsil/error.h"
 #include "ptsil/knn.h"
+#include "ptsil/sgs.h"
+#include "ptsil/synthetic.h"
 
 namespace ptsil {
 namespace {
@@ -195,6 +198,48 @@ TEST(UmbrellaTest, BadOptionsAndCancellation) {
   } catch (const Error& e) {
     EXPECT_EQ(e.code(), ErrorCode::kCancelled);
   }
+}
+
+// Closed surfaces sampled uniformly at random have no boundary: r_tG is tiny wherever two samples
+// happen to be close, which used to open a third of all rings (the γ test against r_tG alone).
+TEST(UmbrellaTest, UniformRandomClosedSurfacesHaveAlmostNoBoundary) {
+  for (const std::string shape : {"sphere", "torus"}) {
+    SyntheticOptions o;
+    o.n = 20000;
+    o.sampling = Sampling::kUniform;
+    const SyntheticCloud c = MakeShape(shape, o);
+    const Umbrellas u = Build(c.points);
+    const UmbrellaStats s = ComputeStats(u);
+    EXPECT_LE(s.boundary, c.points.size() / 100) << shape;  // ≤ 1 %
+    EXPECT_LE(s.without_umbrella, c.points.size() / 1000) << shape;
+    std::size_t one_complete = 0;
+    for (std::size_t p = 0; p < u.num_points(); ++p)
+      one_complete += u.umbrella_count[p] == 1 && u.IsComplete(u.first_umbrella[p]);
+    EXPECT_GE(one_complete, c.points.size() * 99 / 100) << shape;
+  }
+}
+
+// A point whose Voronoi cell meets the boundary carries it (§3): on a uniform-random disk the
+// samples just inside the rim, behind two rim samples with an obtuse face, are flagged too; extra
+// flags stay within the 7 % of the true boundary points.
+TEST(UmbrellaTest, BoundaryFlagsFollowTheRimAndItsVoronoiNeighbours) {
+  SyntheticOptions o;
+  o.n = 8000;
+  o.sampling = Sampling::kUniform;
+  const SyntheticCloud c = MakeShape("disk", o);
+  const Umbrellas u = Build(c.points);
+  std::size_t truth = 0, found = 0, extra = 0, behind_rim = 0;
+  for (std::size_t p = 0; p < c.points.size(); ++p) {
+    const bool flagged = u.flags[p] & kBoundary;
+    const double r = c.points[p].head<2>().norm();
+    truth += c.boundary[p];
+    found += c.boundary[p] && flagged;
+    extra += flagged && !c.boundary[p];
+    behind_rim += flagged && r < 1 - 1e-9 && !HasBoundaryEdge(u, static_cast<PointId>(p));
+  }
+  EXPECT_GE(found, truth * 85 / 100);
+  EXPECT_LE(extra, truth * 7 / 100);
+  EXPECT_GT(behind_rim, 0u);  // flagged through the Voronoi rule, without a boundary edge
 }
 
 }  // namespace

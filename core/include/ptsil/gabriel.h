@@ -25,11 +25,11 @@ constexpr double kCoincidentFraction = 1e-9;
 GabrielTriangle CanonicalGabrielTriangle(const Points& points, PointId p, const PointId* nbrs,
                                          int k);
 
-/// The plane p's umbrella is first built on (§4.1), as a unit normal. t_G(p) is the paper's
-/// estimate, but on mesh vertices and anisotropic scans it is often a sliver: u sits next to q
-/// (∠puq is then close to its bound of 90°), and the plane of [p, q, u] follows the curvature of
-/// the sample row through p and q rather than the surface (89° median normal error on rows of
-/// samples around a cylinder). So the normals of t_G and of every well-shaped triangle
+/// A fallback for the plane p's umbrella is first built on (§4.1), as a unit normal, used when
+/// t_G(p) fails the trust test. On mesh vertices and anisotropic scans t_G is often a sliver: u
+/// sits next to q (∠puq is then close to its bound of 90°), and the plane of [p, q, u] follows the
+/// curvature of the sample row through p and q rather than the surface (89° median normal error
+/// on rows of samples around a cylinder). The normals of t_G and of every well-shaped triangle
 /// [p, q_i, q_j] on p's `candidates` nearest neighbours (angle at p within [30°, 150°]) compete,
 /// and the one with the most neighbours of Q_k(p) within `angle` of its plane wins; t_G wins ties.
 /// Returns t_G's normal when `tg` is invalid or nothing beats it.
