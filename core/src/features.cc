@@ -3,51 +3,256 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <limits>
 #include <utility>
 
 #include "ptsil/parallel.h"
 
 namespace ptsil {
+namespace {
 
-float FeatureWeight(const Points& points, const Umbrellas& umbrellas, PointId p) {
-  // Faces of p keyed by the two neighbours they touch: faces sharing a key share edge p–key.
-  struct Touch {
+// sin of the smallest angle a face must have for its plane to count in a dihedral (15°).
+constexpr double kWellShapedSin = 0.25881904510252074;
+
+// The umbrellas renumbered in their (spatial) storage order, so that neighbours' data is close in
+// memory: point r of this numbering owns umbrellas first[r] .. end[r] (points without umbrellas
+// come last, in id order); rings hold these numbers.
+struct Local {
+  std::vector<PointId> id;                // per local number: the point id
+  std::vector<std::uint32_t> first, end;  // per local number
+  std::vector<Eigen::Vector3d> points;    // per local number
+  std::vector<PointId> owner;             // Umbrellas::owner in local numbers
+  std::vector<PointId> ring;              // Umbrellas::ring in local numbers
+  std::vector<Eigen::Vector3d> normals;   // per umbrella: the unit area-weighted mean of its face
+                                          // normals (slivers weigh little); zero without area
+  std::vector<std::uint32_t> held_begin;  // per local number r: the umbrellas whose ring holds r,
+  std::vector<std::uint32_t> held;        // ascending (an owner's umbrellas are adjacent)
+};
+
+Local Renumber(const Points& points, const Umbrellas& umbrellas, int threads) {
+  const std::size_t n = umbrellas.num_points(), nu = umbrellas.num_umbrellas();
+  Local l;
+  constexpr PointId kNone = std::numeric_limits<PointId>::max();
+  std::vector<PointId> local(n, kNone);
+  l.id.reserve(n);
+  l.first.reserve(n);
+  l.end.reserve(n);
+  for (std::size_t u = 0; u < nu; ++u) {
+    const PointId p = umbrellas.owner[u];
+    if (umbrellas.first_umbrella[p] != u) continue;
+    local[p] = static_cast<PointId>(l.id.size());
+    l.id.push_back(p);
+    l.first.push_back(static_cast<std::uint32_t>(u));
+    l.end.push_back(static_cast<std::uint32_t>(u + umbrellas.umbrella_count[p]));
+  }
+  for (PointId p = 0; p < n; ++p) {
+    if (local[p] != kNone) continue;
+    local[p] = static_cast<PointId>(l.id.size());
+    l.id.push_back(p);
+    l.first.push_back(static_cast<std::uint32_t>(nu));
+    l.end.push_back(static_cast<std::uint32_t>(nu));
+  }
+  l.points.resize(n);
+  ParallelFor(n, threads, 8192, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t r = begin; r < end; ++r) l.points[r] = points[l.id[r]];
+  });
+  l.ring.resize(umbrellas.ring.size());
+  ParallelFor(l.ring.size(), threads, 16384, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t j = begin; j < end; ++j) l.ring[j] = local[umbrellas.ring[j]];
+  });
+  l.owner.resize(nu);
+  ParallelFor(nu, threads, 16384, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t u = begin; u < end; ++u) l.owner[u] = local[umbrellas.owner[u]];
+  });
+  l.normals.assign(nu, Eigen::Vector3d::Zero());
+  ParallelFor(nu, threads, 4096, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t u = begin; u < end; ++u) {
+      const std::uint32_t b = umbrellas.ring_begin[u], m = umbrellas.ring_begin[u + 1] - b;
+      const Eigen::Vector3d& o = l.points[local[umbrellas.owner[u]]];
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (std::uint32_t j = 0; j < m; ++j) {
+        if (umbrellas.open[b + j]) continue;
+        sum += (l.points[l.ring[b + j]] - o).cross(l.points[l.ring[b + (j + 1) % m]] - o);
+      }
+      const double len = sum.norm();
+      if (len > 0) l.normals[u] = sum / len;
+    }
+  });
+  l.held_begin.assign(n + 1, 0);
+  for (PointId q : l.ring) ++l.held_begin[q + 1];
+  for (std::size_t r = 0; r < n; ++r) l.held_begin[r + 1] += l.held_begin[r];
+  l.held.resize(l.ring.size());
+  std::vector<std::uint32_t> next(l.held_begin.begin(), l.held_begin.end() - 1);
+  for (std::size_t u = 0; u < nu; ++u) {
+    for (std::uint32_t j = umbrellas.ring_begin[u]; j < umbrellas.ring_begin[u + 1]; ++j) {
+      l.held[next[l.ring[j]]++] = static_cast<std::uint32_t>(u);
+    }
+  }
+  return l;
+}
+
+// The two smallest |cos| seen, i.e. the two largest unoriented angles.
+struct TwoLargest {
+  double first = 1, second = 1;
+  void Add(double c) {
+    if (c < first) {
+      second = first;
+      first = c;
+    } else if (c < second) {
+      second = c;
+    }
+  }
+};
+
+bool Holds(const Umbrellas& umbrellas, const Local& l, std::uint32_t u, PointId q) {
+  for (std::uint32_t j = umbrellas.ring_begin[u]; j < umbrellas.ring_begin[u + 1]; ++j) {
+    if (l.ring[j] == q) return true;
+  }
+  return false;
+}
+
+// Largest |cos| between an umbrella of `own` (or any of p's when empty) and one of q's holding p
+// (or any of q's when none does); negative when no pair has two normals.
+double LinkCos(const Umbrellas& umbrellas, const Local& l, PointId p, const std::uint32_t* own,
+               std::size_t own_count, PointId q) {
+  std::uint32_t other[256];
+  std::size_t other_count = 0;
+  for (std::uint32_t u = l.first[q]; u < l.end[q]; ++u) {
+    if (Holds(umbrellas, l, u, p)) other[other_count++] = u;
+  }
+  if (other_count == 0) {
+    for (std::uint32_t u = l.first[q]; u < l.end[q]; ++u) other[other_count++] = u;
+  }
+  const std::size_t count = own_count == 0 ? l.end[p] - l.first[p] : own_count;
+  double best = -1;
+  for (std::size_t i = 0; i < count; ++i) {
+    const Eigen::Vector3d& a = l.normals[own_count == 0 ? l.first[p] + i : own[i]];
+    if (a.isZero()) continue;
+    for (std::size_t j = 0; j < other_count; ++j) {
+      const Eigen::Vector3d& b = l.normals[other[j]];
+      if (!b.isZero()) best = std::max(best, std::abs(a.dot(b)));
+    }
+  }
+  return best;
+}
+
+// Unit normal of face (o, a, b), or zero when it is degenerate or not well shaped.
+Eigen::Vector3d WellShapedNormal(const Eigen::Vector3d& o, const Eigen::Vector3d& a,
+                                 const Eigen::Vector3d& b) {
+  const Eigen::Vector3d e1 = a - o, e2 = b - o;
+  const Eigen::Vector3d n = e1.cross(e2);
+  const double len = n.norm();
+  // The smallest angle is opposite the shortest edge: its sine is |n| / (product of the others).
+  double sq[3] = {e1.squaredNorm(), e2.squaredNorm(), (b - a).squaredNorm()};
+  std::sort(sq, sq + 3);
+  if (len == 0 || len < kWellShapedSin * std::sqrt(sq[1] * sq[2])) return Eigen::Vector3d::Zero();
+  return n / len;
+}
+
+// Reused per thread.
+struct Scratch {
+  std::vector<std::pair<PointId, std::uint32_t>> ring;  // (q, umbrella of p holding q)
+  std::vector<std::uint32_t> own;
+  std::vector<Eigen::Vector3d> faces;  // per slot of one umbrella: WellShapedNormal or zero
+  struct End {
     PointId q;
     Eigen::Vector3d normal;
   };
-  std::vector<Touch> touches;
-  const std::size_t first = umbrellas.first_umbrella[p];
-  for (std::size_t u = first; u < first + umbrellas.umbrella_count[p]; ++u) {
-    ForEachFace(umbrellas, u, [&](PointId o, PointId a, PointId b) {
-      const Eigen::Vector3d n = (points[a] - points[o]).cross(points[b] - points[o]);
-      const double len = n.norm();
-      if (len == 0) return;  // a degenerate face has no plane
-      touches.push_back({a, n / len});
-      touches.push_back({b, n / len});
-    });
+  std::vector<End> ends;  // faces at the boundary edges of p's partial umbrellas
+};
+
+// The weight of local point p, which has umbrellas.
+float Weight(const Umbrellas& umbrellas, const Local& l, PointId p, Scratch* s) {
+  const std::uint32_t first = l.first[p], last = l.end[p];
+  double multi_cos = 1;  // the angle between p's partial umbrellas
+  for (std::uint32_t a = first; a < last; ++a) {
+    for (std::uint32_t b = a + 1; b < last; ++b) {
+      if (l.normals[a].isZero() || l.normals[b].isZero()) continue;
+      multi_cos = std::min(multi_cos, std::abs(l.normals[a].dot(l.normals[b])));
+    }
   }
-  std::sort(touches.begin(), touches.end(),
-            [](const Touch& x, const Touch& y) { return x.q < y.q; });
-  double best_cos = 1;
-  for (std::size_t i = 0; i < touches.size();) {
-    std::size_t j = i;
-    while (j < touches.size() && touches[j].q == touches[i].q) ++j;
-    for (std::size_t x = i; x < j; ++x) {
-      for (std::size_t y = x + 1; y < j; ++y) {
-        best_cos = std::min(best_cos, std::abs(touches[x].normal.dot(touches[y].normal)));
+  TwoLargest edges;
+
+  // Links p–q with q in a ring of p.
+  s->ring.clear();
+  for (std::uint32_t u = first; u < last; ++u) {
+    for (std::uint32_t j = umbrellas.ring_begin[u]; j < umbrellas.ring_begin[u + 1]; ++j) {
+      s->ring.emplace_back(l.ring[j], u);
+    }
+  }
+  if (last - first > 1) std::sort(s->ring.begin(), s->ring.end());
+  for (std::size_t i = 0; i < s->ring.size();) {
+    const PointId q = s->ring[i].first;
+    s->own.clear();
+    for (; i < s->ring.size() && s->ring[i].first == q; ++i) s->own.push_back(s->ring[i].second);
+    if (q == p || l.first[q] == l.end[q]) continue;
+    const double c = LinkCos(umbrellas, l, p, s->own.data(), s->own.size(), q);
+    if (c >= 0) edges.Add(c);
+  }
+  // Links p–q with p in a ring of q but q in no ring of p.
+  for (std::uint32_t i = l.held_begin[p]; i < l.held_begin[p + 1];) {
+    const PointId q = l.owner[l.held[i]];
+    while (i < l.held_begin[p + 1] && l.owner[l.held[i]] == q) ++i;
+    if (q == p) continue;
+    bool reciprocal = false;
+    for (const auto& e : s->ring) reciprocal = reciprocal || e.first == q;
+    if (reciprocal) continue;
+    const double c = LinkCos(umbrellas, l, p, nullptr, 0, q);
+    if (c >= 0) edges.Add(c);
+  }
+
+  // Dihedral angles at the radial edges of p between well-shaped faces: consecutive slots of an
+  // umbrella, and boundary slots of two partial umbrellas at the same neighbour.
+  s->ends.clear();
+  for (std::uint32_t u = first; u < last; ++u) {
+    const std::uint32_t begin = umbrellas.ring_begin[u], m = umbrellas.ring_begin[u + 1] - begin;
+    s->faces.assign(m, Eigen::Vector3d::Zero());
+    for (std::uint32_t j = 0; j < m; ++j) {
+      if (umbrellas.open[begin + j]) continue;
+      s->faces[j] = WellShapedNormal(l.points[p], l.points[l.ring[begin + j]],
+                                     l.points[l.ring[begin + (j + 1) % m]]);
+    }
+    for (std::uint32_t j = 0; j < m; ++j) {  // radial edge p–ring[j] between slots j − 1 and j
+      const std::uint32_t prev = (j + m - 1) % m;
+      const bool open_prev = umbrellas.open[begin + prev] != 0;
+      const bool open_next = umbrellas.open[begin + j] != 0;
+      if (!open_prev && !open_next) {
+        if (m > 2 && !s->faces[prev].isZero() && !s->faces[j].isZero()) {
+          edges.Add(std::abs(s->faces[prev].dot(s->faces[j])));
+        }
+      } else if (last - first > 1 && open_prev != open_next) {
+        const Eigen::Vector3d& n = open_prev ? s->faces[j] : s->faces[prev];
+        if (!n.isZero()) s->ends.push_back({l.ring[begin + j], n});
       }
     }
-    i = j;
   }
+  for (std::size_t a = 0; a < s->ends.size(); ++a) {
+    double c = 2;  // the largest angle to a later boundary face at this edge
+    for (std::size_t b = a + 1; b < s->ends.size(); ++b) {
+      if (s->ends[b].q == s->ends[a].q) {
+        c = std::min(c, std::abs(s->ends[a].normal.dot(s->ends[b].normal)));
+      }
+    }
+    if (c <= 1) edges.Add(c);
+  }
+
+  // The largest edge angle confirmed by a second one.
+  const double best_cos = std::min(multi_cos, edges.second);
   const double angle = std::acos(std::clamp(best_cos, 0.0, 1.0));
   return static_cast<float>(std::clamp(angle / (kPi / 2), 0.0, 1.0));
 }
 
+}  // namespace
+
 std::vector<float> FeatureWeights(const Points& points, const Umbrellas& umbrellas, int threads) {
+  const Local l = Renumber(points, umbrellas, threads);
   std::vector<float> w(umbrellas.num_points(), 0.0f);
   ParallelFor(w.size(), threads, 2048, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) {
-      w[i] = FeatureWeight(points, umbrellas, static_cast<PointId>(i));
+    Scratch scratch;
+    for (std::size_t r = begin; r < end; ++r) {
+      if (l.first[r] == l.end[r]) continue;  // no umbrella: 0
+      w[l.id[r]] = Weight(umbrellas, l, static_cast<PointId>(r), &scratch);
     }
   });
   return w;

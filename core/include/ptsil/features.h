@@ -9,14 +9,21 @@
 
 namespace ptsil {
 
-/// Per point, in [0, 1]: the largest unoriented dihedral angle acos|n_i·n_j| between two faces of
-/// its umbrellas that share a radial edge p–q (adjacent faces of one umbrella, and faces of
-/// different umbrellas of p meeting at q), divided by π/2. 0 on flat umbrellas and for points
-/// without umbrellas or with a single face. View-independent; computed on `threads` threads.
+/// Per point, in [0, 1]: the paper's ESOD weight (§5), an unoriented angle acos|n_i·n_j| divided
+/// by π/2, made robust to badly shaped umbrellas. Each umbrella's normal is the unit
+/// area-weighted mean of its face normals. A point's weight is the largest of
+///  - the angle between two of its partial umbrellas (a crease by construction), and
+///  - the second-largest edge angle of the point, over two kinds of edge angle:
+///    * per link p–q (q in a ring of p, or p in a ring of q): the angle between the umbrella of p
+///      holding q and the umbrella of q holding p (the most parallel pair when either holds
+///      several; when one side does not hold the other, any of that side's umbrellas), and
+///    * per radial edge p–q: the largest dihedral angle between faces of p's umbrellas that share
+///      it, counting only well-shaped faces (smallest angle ≥ 15°: slivers on anisotropic rings
+///      have arbitrary normals).
+/// The second-largest rather than the largest, so that one bad face or neighbour does not set the
+/// weight: an angle counts when a second edge confirms it. 0 on flat umbrellas and for points
+/// without umbrellas. View-independent; identical for any `threads` (0 = all cores).
 std::vector<float> FeatureWeights(const Points& points, const Umbrellas& umbrellas,
                                   int threads = 0);
-
-/// FeatureWeights for one point.
-float FeatureWeight(const Points& points, const Umbrellas& umbrellas, PointId p);
 
 }  // namespace ptsil
