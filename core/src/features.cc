@@ -65,7 +65,7 @@ Local Renumber(const Points& points, const Umbrellas& umbrellas, int threads) {
   ParallelFor(nu, threads, 16384, [&](std::size_t begin, std::size_t end) {
     for (std::size_t u = begin; u < end; ++u) l.owner[u] = local[umbrellas.owner[u]];
   });
-  l.normals.assign(nu, Eigen::Vector3d::Zero());
+  l.normals.resize(nu);
   ParallelFor(nu, threads, 4096, [&](std::size_t begin, std::size_t end) {
     for (std::size_t u = begin; u < end; ++u) {
       const std::uint32_t b = umbrellas.ring_begin[u], m = umbrellas.ring_begin[u + 1] - b;
@@ -76,7 +76,7 @@ Local Renumber(const Points& points, const Umbrellas& umbrellas, int threads) {
         sum += (l.points[l.ring[b + j]] - o).cross(l.points[l.ring[b + (j + 1) % m]] - o);
       }
       const double len = sum.norm();
-      if (len > 0) l.normals[u] = sum / len;
+      l.normals[u] = len > 0 ? Eigen::Vector3d(sum / len) : Eigen::Vector3d::Zero();
     }
   });
   l.held_begin.assign(n + 1, 0);
@@ -142,12 +142,15 @@ Eigen::Vector3d WellShapedNormal(const Eigen::Vector3d& o, const Eigen::Vector3d
                                  const Eigen::Vector3d& b) {
   const Eigen::Vector3d e1 = a - o, e2 = b - o;
   const Eigen::Vector3d n = e1.cross(e2);
-  const double len = n.norm();
-  // The smallest angle is opposite the shortest edge: its sine is |n| / (product of the others).
-  double sq[3] = {e1.squaredNorm(), e2.squaredNorm(), (b - a).squaredNorm()};
-  std::sort(sq, sq + 3);
-  if (len == 0 || len < kWellShapedSin * std::sqrt(sq[1] * sq[2])) return Eigen::Vector3d::Zero();
-  return n / len;
+  const double len2 = n.squaredNorm();
+  // The smallest angle is opposite the shortest edge: its sine is |n| over the product of the two
+  // longer edges, so it is well shaped iff |n|²·shortest² ≥ sin²·(product of all three)².
+  const double l1 = e1.squaredNorm(), l2 = e2.squaredNorm(), l3 = (b - a).squaredNorm();
+  const double shortest = std::min({l1, l2, l3});
+  if (len2 == 0 || len2 * shortest < kWellShapedSin * kWellShapedSin * l1 * l2 * l3) {
+    return Eigen::Vector3d::Zero();
+  }
+  return n / std::sqrt(len2);
 }
 
 // Reused per thread.
