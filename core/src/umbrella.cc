@@ -18,10 +18,11 @@ namespace {
 
 constexpr int kMaxUmbrellas = 3;     // a manifold point lies on at most three smooth patches here
 constexpr std::size_t kGrain = 512;  // points per block of work, in spatial order
-// Pass 1 rebuilds a ring on its own normal at most this often, until the normal moves less than
-// acos(kRefineConverged) (0.5°).
-constexpr int kRefineRounds = 3;
-constexpr double kRefineConverged = 0.99996192306;
+// Pass 1 rebuilds a ring on its own normal at most this often, when that normal is more than
+// acos(kRefineConverged) (2°) from the plane the ring was built on; more rounds or a 0.5° limit
+// changed no figure of the synthetic suite or the real meshes, only the time.
+constexpr int kRefineRounds = 1;
+constexpr double kRefineConverged = 0.99939082702;
 
 // A point's umbrellas while a pass builds them.
 struct LocalUmbrellas {
@@ -225,21 +226,28 @@ class Builder {
       const PointId* row = knn_.Row(q);
       return std::find(row, row + k_, p) != row + k_;
     };
+    // Which kNN entries q → p are one-sided (p does not list q), in parallel; then a counting
+    // sort by p, in q order so that the lists do not depend on threads.
+    std::vector<std::uint8_t> one_sided(n * k_);
+    ParallelFor(n, o_.threads, 4096, [&](std::size_t b, std::size_t e) {
+      for (std::size_t q = b; q < e; ++q) {
+        const PointId* row = knn_.Row(static_cast<PointId>(q));
+        for (int i = 0; i < k_; ++i)
+          one_sided[q * k_ + i] = !row_has(row[i], static_cast<PointId>(q));
+      }
+    });
     rknn_begin_.assign(n + 1, 0);
     for (std::size_t q = 0; q < n; ++q) {
-      for (int i = 0; i < k_; ++i) {
-        const PointId p = knn_.Row(static_cast<PointId>(q))[i];
-        if (!row_has(p, static_cast<PointId>(q))) ++rknn_begin_[p + 1];
-      }
+      const PointId* row = knn_.Row(static_cast<PointId>(q));
+      for (int i = 0; i < k_; ++i) rknn_begin_[row[i] + 1] += one_sided[q * k_ + i];
     }
     for (std::size_t p = 0; p < n; ++p) rknn_begin_[p + 1] += rknn_begin_[p];
     rknn_.resize(rknn_begin_[n]);
     std::vector<std::uint32_t> fill(rknn_begin_.begin(), rknn_begin_.end() - 1);
     for (std::size_t q = 0; q < n; ++q) {
-      for (int i = 0; i < k_; ++i) {
-        const PointId p = knn_.Row(static_cast<PointId>(q))[i];
-        if (!row_has(p, static_cast<PointId>(q))) rknn_[fill[p]++] = static_cast<PointId>(q);
-      }
+      const PointId* row = knn_.Row(static_cast<PointId>(q));
+      for (int i = 0; i < k_; ++i)
+        if (one_sided[q * k_ + i]) rknn_[fill[row[i]]++] = static_cast<PointId>(q);
     }
   }
 
