@@ -105,9 +105,10 @@ class Fan {
            (f.dot(normal_) > cos_omega * len || OnOnePatch(f / len, from, to, cos_omega));
   }
   // Whether face (p, ids[a], ids[b]) with unit normal f lies on one smooth patch by the normals
-  // its three vertices estimated for themselves: f is within ω of their mean. Curvature tilts such
-  // a face away from p's plane along with its vertices' normals; a face spanning a crease or two
-  // sheets departs from them.
+  // its three vertices estimated for themselves: they agree pairwise within ω, f is within ω of
+  // their mean, and the face is no larger than the γ bound. Curvature tilts such a face away from
+  // p's plane along with its vertices' normals; a face spanning a crease departs from them, and
+  // one spanning two close sheets is large.
   bool OnOnePatch(const Eigen::Vector3d& f, int a, int b, double cos_omega) const {
     if (!estimates_ || f.dot(normal_) <= 0) return false;  // a fold-over never passes
     // Unoriented estimates, oriented here along the reference normal.
@@ -338,7 +339,9 @@ Onering BuildOnering(const Points& points, PointId p, const PointId* candidates,
   // The scale of the γ test: r_tG, or the median circumradius of the ring's faces when larger.
   // r_tG is set by p's nearest neighbour alone, so wherever two samples happen to be close
   // (uniform-random clouds) or sampling is anisotropic (mesh vertices along feature lines), every
-  // ordinary face exceeds γ·r_tG; a hole's face still stands out against the median.
+  // ordinary face exceeds γ·r_tG; a hole's face still stands out against the median. Faces
+  // tilted beyond ω/2 from the reference plane keep the plain γ·r_tG bound: those span a crease
+  // or two sheets more often than they lie on a smooth patch.
   const double max_radius = options.gamma * std::max(r_tg, MedianFaceCircumradius(fan));
   const double cos_half = std::cos(options.omega / 2);
   for (int j = 0; j < fan.size(); ++j) {

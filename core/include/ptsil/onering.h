@@ -40,12 +40,14 @@ int FilterNeighbours(const Points& points, PointId p, const PointId* nbrs, int k
 
 /// BuildOnering of Figure 5 (§4.2–4.3) on already filtered candidates: sort counter-clockwise in
 /// the plane of `normal`; mark convex (angular gap > π) and concave (angle at p > φ) boundaries;
-/// remove triangles whose normals are beyond ω from `normal` (unless the merged triangle would
-/// fail too; boundary edges stay); extrinsic Delaunay flips (q_i leaves when the two angles
-/// opposite p–q_i sum to more than π; boundary edges never flip; new concave boundaries are
-/// marked); boundary at triangles with r_t > γ·r_tG and its enlargement (samples left between two
-/// open slots are dropped). Keeps the largest contiguous fan. Returns an empty ring if no face is
-/// left.
+/// extrinsic Delaunay flips (q_i leaves when the two angles opposite p–q_i sum to more than π;
+/// boundary edges never flip; new concave boundaries are marked); then remove triangles whose
+/// normals are beyond ω from `normal` (unless the merged triangle would fail too; boundary edges
+/// stay) and flip again; boundary at triangles with r_t > γ·max(r_tG, median face circumradius),
+/// or > γ·r_tG when tilted beyond ω/2, and its enlargement (samples left between two open slots
+/// are dropped). Keeps the largest contiguous fan. Returns an empty ring if no face is left. The
+/// order of flips and removal and the γ scale differ from the paper's (README, "What real
+/// sampling needed").
 ///
 /// With `estimates` (a unit normal per point id, zero where unknown), triangle removal spares a
 /// face whose three vertices' normals agree with each other and with the face within ω: on coarse
