@@ -32,7 +32,8 @@ void ValidateOptions(const UmbrellaOptions& options);
 
 /// Per-point flags of Umbrellas::flags.
 enum PointFlag : std::uint8_t {
-  kTrusted = 1,        // the canonical Gabriel triangle t_G(p) passed the trust test (§4.4)
+  kTrusted = 1,        // t_G(p), or the reference plane that replaces a failing one
+                       // (ReferencePlane, gabriel.h), passed the trust test (§4.4)
   kBoundary = 2,       // p lies on a surface boundary (after §4.5): it has a boundary edge p–v
                        // (no other umbrella of p shares v) that v confirms by having a boundary
                        // edge too; or its Voronoi cell meets a boundary arc (a face behind the
