@@ -134,7 +134,7 @@ struct Run {
   Figures figures;
 };
 
-const char* SamplingName(Sampling s) { return s == Sampling::kUniform ? "uniform" : "blue"; }
+const char* SamplingName(Sampling s) { return SamplingShortName(s); }
 
 Figures Evaluate(const std::string& shape, Sampling sampling, std::size_t n) {
   SyntheticOptions o;
@@ -193,7 +193,7 @@ void PrintTable(const std::string& shape, const std::vector<Run>& runs) {
 
 std::vector<Run> RunShape(const std::string& shape) {
   std::vector<Run> runs;
-  for (Sampling s : {Sampling::kBlueNoise, Sampling::kUniform}) {
+  for (Sampling s : {Sampling::kBlueNoise, Sampling::kDensityGradient, Sampling::kUniform}) {
     for (std::size_t n : kDensities) runs.push_back({s, n, Evaluate(shape, s, n)});
   }
   PrintTable(shape, runs);
@@ -204,7 +204,7 @@ std::string Label(const std::string& shape, const Run& r) {
   return shape + " " + SamplingName(r.sampling) + " n=" + std::to_string(r.n);
 }
 
-// ---- The issue's thresholds, for the blue-noise clouds.
+// ---- The issue's thresholds, for the blue-noise and density-gradient clouds.
 
 void ExpectClosedSmooth(const std::string& shape, const Run& r) {
   const Figures& f = r.figures;
@@ -349,7 +349,8 @@ using Check = void (*)(const std::string&, const Run&);
 
 void RunAndCheck(const std::string& shape, Check check, const std::vector<Metric>& metrics) {
   for (const Run& r : RunShape(shape)) {
-    if (r.sampling == Sampling::kBlueNoise) {
+    // The 4x density gradient is held to the blue-noise thresholds (issue 10, item 5).
+    if (r.sampling == Sampling::kBlueNoise || r.sampling == Sampling::kDensityGradient) {
       check(shape, r);
     } else {
       ExpectNoWorseThanRecorded(shape, r, metrics);
