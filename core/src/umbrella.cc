@@ -58,16 +58,20 @@ bool IsEnd(const Onering& r, PointId v) {
   return !r.IsComplete() && r.size >= 2 && (r.ids[0] == v || r.ids[r.size - 1] == v);
 }
 
+// Whether umbrella `a` of l has v as an open end: a boundary vertex no other umbrella shares.
+bool IsOpenEndOf(const LocalUmbrellas& l, int a, PointId v) {
+  if (!IsEnd(l.rings[a], v)) return false;
+  for (int b = 0; b < l.count; ++b)
+    if (b != a && IsEnd(l.rings[b], v)) return false;
+  return true;
+}
+
 // An open boundary: a boundary vertex of one umbrella that no other umbrella of p shares.
 bool HasOpenBoundary(const LocalUmbrellas& l) {
   for (int a = 0; a < l.count; ++a) {
     const Onering& r = l.rings[a];
     if (r.IsComplete()) continue;
-    for (PointId v : {r.ids[0], r.ids[r.size - 1]}) {
-      bool matched = false;
-      for (int b = 0; b < l.count && !matched; ++b) matched = b != a && IsEnd(l.rings[b], v);
-      if (!matched) return true;
-    }
+    if (IsOpenEndOf(l, a, r.ids[0]) || IsOpenEndOf(l, a, r.ids[r.size - 1])) return true;
   }
   return false;
 }
@@ -430,7 +434,7 @@ class Builder {
         const Onering& r = l.rings[a];
         if (r.IsComplete()) continue;
         for (PointId v : {r.ids[0], r.ids[r.size - 1]}) {
-          if (IsOpenEnd(l, a, v) && incoming_[v] < 255) ++incoming_[v];
+          if (IsOpenEndOf(l, a, v) && incoming_[v] < 255) ++incoming_[v];
         }
       }
     }
@@ -643,13 +647,8 @@ class Builder {
     LocalUmbrellas l;
     Load(s, q, l);
     for (int a = 0; a < l.count; ++a)
-      if (IsEnd(l.rings[a], p) && IsOpenEnd(l, a, p)) return true;
+      if (IsOpenEndOf(l, a, p)) return true;
     return false;
-  }
-  static bool IsOpenEnd(const LocalUmbrellas& l, int a, PointId v) {
-    for (int b = 0; b < l.count; ++b)
-      if (b != a && IsEnd(l.rings[b], v)) return false;
-    return true;
   }
   // A partial umbrella whose boundary vertices do not have p on their boundaries in turn.
   bool IsSpurious(const Stage& s, PointId p, const Onering& ring) const {
@@ -717,14 +716,6 @@ UmbrellaStats ComputeStats(const Umbrellas& u) {
 
 namespace {
 
-// Whether umbrella `a` of l has v as an open end: a boundary vertex no other umbrella shares.
-bool IsOpenEndOf(const LocalUmbrellas& l, int a, PointId v) {
-  if (!IsEnd(l.rings[a], v)) return false;
-  for (int b = 0; b < l.count; ++b)
-    if (b != a && IsEnd(l.rings[b], v)) return false;
-  return true;
-}
-
 // Whether a point (umbrellas l) has a boundary edge p–v that v confirms by lying on a boundary
 // too (v has an open end of its own). A gap that the neighbours across it do not see is a
 // sampling artefact of p alone, and p does not lie on a surface boundary. (Requiring v to have p
@@ -737,11 +728,7 @@ bool HasConfirmedBoundary(const Stage& s, const LocalUmbrellas& l) {
     for (PointId v : {r.ids[0], r.ids[r.size - 1]}) {
       if (!IsOpenEndOf(l, a, v) || s.u.umbrella_count[v] == 0) continue;
       Load(s, v, m);
-      for (int b = 0; b < m.count; ++b) {
-        const Onering& rv = m.rings[b];
-        if (rv.IsComplete() || rv.size < 2) continue;
-        if (IsOpenEndOf(m, b, rv.ids[0]) || IsOpenEndOf(m, b, rv.ids[rv.size - 1])) return true;
-      }
+      if (HasOpenBoundary(m)) return true;
     }
   }
   return false;

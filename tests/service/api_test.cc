@@ -24,34 +24,11 @@ std::string MessageOf(const std::function<void()>& f) {
   return "";
 }
 
-class ApiTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    points_ = new Points(SmallTorus());
-    truth_ = new std::shared_ptr<const SilhouetteEngine>(LocalEngine(*points_));
-  }
-  static void TearDownTestSuite() {
-    delete truth_;
-    delete points_;
-  }
-  void SetUp() override {
-    dir_ = std::make_unique<TempDir>("api");
-    server_ = std::make_unique<TestServer>(TestOptions(dir_->path()));
-  }
-  std::unique_ptr<v1::Silhouettes::Stub> Stub() {
-    return v1::Silhouettes::NewStub(
-        grpc::CreateChannel(server_->target, grpc::InsecureChannelCredentials()));
-  }
-  Client& client() { return *server_->client; }
-  const SilhouetteEngine& truth() { return **truth_; }
-
-  static Points* points_;
-  static std::shared_ptr<const SilhouetteEngine>* truth_;
-  std::unique_ptr<TempDir> dir_;
-  std::unique_ptr<TestServer> server_;
+class ApiTest : public ServerWithTruthTest<ApiTest> {
+ public:
+  static Points MakePoints() { return SmallTorus(); }
+  static const char* DirName() { return "api"; }
 };
-Points* ApiTest::points_ = nullptr;
-std::shared_ptr<const SilhouetteEngine>* ApiTest::truth_ = nullptr;
 
 TEST_F(ApiTest, IngestReachesReadyWithStatistics) {
   const v1::Dataset d = IngestReady(client(), "torus", *points_);

@@ -17,38 +17,22 @@ namespace {
 constexpr BoundaryMode kModes[] = {BoundaryMode::kNone, BoundaryMode::kFrontFacing,
                                    BoundaryMode::kAlwaysOn};
 
-class BoundaryTest : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
+class BoundaryTest : public ServerWithTruthTest<BoundaryTest> {
+ public:
+  static Points MakePoints() {
     SyntheticOptions o;
     o.n = 2500;
     o.seed = 5;
-    points_ = new Points(MakeShape("hemisphere", o).points);
-    truth_ = new std::shared_ptr<const SilhouetteEngine>(LocalEngine(*points_));
+    return MakeShape("hemisphere", o).points;
   }
-  static void TearDownTestSuite() {
-    delete truth_;
-    delete points_;
-  }
+  static const char* DirName() { return "boundary"; }
+
+ protected:
   void SetUp() override {
-    dir_ = std::make_unique<TempDir>("boundary");
-    server_ = std::make_unique<TestServer>(TestOptions(dir_->path()));
+    ServerWithTruthTest::SetUp();
     IngestReady(client(), "half", *points_);
   }
-  std::unique_ptr<v1::Silhouettes::Stub> Stub() {
-    return v1::Silhouettes::NewStub(
-        grpc::CreateChannel(server_->target, grpc::InsecureChannelCredentials()));
-  }
-  Client& client() { return *server_->client; }
-  const SilhouetteEngine& truth() { return **truth_; }
-
-  static Points* points_;
-  static std::shared_ptr<const SilhouetteEngine>* truth_;
-  std::unique_ptr<TempDir> dir_;
-  std::unique_ptr<TestServer> server_;
 };
-Points* BoundaryTest::points_ = nullptr;
-std::shared_ptr<const SilhouetteEngine>* BoundaryTest::truth_ = nullptr;
 
 v1::ViewRequest View(std::uint64_t seq, const Eigen::Vector3d& eye, BoundaryMode mode) {
   v1::ViewRequest r;

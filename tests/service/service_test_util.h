@@ -15,6 +15,7 @@
 #include <thread>
 #include <vector>
 
+#include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
 #include "ptsil/client.h"
@@ -22,6 +23,7 @@
 #include "ptsil/silhouette.h"
 #include "ptsil/synthetic.h"
 #include "ptsil/umbrella.h"
+#include "ptsil/v1/ptsil.grpc.pb.h"
 #include "server.h"
 
 namespace ptsil::testing {
@@ -117,5 +119,36 @@ inline v1::Dataset IngestReady(Client& client, const std::string& name, const Po
   EXPECT_EQ(d.state(), v1::DATASET_STATE_READY) << d.failure_reason();
   return d;
 }
+
+// A real server on 127.0.0.1 for each test and, for the whole suite, a cloud with its engine built
+// locally (the truth). `Suite` supplies `static Points MakePoints()` and `static const char*
+// DirName()` (the temporary data directory's prefix).
+template <typename Suite>
+class ServerWithTruthTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    points_ = std::make_unique<Points>(Suite::MakePoints());
+    truth_ = LocalEngine(*points_);
+  }
+  static void TearDownTestSuite() {
+    truth_.reset();
+    points_.reset();
+  }
+  void SetUp() override {
+    dir_ = std::make_unique<TempDir>(Suite::DirName());
+    server_ = std::make_unique<TestServer>(TestOptions(dir_->path()));
+  }
+  std::unique_ptr<v1::Silhouettes::Stub> Stub() {
+    return v1::Silhouettes::NewStub(
+        grpc::CreateChannel(server_->target, grpc::InsecureChannelCredentials()));
+  }
+  Client& client() { return *server_->client; }
+  const SilhouetteEngine& truth() { return *truth_; }
+
+  inline static std::unique_ptr<Points> points_;
+  inline static std::shared_ptr<const SilhouetteEngine> truth_;
+  std::unique_ptr<TempDir> dir_;
+  std::unique_ptr<TestServer> server_;
+};
 
 }  // namespace ptsil::testing
