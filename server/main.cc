@@ -8,6 +8,8 @@
 
 #include <spdlog/spdlog.h>
 
+#include "listen.h"
+#include "ptsil/error.h"
 #include "server.h"
 
 namespace {
@@ -17,8 +19,10 @@ constexpr char kUsage[] = R"(usage: ptsil-server [options]
 Serves silhouettes of point clouds over gRPC (service ptsil.v1.Silhouettes).
 
 options:
-  --listen HOST:PORT   address to listen on (default 127.0.0.1:50051; port 0 = any free port)
-  --data-dir DIR       where datasets are persisted (default ./ptsil-data)
+  --listen HOST:PORT   address to listen on (default 127.0.0.1:50051; port 0 = any free port;
+                       IPv6 as [::1]:PORT)
+  --data-dir DIR       where datasets are persisted (default ./ptsil-data); one server per
+                       directory (it holds DIR/ptsil.lock)
   --no-demo            do not generate the built-in dataset 'demo'
   --threads N          worker threads for preprocessing and streams (default 0 = all cores)
   --log-level LEVEL    trace, debug, info, warn, error, critical or off (default info)
@@ -46,6 +50,11 @@ int main(int argc, char** argv) {
       return 0;
     } else if (arg == "--listen") {
       options.listen = value();
+      try {
+        ptsil::server::ParseListenAddress(options.listen);
+      } catch (const ptsil::Error& e) {
+        UsageError(std::string("--listen: ") + e.what());
+      }
     } else if (arg == "--data-dir") {
       options.data_dir = value();
     } else if (arg == "--no-demo") {

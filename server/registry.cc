@@ -1,9 +1,14 @@
 #include "registry.h"
 
+#include <fcntl.h>
+#include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <filesystem>
 #include <system_error>
 
@@ -36,6 +41,43 @@ std::size_t ResidentBytes(const SilhouetteEngine& e) {
 std::mutex& PersistMutex() {
   static std::mutex mu;
   return mu;
+}
+
+// Opens and flocks <dir>/ptsil.lock, writing our pid into it; returns the descriptor. flock
+// locks are released by the kernel when the process dies, so a kill -9 never leaves it stale.
+int LockDataDir(const std::string& dir) {
+  const std::string path = (fs::path(dir) / kLockFileName).string();
+  // O_NOFOLLOW and O_NONBLOCK: neither a symlink nor a FIFO planted there can redirect or hang us.
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_NOFOLLOW | O_NONBLOCK | O_CLOEXEC, 0600);
+  if (fd < 0) {
+    throw Error(ErrorCode::kInternal,
+                "cannot open lock file " + path + ": " + std::strerror(errno));
+  }
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) {
+    ::close(fd);
+    throw Error(ErrorCode::kInternal, "lock file " + path + " is not a regular file");
+  }
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int err = errno;
+    char pid[32] = {};
+    const ssize_t n = ::pread(fd, pid, sizeof pid - 1, 0);
+    ::close(fd);
+    if (err == EWOULDBLOCK) {
+      std::string holder = n > 0 ? std::string(pid, static_cast<std::size_t>(n)) : "";
+      while (!holder.empty() && (holder.back() == '\n' || holder.back() == ' ')) holder.pop_back();
+      throw Error(ErrorCode::kFailedPrecondition,
+                  "data directory " + dir + " is in use by another ptsil-server" +
+                      (holder.empty() ? "" : " (pid " + holder + ")") + ", which holds " + path +
+                      "; stop it or choose another --data-dir");
+    }
+    throw Error(ErrorCode::kInternal, "cannot lock " + path + ": " + std::strerror(err));
+  }
+  const std::string pid = std::to_string(::getpid()) + "\n";
+  if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, pid.data(), pid.size(), 0) < 0) {
+    spdlog::warn("cannot write our pid into {}: {}", path, std::strerror(errno));
+  }
+  return fd;
 }
 
 }  // namespace
@@ -144,6 +186,7 @@ Registry::Registry(RegistryOptions options) : options_(std::move(options)), pool
     throw Error(ErrorCode::kInternal,
                 "cannot create data directory " + options_.data_dir + ": " + ec.message());
   }
+  lock_fd_ = LockDataDir(options_.data_dir);
 }
 
 Registry::~Registry() { Shutdown(); }
@@ -477,6 +520,9 @@ void Registry::Shutdown() {
   CancelPreprocessing();
   pool_.Stop();
   io_pool_.Stop();
+  std::lock_guard<std::mutex> lock(mu_);
+  if (lock_fd_ >= 0) ::close(lock_fd_);  // closing releases the flock
+  lock_fd_ = -1;
 }
 
 }  // namespace ptsil::server

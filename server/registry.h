@@ -94,7 +94,9 @@ struct RegistryOptions {
 /// Datasets by name. Thread-safe.
 class Registry {
  public:
-  /// Creates the data directory if needed. Throws Error(kInternal) if it cannot.
+  /// Creates the data directory if needed and takes an exclusive lock on it (flock on
+  /// <data_dir>/ptsil.lock, held until Shutdown). Throws Error(kFailedPrecondition) if another
+  /// process holds the lock, Error(kInternal) if the directory or lock file cannot be made.
   explicit Registry(RegistryOptions options);
   /// Shutdown().
   ~Registry();
@@ -130,7 +132,8 @@ class Registry {
   /// Refuses new uploads and cancels preprocessing that has not finished (it resumes from the
   /// stored points after a restart). Streams and READY datasets are unaffected.
   void CancelPreprocessing();
-  /// CancelPreprocessing(), then lets queued jobs end and joins the pools. Idempotent.
+  /// CancelPreprocessing(), then lets queued jobs end, joins the pools and releases the data
+  /// directory's lock. Idempotent.
   void Shutdown();
 
   const RegistryOptions& options() const { return options_; }
@@ -156,6 +159,10 @@ class Registry {
   WorkerPool
       io_pool_;  // persisting uploads, so that acknowledging one never waits for preprocessing
   bool shut_down_ = false;
+  int lock_fd_ = -1;  // the data directory's lock, see the constructor
 };
+
+/// The lock file's name inside the data directory.
+inline constexpr char kLockFileName[] = "ptsil.lock";
 
 }  // namespace ptsil::server

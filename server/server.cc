@@ -7,6 +7,7 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <spdlog/spdlog.h>
 
+#include "listen.h"
 #include "ptsil/error.h"
 #include "ptsil/parallel.h"
 #include "service.h"
@@ -35,6 +36,7 @@ Server::Server(ServerOptions options) : options_(std::move(options)), impl_(new 
 Server::~Server() { Shutdown(); }
 
 void Server::Start() {
+  ParseListenAddress(options_.listen);  // before touching the data directory
   registry_->LoadStored();
   if (options_.demo) registry_->AddDemo(options_.demo_points);
   impl_->compute = std::make_unique<WorkerPool>(ResolveThreads(options_.threads));
@@ -44,12 +46,17 @@ void Server::Start() {
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   builder.AddListeningPort(options_.listen, grpc::InsecureServerCredentials(), &port_);
+  // gRPC sets SO_REUSEPORT by default, which lets a second server bind the same port and take
+  // half of the new connections; a port in use must make the second server fail instead.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.SetMaxReceiveMessageSize(static_cast<int>(options_.max_receive_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(options_.max_send_bytes));
   builder.RegisterService(impl_->service.get());
   impl_->server = builder.BuildAndStart();
   if (!impl_->server || port_ == 0) {
-    throw Error(ErrorCode::kInternal, "cannot listen on " + options_.listen);
+    throw Error(ErrorCode::kFailedPrecondition,
+                "cannot listen on " + options_.listen +
+                    ": the port is in use or the host is not an address of this machine");
   }
   impl_->server->GetHealthCheckService()->SetServingStatus(kServiceName, true);
   running_ = true;

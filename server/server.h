@@ -32,14 +32,16 @@ struct ServerOptions {
 
 class Server {
  public:
+  /// Takes the data directory's lock (see Registry); throws if another server holds it.
   explicit Server(ServerOptions options);
   /// Shutdown().
   ~Server();
   Server(const Server&) = delete;
   Server& operator=(const Server&) = delete;
 
-  /// Loads the stored datasets, queues the demo, and starts serving. Throws Error(kInternal)
-  /// if the address cannot be bound.
+  /// Loads the stored datasets, queues the demo, and starts serving. Throws
+  /// Error(kInvalidArgument) for a malformed listen address, Error(kFailedPrecondition) if it
+  /// cannot be bound (also when another process listens on the port: SO_REUSEPORT is off).
   void Start();
   /// The bound TCP port (after Start).
   int port() const { return port_; }

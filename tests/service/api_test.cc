@@ -221,7 +221,11 @@ TEST_F(ApiTest, BadUploadsAreRejectedAndLeaveNothingBehind) {
     EXPECT_EQ(writer->Finish().error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   }
   EXPECT_TRUE(client().ListDatasets().empty());
-  EXPECT_TRUE(std::filesystem::is_empty(dir_->path())) << "no file left by a rejected upload";
+  std::vector<std::string> files;  // besides the server's lock
+  for (const auto& e : std::filesystem::directory_iterator(dir_->path())) {
+    if (e.path().filename() != server::kLockFileName) files.push_back(e.path().string());
+  }
+  EXPECT_TRUE(files.empty()) << "no file left by a rejected upload: " << files.front();
 
   IngestReady(client(), "good", *points_);
   EXPECT_EQ(CodeOf([&] { client().Ingest("good", *points_); }), grpc::StatusCode::ALREADY_EXISTS);

@@ -5,6 +5,7 @@
 // status and resident memory; ptsil-client (PTSIL_CLIENT_BINARY) run to completion.
 
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/types.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -49,12 +50,33 @@ inline int WaitExit(pid_t pid) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-/// The port the server logged ("... (port N) ..."), waiting up to 30 s; 0 if none.
-inline int LoggedPort(const std::string& log) {
+/// The exit status of `pid` if it exits within `seconds`; otherwise kills it (SIGKILL) and
+/// returns -2. -1 if it was killed by a signal.
+inline int WaitExitFor(pid_t pid, double seconds) {
+  for (int i = 0; i < static_cast<int>(seconds * 100); ++i) {
+    int status = 0;
+    if (::waitpid(pid, &status, WNOHANG) == pid) {
+      return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+    }
+    ::usleep(10000);
+  }
+  ::kill(pid, SIGKILL);
+  ::waitpid(pid, nullptr, 0);
+  return -2;
+}
+
+/// The port the server logged ("... (port N) ..."), waiting up to 30 s; 0 if none. With `pid`,
+/// stops waiting as soon as that process has exited (it is left to be reaped).
+inline int LoggedPort(const std::string& log, pid_t pid = -1) {
   for (int i = 0; i < 3000; ++i) {
     const std::string text = Slurp(log);
     const std::size_t at = text.find("(port ");
     if (at != std::string::npos) return std::stoi(text.substr(at + 6));
+    siginfo_t info{};
+    if (pid > 0 && ::waitid(P_PID, pid, &info, WEXITED | WNOHANG | WNOWAIT) == 0 &&
+        info.si_pid == pid) {
+      return 0;
+    }
     ::usleep(10000);
   }
   return 0;
@@ -69,6 +91,40 @@ inline long ResidentKiB(pid_t pid) {
   }
   return -1;
 }
+
+/// A ptsil-server binary started with `args` on a free 127.0.0.1 port with `data_dir`, no demo and
+/// 2 threads, its output in `log`, and the port it logged (0 if none within 30 s). SIGKILLed by
+/// the destructor unless the test reaped it and set `pid` to -1.
+struct ServerProcess {
+  ServerProcess(const std::string& data_dir, const std::string& log,
+                const std::vector<std::string>& args = {})
+      : log(log) {
+    std::vector<std::string> all = {"--listen",  "127.0.0.1:0", "--data-dir", data_dir,
+                                    "--no-demo", "--threads",   "2"};
+    all.insert(all.end(), args.begin(), args.end());  // a later --listen wins
+    pid = Spawn(all, log);
+    port = LoggedPort(log, pid);
+  }
+  ~ServerProcess() {
+    if (pid > 0) {
+      ::kill(pid, SIGKILL);
+      WaitExit(pid);
+    }
+  }
+  ServerProcess(const ServerProcess&) = delete;
+  ServerProcess& operator=(const ServerProcess&) = delete;
+  std::string target() const { return "127.0.0.1:" + std::to_string(port); }
+  /// The exit status within `seconds` (see WaitExitFor); the process is reaped either way.
+  int ExitStatus(double seconds) {
+    const int status = WaitExitFor(pid, seconds);
+    pid = -1;
+    return status;
+  }
+
+  pid_t pid = -1;
+  int port = 0;
+  std::string log;
+};
 
 /// What a run of the real ptsil-client binary printed and its exit status.
 struct CliRun {

@@ -38,7 +38,7 @@ TEST(ServerBinaryTest, HelpAndBadFlags) {
   EXPECT_EQ(WaitExit(Spawn(
                 {"--listen", "256.1.1.1:99999", "--no-demo", "--data-dir", dir.path() + "/data"},
                 dir.path() + "/bad.log")),
-            1);
+            2);
 }
 
 TEST(ServerBinaryTest, DemoIsServedAndSigtermStopsCleanly) {
