@@ -13,6 +13,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev  # tests
   libbenchmark-dev       # benchmarks
   libcairo2-dev          # PNG/SVG pictures (client render)
+  openssl                # test certificates for the TLS tests
 )
 
 missing=()

@@ -26,6 +26,9 @@ options:
   --no-demo            do not generate the built-in dataset 'demo'
   --threads N          worker threads for preprocessing and streams (default 0 = all cores)
   --log-level LEVEL    trace, debug, info, warn, error, critical or off (default info)
+  --tls-cert FILE      serve TLS only, with this PEM certificate chain ...
+  --tls-key FILE       ... and its PEM private key
+  --tls-client-ca FILE require client certificates signed by this PEM CA (mutual TLS)
   --help               print this help and exit
 )";
 
@@ -69,9 +72,21 @@ int main(int argc, char** argv) {
       options.threads = static_cast<int>(n);
     } else if (arg == "--log-level") {
       log_level = value();
+    } else if (arg == "--tls-cert") {
+      options.tls_cert = value();
+    } else if (arg == "--tls-key") {
+      options.tls_key = value();
+    } else if (arg == "--tls-client-ca") {
+      options.tls_client_ca = value();
     } else {
       UsageError("unknown option '" + arg + "'");
     }
+  }
+  if (options.tls_cert.empty() != options.tls_key.empty()) {
+    UsageError("--tls-cert and --tls-key go together");
+  }
+  if (!options.tls_client_ca.empty() && options.tls_cert.empty()) {
+    UsageError("--tls-client-ca needs --tls-cert and --tls-key");
   }
   const auto level = spdlog::level::from_str(log_level);
   if (level == spdlog::level::off && log_level != "off") {

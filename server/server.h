@@ -26,6 +26,9 @@ struct ServerOptions {
   std::size_t max_datasets = 64;
   std::size_t max_receive_bytes = 4 << 20;  // per incoming message (Ingest chunks)
   std::size_t max_send_bytes = 64 << 20;    // per outgoing message (deltas, silhouettes)
+  std::string tls_cert;       // PEM certificate chain file; with tls_key, serve TLS only
+  std::string tls_key;        // PEM private key file of tls_cert
+  std::string tls_client_ca;  // PEM CA file: require client certificates it signed (mTLS)
   /// Test hook, see RegistryOptions::before_preprocess.
   std::function<void(const std::string&)> before_preprocess;
 };
@@ -40,7 +43,8 @@ class Server {
   Server& operator=(const Server&) = delete;
 
   /// Loads the stored datasets, queues the demo, and starts serving. Throws
-  /// Error(kInvalidArgument) for a malformed listen address, Error(kFailedPrecondition) if it
+  /// Error(kInvalidArgument) for a malformed listen address, TLS files that cannot be read or a
+  /// TLS option without the others it needs, Error(kFailedPrecondition) if the address
   /// cannot be bound (also when another process listens on the port: SO_REUSEPORT is off).
   void Start();
   /// The bound TCP port (after Start).

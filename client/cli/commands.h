@@ -32,7 +32,8 @@ int RenderViews(Client& client, const std::string& views_file,
 /// [--channels C] [--method sgs|threshold] [--threshold T] [--boundary none|front|always]
 /// [--orbit-deg-per-s 30] [--churn S] [--json]` against `server`: exit 0 when every stream ended OK
 /// and verified, else 1.
-int Load(const std::string& server, const std::vector<std::string>& args);
+int Load(const std::string& server, const Connection& connection,
+         const std::vector<std::string>& args);
 
 /// `export NAME --lines FILE.ply|FILE.obj [--view "ex ey ez"] [--boundary ...]
 /// [--feature-threshold W]`.

@@ -53,7 +53,8 @@ void PrintReport(const LoadOptions& o, const LoadReport& r) {
 
 }  // namespace
 
-int Load(const std::string& server, const std::vector<std::string>& args) {
+int Load(const std::string& server, const Connection& connection,
+         const std::vector<std::string>& args) {
   const Options o(args,
                   {"--dataset", "--viewers", "--rate", "--duration", "--views", "--channels",
                    "--method", "--threshold", "--boundary", "--orbit-deg-per-s", "--churn"},
@@ -87,6 +88,7 @@ int Load(const std::string& server, const std::vector<std::string>& args) {
 
   // Progress on a terminal only, so scripts and --json get the report alone.
   const bool live = ::isatty(STDERR_FILENO) == 1;
+  l.connection = connection;
   const LoadReport report = RunLoad(server, l, [&](double t, const LoadReport& r) {
     if (!live) return;
     std::fprintf(stderr, "\r%5.0f s  %llu sent, %llu answered", t,

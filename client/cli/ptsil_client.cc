@@ -55,7 +55,12 @@ constexpr char kUsage[] = R"(usage: ptsil-client [--server HOST:PORT] COMMAND [o
       every stream's set equals GetSilhouette. --churn S: streams are replaced every S
       seconds. Exit status 1 unless every stream ended OK and verified.
 
---server defaults to $PTSIL_SERVER, else 127.0.0.1:50051.
+global options (before or after the command):
+  --server HOST:PORT        default $PTSIL_SERVER, else 127.0.0.1:50051
+  --tls-ca FILE             use TLS; FILE is the PEM CA that signed the server's certificate
+  --tls-cert FILE --tls-key FILE
+                            a client certificate and its key, for servers that require one
+
 Exit status: 0 success, 1 failure, 2 usage error.
 )";
 
@@ -378,6 +383,7 @@ int main(int argc, char** argv) {
   std::string server = env && *env ? env : "127.0.0.1:50051";
   std::vector<std::string> rest;
   std::optional<std::string> views_file;
+  std::map<std::string, std::string> security;  // --tls-ca, --tls-cert, --tls-key
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
@@ -386,6 +392,9 @@ int main(int argc, char** argv) {
     } else if (a == "--server") {
       if (i + 1 >= argc) Usage("--server needs HOST:PORT");
       server = argv[++i];
+    } else if (a == "--tls-ca" || a == "--tls-cert" || a == "--tls-key") {
+      if (i + 1 >= argc) Usage(a + " needs FILE");
+      security[a] = argv[++i];
     } else if (a == "--stream-views") {
       if (i + 1 >= argc) Usage("--stream-views needs FILE");
       views_file = argv[++i];
@@ -393,8 +402,20 @@ int main(int argc, char** argv) {
       rest.push_back(a);
     }
   }
+  if (security.count("--tls-cert") != security.count("--tls-key")) {
+    Usage("--tls-cert and --tls-key go together");
+  }
+  if (security.count("--tls-cert") && !security.count("--tls-ca")) {
+    Usage("--tls-cert needs --tls-ca (a client certificate is only sent over TLS)");
+  }
   try {
-    ptsil::Client client(server);
+    auto flag = [&](const char* name) {  // find, not [], so that count() stays meaningful
+      const auto it = security.find(name);
+      return it == security.end() ? std::string() : it->second;
+    };
+    const ptsil::Connection connection =
+        ptsil::ConnectionFromFlags(flag("--tls-ca"), flag("--tls-cert"), flag("--tls-key"));
+    ptsil::Client client(server, connection);
     if (views_file && ptsil::cli::HasOption(rest, "--render-dir")) {
       return ptsil::cli::RenderViews(client, *views_file, rest);
     }
@@ -411,13 +432,16 @@ int main(int argc, char** argv) {
     }
     if (command == "export") return Export(client, rest);
     if (command == "render") return ptsil::cli::Render(client, rest);
-    if (command == "load") return ptsil::cli::Load(server, rest);
+    if (command == "load") return ptsil::cli::Load(server, connection, rest);
     Usage("unknown command '" + command + "'");
   } catch (const Failure& f) {
     std::cerr << "ptsil-client: " << f.message << "\n";
   } catch (const ptsil::ClientError& e) {
     std::cerr << "ptsil-client: " << e.code_name() << ": " << e.what();
-    if (e.code() == 14) std::cerr << " (is ptsil-server running at " << server << "?)";
+    if (e.code() == 14) {
+      std::cerr << " (is ptsil-server running at " << server
+                << (security.count("--tls-ca") ? " with TLS?)" : ", without TLS?)");
+    }
     std::cerr << "\n";
   } catch (const ptsil::Error& e) {
     std::cerr << "ptsil-client: " << e.what() << "\n";

@@ -218,10 +218,10 @@ void ViewStream::Close() {
 // ---------------------------------------------------------------------------------------------
 // Client
 
-Client::Client(const std::string& target) {
+Client::Client(const std::string& target, const Connection& connection) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(kMaxReceiveBytes);
-  channel_ = grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args);
+  channel_ = CreateChannel(target, connection, args);
   stub_ = v1::Silhouettes::NewStub(channel_);
 }
 

@@ -351,11 +351,11 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
     args.SetMaxReceiveMessageSize(kMaxReceiveBytes);
     args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
     args.SetInt("ptsil.load_channel", c);
-    channels.push_back(grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args));
+    channels.push_back(CreateChannel(target, options.connection, args));
     stubs.push_back(v1::Silhouettes::NewStub(channels.back()));
   }
 
-  v1::Dataset dataset = Client(target).GetDataset(options.dataset);
+  v1::Dataset dataset = Client(target, options.connection).GetDataset(options.dataset);
   if (dataset.state() != v1::DATASET_STATE_READY) {
     throw ClientError(grpc::StatusCode::FAILED_PRECONDITION,
                       "dataset '" + options.dataset + "' is not READY");

@@ -14,6 +14,7 @@
 #include <Eigen/Core>
 
 #include "ptsil/cloud.h"
+#include "ptsil/connection.h"
 #include "ptsil/silhouette.h"
 #include "ptsil/umbrella.h"
 #include "ptsil/v1/ptsil.grpc.pb.h"
@@ -112,8 +113,9 @@ class ViewStream {
 /// A connection to a ptsil-server.
 class Client {
  public:
-  /// Connects (lazily) to `target`, "HOST:PORT", without TLS.
-  explicit Client(const std::string& target);
+  /// Connects (lazily) to `target`, "HOST:PORT", with `connection`'s TLS and token (default:
+  /// plaintext, no token). Throws ptsil::Error as CreateChannel does.
+  explicit Client(const std::string& target, const Connection& connection = {});
   ~Client();
 
   /// Uploads `points` as dataset `name` in chunks of `chunk_points` points; `progress` gets the

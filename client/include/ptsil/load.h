@@ -14,6 +14,7 @@
 
 #include <Eigen/Core>
 
+#include "ptsil/connection.h"
 #include "ptsil/silhouette.h"
 
 namespace ptsil {
@@ -37,6 +38,7 @@ struct LoadOptions {
   // Viewer churn: when > 0, every stream is closed, checked and replaced by a new one after
   // this many seconds (the first lifetimes are staggered so closes spread over time).
   double churn_s = 0;
+  Connection connection;  // TLS and token of every channel
 };
 
 constexpr int kMaxLoadViewers = 4096;
