@@ -53,6 +53,24 @@ Eigen::Vector3d RingNormal(const Points& points, PointId p, const Onering& ring)
   return len > 0 ? Eigen::Vector3d(sum / len) : ring.normal;
 }
 
+// Largest angle between consecutive vertices of a complete ring, projected on the plane of
+// `normal` (the ring is in counter-clockwise order about it).
+double MaxAngularGap(const Points& points, PointId p, const Onering& ring,
+                     const Eigen::Vector3d& normal) {
+  const Eigen::Vector3d helper =
+      std::abs(normal.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+  const Eigen::Vector3d e1 = normal.cross(helper).normalized(), e2 = normal.cross(e1);
+  double largest = 0;
+  for (int j = 0; j < ring.size; ++j) {
+    const Eigen::Vector3d a = points[ring.ids[j]] - points[p];
+    const Eigen::Vector3d b = points[ring.ids[(j + 1) % ring.size]] - points[p];
+    double gap = std::atan2(b.dot(e2), b.dot(e1)) - std::atan2(a.dot(e2), a.dot(e1));
+    if (gap <= 0) gap += 2 * kPi;
+    largest = std::max(largest, gap);
+  }
+  return largest;
+}
+
 // Boundary vertices of a partial ring: its first and last vertex (the open slot is last).
 bool IsEnd(const Onering& r, PointId v) {
   return !r.IsComplete() && r.size >= 2 && (r.ids[0] == v || r.ids[r.size - 1] == v);
@@ -402,25 +420,29 @@ class Builder {
     return true;
   }
 
+  // Reverse ring index of a stage: reverse_[reverse_begin_[v] ..) are the points whose umbrellas
+  // hold v, in umbrella order (one entry per umbrella, so an owner's entries are adjacent).
+  void BuildReverseIndex(const Stage& s) {
+    const std::size_t n = points_.size();
+    reverse_begin_.assign(n + 1, 0);
+    for (std::size_t u = 0; u < s.u.num_umbrellas(); ++u) {
+      for (std::uint32_t j = s.u.ring_begin[u]; j < s.u.ring_begin[u + 1]; ++j)
+        ++reverse_begin_[s.u.ring[j] + 1];
+    }
+    for (std::size_t v = 0; v < n; ++v) reverse_begin_[v + 1] += reverse_begin_[v];
+    reverse_.resize(reverse_begin_[n]);
+    std::vector<std::uint32_t> fill(reverse_begin_.begin(), reverse_begin_.end() - 1);
+    for (std::size_t u = 0; u < s.u.num_umbrellas(); ++u) {
+      for (std::uint32_t j = s.u.ring_begin[u]; j < s.u.ring_begin[u + 1]; ++j)
+        reverse_[fill[s.u.ring[j]]++] = s.u.owner[u];
+    }
+  }
+
   // Per point after pass 2: how many neighbours have p as an unmatched boundary vertex.
   void CountIncoming(const Stage& s2) {
     const std::size_t n = points_.size();
     incoming_.assign(n, 0);
-    // Reverse ring index: reverse_[reverse_begin_[v] ..) are the points whose umbrellas hold v.
-    reverse_begin_.assign(n + 1, 0);
-    for (std::size_t u = 0; u < s2.u.num_umbrellas(); ++u) {
-      for (std::uint32_t j = s2.u.ring_begin[u]; j < s2.u.ring_begin[u + 1]; ++j)
-        ++reverse_begin_[s2.u.ring[j] + 1];
-    }
-    for (std::size_t v = 0; v < n; ++v) reverse_begin_[v + 1] += reverse_begin_[v];
-    reverse_.resize(reverse_begin_[n]);
-    {
-      std::vector<std::uint32_t> fill(reverse_begin_.begin(), reverse_begin_.end() - 1);
-      for (std::size_t u = 0; u < s2.u.num_umbrellas(); ++u) {
-        for (std::uint32_t j = s2.u.ring_begin[u]; j < s2.u.ring_begin[u + 1]; ++j)
-          reverse_[fill[s2.u.ring[j]]++] = s2.u.owner[u];
-      }
-    }
+    BuildReverseIndex(s2);
     LocalUmbrellas l;
     for (std::size_t q = 0; q < n; ++q) {
       if (s2.u.umbrella_count[q] == 0) continue;
@@ -588,6 +610,34 @@ class Builder {
     for (int a = 0; a < out.count; ++a)
       if (keep[a]) out.rings[n++] = out.rings[a];
     out.count = n;
+  }
+
+  // Pass 4 (ours; §4.5's fill of isolated spurious boundaries, for every single partial umbrella):
+  // a partial umbrella is filled from the points whose umbrellas hold p when the sorted fan
+  // closes with no angular gap over kFillGap. On coarse or anisotropic sampling (mesh vertices)
+  // the ω filter and triangle removal leave wedges open at p that its neighbours close on their
+  // side, and such boundaries are reciprocated among neighbours as badly off as p, so pass 3
+  // keeps them; at a true boundary the points holding p lie on one side, leaving a gap near π
+  // (π/2 keeps the boundaries of uniform-random disks as they were). Multi-umbrellas are left
+  // as they are: merging them would span creases. Returns false when p keeps its umbrellas.
+  static constexpr double kFillGap = kPi / 2;
+  bool FillFromHolders(const Stage& s, PointId p, LocalUmbrellas& out) const {
+    if (s.u.umbrella_count[p] != 1) return false;
+    Load(s, p, out);
+    Onering& ring = out.rings[0];
+    if (ring.IsComplete()) return false;
+    PointId cands[kMaxRing];
+    int count = 0;
+    for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
+    for (std::uint32_t r = reverse_begin_[p]; r < reverse_begin_[p + 1] && count < kMaxRing; ++r) {
+      const PointId q = reverse_[r];
+      if (std::find(cands, cands + count, q) == cands + count) cands[count++] = q;
+    }
+    const Eigen::Vector3d normal = RingNormal(points_, p, ring);
+    const Onering filled = SortedFan(points_, p, cands, count, normal);
+    if (!filled.IsComplete() || MaxAngularGap(points_, p, filled, normal) > kFillGap) return false;
+    ring = filled;
+    return true;
   }
 
   // Orders a point's umbrellas by size (the main one first) and orients them consistently
@@ -790,12 +840,12 @@ void MarkVoronoiBoundary(const Points& points, const KnnGraph& knn, const Stage&
 Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                               const UmbrellaOptions& options, const ProgressFn& progress) {
   const std::size_t n = points.size();
-  // Progress over the four passes (1, 1b, 2, 3), serialised; a false return cancels at the next
+  // Progress over the five passes (1, 1b, 2, 3, 4), serialised; a false return cancels at the next
   // block.
   std::atomic<bool> cancelled{false};
   std::mutex progress_mutex;
   std::size_t done = 0;
-  const double total = 4.0 * std::max<std::size_t>(n, 1);
+  const double total = 5.0 * std::max<std::size_t>(n, 1);
   auto report = [&](std::size_t count) {
     if (!progress) return;
     std::lock_guard<std::mutex> lock(progress_mutex);
@@ -832,6 +882,15 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                        Builder::Orient(l);
                        return true;
                      });
+
+  s2 = Stage();
+  builder.BuildReverseIndex(s3);
+  s3 = RunPass(points, knn, &s3, options.threads, cancelled, report,
+               [&](PointId p, LocalUmbrellas& l) {
+                 if (!builder.FillFromHolders(s3, p, l)) return false;
+                 builder.changed_[p] = 1;
+                 return true;
+               });
 
   std::vector<std::uint8_t> flags(n, 0);
   std::vector<Eigen::Vector3f> normals(n, Eigen::Vector3f::Zero());

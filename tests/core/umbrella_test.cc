@@ -219,6 +219,35 @@ TEST(UmbrellaTest, UniformRandomClosedSurfacesHaveAlmostNoBoundary) {
   }
 }
 
+// The vertices of a coarse latitude-longitude mesh of an elongated ellipsoid (semi-axes 1, 1, c;
+// `rows` rows of 4·rows vertices, poles included): rows are 4·c/π times farther apart along the
+// meridians than vertices along a row, as on mesh vertices of coarse models. Closed: no
+// boundary. The ω filter and triangle removal leave wedges open at a fifth of these points, and
+// their neighbours are as badly off, so only the fill from the points that hold p (pass 4)
+// closes them.
+TEST(UmbrellaTest, CoarseAnisotropicMeshVerticesOfAClosedSurfaceHaveNoBoundary) {
+  for (const double c : {2.0, 3.0}) {
+    const int rows = 10, columns = 40;
+    Points pts;
+    for (int i = 1; i < rows; ++i) {
+      for (int j = 0; j < columns; ++j) {
+        const double theta = kPi * i / rows, phi = 2 * kPi * j / columns;
+        pts.emplace_back(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi),
+                         c * std::cos(theta));
+      }
+    }
+    pts.emplace_back(0, 0, c);
+    pts.emplace_back(0, 0, -c);
+    const Umbrellas u = Build(pts);
+    const UmbrellaStats s = ComputeStats(u);
+    EXPECT_LE(s.boundary, pts.size() / 100) << "c = " << c;  // ≤ 1 %, the bound
+    std::size_t one_complete = 0;
+    for (std::size_t p = 0; p < u.num_points(); ++p)
+      one_complete += u.umbrella_count[p] == 1 && u.IsComplete(u.first_umbrella[p]);
+    EXPECT_GE(one_complete, pts.size() * 99 / 100) << "c = " << c;
+  }
+}
+
 // A point whose Voronoi cell meets the boundary carries it (§3): on a uniform-random disk the
 // samples just inside the rim, behind two rim samples with an obtuse face, are flagged too; extra
 // flags stay within the 7 % of the true boundary points.

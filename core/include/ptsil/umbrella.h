@@ -104,8 +104,10 @@ UmbrellaStats ComputeStats(const Umbrellas& umbrellas);
 /// (t_G or a better-supported triangle, gabriel.h) refined on the ring's own normal (§4.1–4.3),
 /// rebuilt once every point has such a normal where triangle removal fired (pass 1b, see
 /// BuildOnering's `estimates`), multi-umbrellas from trusted neighbours' normals (§4.4), and
-/// boundary consistency through reciprocal edges (§4.5). `knn` must have k ≥ options.k (only the
-/// first options.k neighbours are used). Results are identical for any thread count.
+/// boundary consistency through reciprocal edges (§4.5), then single partial umbrellas filled from
+/// the points that hold p where the fan closes (pass 4, umbrella.cc). `knn` must have k ≥
+/// options.k (only the first options.k neighbours are used). Results are identical for any
+/// thread count.
 Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const UmbrellaOptions& options,
                          const ProgressFn& progress = {});
 
