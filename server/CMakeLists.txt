@@ -1,6 +1,7 @@
 # ptsil-server: a thin main over ptsil_server_lib (registry, service, persistence), which the
 # service tests and benchmarks also run in process.
 add_library(ptsil_server_lib STATIC
+  auth.cc
   listen.cc
   registry.cc
   server.cc

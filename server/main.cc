@@ -29,6 +29,11 @@ options:
   --tls-cert FILE      serve TLS only, with this PEM certificate chain ...
   --tls-key FILE       ... and its PEM private key
   --tls-client-ca FILE require client certificates signed by this PEM CA (mutual TLS)
+  --auth-tokens FILE   require "authorization: Bearer TOKEN"; FILE has one "ROLE TOKEN" per
+                       line, ROLE read, write (+ ingest) or admin (+ delete); mode 600 or
+                       stricter; reloaded on SIGHUP
+  --reflection         offer gRPC server reflection (off by default)
+  --insecure           allow a non-loopback --listen without TLS and tokens
   --help               print this help and exit
 )";
 
@@ -78,6 +83,12 @@ int main(int argc, char** argv) {
       options.tls_key = value();
     } else if (arg == "--tls-client-ca") {
       options.tls_client_ca = value();
+    } else if (arg == "--auth-tokens") {
+      options.auth_tokens = value();
+    } else if (arg == "--reflection") {
+      options.reflection = true;
+    } else if (arg == "--insecure") {
+      options.insecure = true;
     } else {
       UsageError("unknown option '" + arg + "'");
     }
@@ -95,18 +106,19 @@ int main(int argc, char** argv) {
   spdlog::set_level(level);
   spdlog::set_pattern("[%Y-%m-%d %H:%M:%S.%e] [%^%l%$] %v");
 
-  // Block the stop signals in every thread (threads inherit the mask), then wait for them here.
-  sigset_t stop_signals;
-  sigemptyset(&stop_signals);
-  sigaddset(&stop_signals, SIGINT);
-  sigaddset(&stop_signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
+  // Block the signals in every thread (threads inherit the mask), then wait for them here.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGHUP);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
   try {
     ptsil::server::Server server(options);
     server.Start();
     int signal = 0;
-    sigwait(&stop_signals, &signal);
+    while (sigwait(&signals, &signal) == 0 && signal == SIGHUP) server.ReloadTokens();
     spdlog::info("received {}", signal == SIGINT ? "SIGINT" : "SIGTERM");
     server.Shutdown();
   } catch (const std::exception& e) {

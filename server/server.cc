@@ -1,5 +1,6 @@
 #include "server.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <chrono>
 #include <cstring>
@@ -9,6 +10,8 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/impl/server_builder_option.h>
+#include <grpcpp/impl/server_builder_plugin.h>
 #include <spdlog/spdlog.h>
 
 #include "listen.h"
@@ -20,6 +23,22 @@
 namespace ptsil::server {
 
 constexpr char kServiceName[] = "ptsil.v1.Silhouettes";
+
+// Linking grpc++_reflection registers its plugin with every ServerBuilder (a static
+// initializer), so reflection would always be on; this option takes it out again.
+class WithoutReflection : public grpc::ServerBuilderOption {
+ public:
+  void UpdateArguments(grpc::ChannelArguments*) override {}
+  void UpdatePlugins(std::vector<std::unique_ptr<grpc::ServerBuilderPlugin>>* plugins) override {
+    plugins->erase(
+        std::remove_if(plugins->begin(), plugins->end(),
+                       [](const std::unique_ptr<grpc::ServerBuilderPlugin>& p) {
+                         return dynamic_cast<grpc::reflection::ProtoServerReflectionPlugin*>(
+                                    p.get()) != nullptr;
+                       }),
+        plugins->end());
+  }
+};
 
 std::string ReadPem(const std::string& path, const char* flag) {
   std::ifstream in(path, std::ios::binary);
@@ -59,6 +78,10 @@ struct Server::Impl {
 };
 
 Server::Server(ServerOptions options) : options_(std::move(options)), impl_(new Impl) {
+  if (!options_.auth_tokens.empty()) {
+    auth_ = std::make_unique<TokenAuth>(options_.auth_tokens);
+    spdlog::info("auth tokens: {} loaded from {}", auth_->size(), options_.auth_tokens);
+  }
   RegistryOptions r;
   r.data_dir = options_.data_dir;
   r.threads = options_.threads;
@@ -71,16 +94,30 @@ Server::Server(ServerOptions options) : options_(std::move(options)), impl_(new 
 Server::~Server() { Shutdown(); }
 
 void Server::Start() {
-  ParseListenAddress(options_.listen);  // before touching the data directory
+  const ListenAddress address = ParseListenAddress(options_.listen);
   const auto credentials = Credentials(options_);
+  const bool guarded = !options_.tls_cert.empty() && auth_;
+  if (!address.loopback && !guarded) {
+    if (!options_.insecure) {
+      throw Error(ErrorCode::kFailedPrecondition,
+                  "refusing to listen on " + options_.listen +
+                      " without TLS and tokens: anyone who reaches it could read, upload and "
+                      "delete datasets. Give --tls-cert/--tls-key and --auth-tokens, or "
+                      "--insecure if the network is trusted");
+    }
+    spdlog::warn("--insecure: serving {} without {}", options_.listen,
+                 options_.tls_cert.empty() ? (auth_ ? "TLS" : "TLS and tokens") : "tokens");
+  }
   registry_->LoadStored();
   if (options_.demo) registry_->AddDemo(options_.demo_points);
   impl_->compute = std::make_unique<WorkerPool>(ResolveThreads(options_.threads));
   impl_->service = std::make_unique<SilhouettesService>(registry_.get(), impl_->compute.get(),
-                                                        options_.max_send_bytes);
-  grpc::EnableDefaultHealthCheckService(true);
+                                                        options_.max_send_bytes, auth_.get());
+  grpc::EnableDefaultHealthCheckService(true);  // open to all: probes carry no token
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
+  // Reflection tells anyone the whole API; off unless asked for.
+  if (!options_.reflection) builder.SetOption(std::make_unique<WithoutReflection>());
   builder.AddListeningPort(options_.listen, credentials, &port_);
   // gRPC sets SO_REUSEPORT by default, which lets a second server bind the same port and take
   // half of the new connections; a port in use must make the second server fail instead.
@@ -101,6 +138,22 @@ void Server::Start() {
                : options_.tls_client_ca.empty() ? "TLS"
                                                 : "TLS with client certificates",
                options_.data_dir);
+}
+
+bool Server::ReloadTokens() {
+  if (!auth_) {
+    spdlog::warn("SIGHUP: no --auth-tokens file to reload");
+    return false;
+  }
+  try {
+    auth_->Reload();
+  } catch (const std::exception& e) {
+    spdlog::error("auth tokens not reloaded, keeping the {} token(s) in force: {}", auth_->size(),
+                  e.what());
+    return false;
+  }
+  spdlog::info("auth tokens reloaded: {} from {}", auth_->size(), auth_->path());
+  return true;
 }
 
 void Server::Shutdown(double grace_seconds) {

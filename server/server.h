@@ -8,6 +8,7 @@
 #include <memory>
 #include <string>
 
+#include "auth.h"
 #include "registry.h"
 
 namespace grpc {
@@ -29,13 +30,18 @@ struct ServerOptions {
   std::string tls_cert;       // PEM certificate chain file; with tls_key, serve TLS only
   std::string tls_key;        // PEM private key file of tls_cert
   std::string tls_client_ca;  // PEM CA file: require client certificates it signed (mTLS)
+  std::string auth_tokens;    // "ROLE TOKEN" lines (see TokenAuth); empty = no authentication
+  bool reflection = false;    // offer gRPC server reflection
+  bool insecure = false;      // allow a non-loopback listen address without TLS and tokens
   /// Test hook, see RegistryOptions::before_preprocess.
   std::function<void(const std::string&)> before_preprocess;
 };
 
 class Server {
  public:
-  /// Takes the data directory's lock (see Registry); throws if another server holds it.
+  /// Reads the auth tokens and takes the data directory's lock (see Registry); throws
+  /// Error(kInvalidArgument) for an unusable tokens file (see TokenAuth::Reload), or if another
+  /// server holds the lock.
   explicit Server(ServerOptions options);
   /// Shutdown().
   ~Server();
@@ -44,7 +50,8 @@ class Server {
 
   /// Loads the stored datasets, queues the demo, and starts serving. Throws
   /// Error(kInvalidArgument) for a malformed listen address, TLS files that cannot be read or a
-  /// TLS option without the others it needs, Error(kFailedPrecondition) if the address
+  /// TLS option without the others it needs, Error(kFailedPrecondition) for a non-loopback
+  /// address without TLS and tokens (unless `insecure`), or if the address
   /// cannot be bound (also when another process listens on the port: SO_REUSEPORT is off).
   void Start();
   /// The bound TCP port (after Start).
@@ -53,10 +60,14 @@ class Server {
   /// calls end (up to `grace_seconds`, then cancels them), and joins every worker. Idempotent.
   void Shutdown(double grace_seconds = 5.0);
   Registry& registry() { return *registry_; }
+  /// Reads the auth tokens file again (on SIGHUP); on failure logs why and keeps the tokens in
+  /// force. Returns whether the new tokens were taken. False without --auth-tokens.
+  bool ReloadTokens();
 
  private:
   struct Impl;
   ServerOptions options_;
+  std::unique_ptr<TokenAuth> auth_;
   std::unique_ptr<Registry> registry_;
   std::unique_ptr<Impl> impl_;
   int port_ = 0;

@@ -614,6 +614,14 @@ class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::Si
   v1::SilhouetteDelta response_;
 };
 
+// A streaming call refused before it starts (authorization): finishes at once.
+template <typename Base>
+class RejectedReactor : public Base {
+ public:
+  explicit RejectedReactor(const grpc::Status& status) { this->Finish(status); }
+  void OnDone() override { delete this; }
+};
+
 }  // namespace
 
 UmbrellaOptions OptionsFromProto(const v1::UmbrellaParameters& p) {
@@ -689,11 +697,19 @@ v1::Dataset DatasetToProto(const Dataset& dataset) {
 }
 
 SilhouettesService::SilhouettesService(Registry* registry, WorkerPool* compute,
-                                       std::size_t max_message_bytes)
-    : registry_(registry), compute_(compute), max_message_bytes_(max_message_bytes) {}
+                                       std::size_t max_message_bytes, const TokenAuth* auth)
+    : registry_(registry), compute_(compute), max_message_bytes_(max_message_bytes), auth_(auth) {}
+
+grpc::Status SilhouettesService::Authorize(const grpc::CallbackServerContext* context, Role role,
+                                           const char* method) const {
+  return auth_ ? auth_->Check(*context, role, method) : grpc::Status::OK;
+}
 
 grpc::ServerReadReactor<v1::IngestRequest>* SilhouettesService::Ingest(
     grpc::CallbackServerContext* context, v1::IngestResponse* response) {
+  const grpc::Status allowed = Authorize(context, Role::kWrite, "Ingest");
+  if (!allowed.ok())
+    return new RejectedReactor<grpc::ServerReadReactor<v1::IngestRequest>>(allowed);
   return new IngestReactor(registry_, context, response);
 }
 
@@ -701,6 +717,10 @@ grpc::ServerUnaryReactor* SilhouettesService::GetDataset(grpc::CallbackServerCon
                                                          const v1::GetDatasetRequest* request,
                                                          v1::Dataset* response) {
   auto* reactor = context->DefaultReactor();
+  if (const grpc::Status allowed = Authorize(context, Role::kRead, "GetDataset"); !allowed.ok()) {
+    reactor->Finish(allowed);
+    return reactor;
+  }
   reactor->Finish(Guard([&] { *response = DatasetToProto(*registry_->Get(request->name())); }));
   return reactor;
 }
@@ -709,6 +729,10 @@ grpc::ServerUnaryReactor* SilhouettesService::ListDatasets(grpc::CallbackServerC
                                                            const v1::ListDatasetsRequest*,
                                                            v1::ListDatasetsResponse* response) {
   auto* reactor = context->DefaultReactor();
+  if (const grpc::Status allowed = Authorize(context, Role::kRead, "ListDatasets"); !allowed.ok()) {
+    reactor->Finish(allowed);
+    return reactor;
+  }
   reactor->Finish(Guard([&] {
     for (const auto& d : registry_->List()) *response->add_datasets() = DatasetToProto(*d);
   }));
@@ -719,6 +743,11 @@ grpc::ServerUnaryReactor* SilhouettesService::DeleteDataset(grpc::CallbackServer
                                                             const v1::DeleteDatasetRequest* request,
                                                             v1::DeleteDatasetResponse*) {
   auto* reactor = context->DefaultReactor();
+  if (const grpc::Status allowed = Authorize(context, Role::kAdmin, "DeleteDataset");
+      !allowed.ok()) {
+    reactor->Finish(allowed);
+    return reactor;
+  }
   // Deleting may wait for a snapshot write to end: keep it off the reactor thread.
   const std::string name = request->name();
   Registry* registry = registry_;
@@ -730,17 +759,26 @@ grpc::ServerUnaryReactor* SilhouettesService::DeleteDataset(grpc::CallbackServer
 }
 
 grpc::ServerWriteReactor<v1::Dataset>* SilhouettesService::WatchDataset(
-    grpc::CallbackServerContext*, const v1::WatchDatasetRequest* request) {
+    grpc::CallbackServerContext* context, const v1::WatchDatasetRequest* request) {
+  const grpc::Status allowed = Authorize(context, Role::kRead, "WatchDataset");
+  if (!allowed.ok()) return new RejectedReactor<grpc::ServerWriteReactor<v1::Dataset>>(allowed);
   return WatchReactor::Start(registry_, request->name());
 }
 
 grpc::ServerWriteReactor<v1::ExportChunk>* SilhouettesService::Export(
-    grpc::CallbackServerContext*, const v1::ExportRequest* request) {
+    grpc::CallbackServerContext* context, const v1::ExportRequest* request) {
+  const grpc::Status allowed = Authorize(context, Role::kRead, "Export");
+  if (!allowed.ok()) return new RejectedReactor<grpc::ServerWriteReactor<v1::ExportChunk>>(allowed);
   return new ExportReactor(registry_, *request);
 }
 
 grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>*
-SilhouettesService::StreamSilhouettes(grpc::CallbackServerContext*) {
+SilhouettesService::StreamSilhouettes(grpc::CallbackServerContext* context) {
+  const grpc::Status allowed = Authorize(context, Role::kRead, "StreamSilhouettes");
+  if (!allowed.ok()) {
+    return new RejectedReactor<grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>>(
+        allowed);
+  }
   return ViewStreamReactor::Start(registry_, compute_, max_message_bytes_);
 }
 
@@ -748,6 +786,11 @@ grpc::ServerUnaryReactor* SilhouettesService::GetSilhouette(grpc::CallbackServer
                                                             const v1::GetSilhouetteRequest* request,
                                                             v1::GetSilhouetteResponse* response) {
   auto* reactor = context->DefaultReactor();
+  if (const grpc::Status allowed = Authorize(context, Role::kRead, "GetSilhouette");
+      !allowed.ok()) {
+    reactor->Finish(allowed);
+    return reactor;
+  }
   std::shared_ptr<const SilhouetteEngine> engine;
   ViewSpec view;
   const grpc::Status status = Guard([&] {

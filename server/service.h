@@ -5,6 +5,7 @@
 
 #include <cstddef>
 
+#include "auth.h"
 #include "ptsil/umbrella.h"
 #include "ptsil/v1/ptsil.grpc.pb.h"
 #include "registry.h"
@@ -22,8 +23,10 @@ v1::Dataset DatasetToProto(const Dataset& dataset);
 
 class SilhouettesService final : public v1::Silhouettes::CallbackService {
  public:
-  /// `compute` runs silhouette updates and exports; `max_message_bytes` caps each response.
-  SilhouettesService(Registry* registry, WorkerPool* compute, std::size_t max_message_bytes);
+  /// `compute` runs silhouette updates and exports; `max_message_bytes` caps each response;
+  /// `auth`, if set, decides who may call what (health and reflection are other services).
+  SilhouettesService(Registry* registry, WorkerPool* compute, std::size_t max_message_bytes,
+                     const TokenAuth* auth = nullptr);
 
   grpc::ServerReadReactor<v1::IngestRequest>* Ingest(grpc::CallbackServerContext* context,
                                                      v1::IngestResponse* response) override;
@@ -47,9 +50,14 @@ class SilhouettesService final : public v1::Silhouettes::CallbackService {
                                           v1::GetSilhouetteResponse* response) override;
 
  private:
+  // OK without auth, else the token's verdict for `role`.
+  grpc::Status Authorize(const grpc::CallbackServerContext* context, Role role,
+                         const char* method) const;
+
   Registry* registry_;
   WorkerPool* compute_;
   std::size_t max_message_bytes_;
+  const TokenAuth* auth_;
 };
 
 }  // namespace ptsil::server

@@ -60,6 +60,8 @@ global options (before or after the command):
   --tls-ca FILE             use TLS; FILE is the PEM CA that signed the server's certificate
   --tls-cert FILE --tls-key FILE
                             a client certificate and its key, for servers that require one
+  --token-file FILE         send FILE's first line as "authorization: Bearer TOKEN"
+                            (default: $PTSIL_TOKEN, if set)
 
 Exit status: 0 success, 1 failure, 2 usage error.
 )";
@@ -383,7 +385,7 @@ int main(int argc, char** argv) {
   std::string server = env && *env ? env : "127.0.0.1:50051";
   std::vector<std::string> rest;
   std::optional<std::string> views_file;
-  std::map<std::string, std::string> security;  // --tls-ca, --tls-cert, --tls-key
+  std::map<std::string, std::string> security;  // --tls-ca, --tls-cert, --tls-key, --token-file
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
@@ -392,7 +394,7 @@ int main(int argc, char** argv) {
     } else if (a == "--server") {
       if (i + 1 >= argc) Usage("--server needs HOST:PORT");
       server = argv[++i];
-    } else if (a == "--tls-ca" || a == "--tls-cert" || a == "--tls-key") {
+    } else if (a == "--tls-ca" || a == "--tls-cert" || a == "--tls-key" || a == "--token-file") {
       if (i + 1 >= argc) Usage(a + " needs FILE");
       security[a] = argv[++i];
     } else if (a == "--stream-views") {
@@ -413,8 +415,8 @@ int main(int argc, char** argv) {
       const auto it = security.find(name);
       return it == security.end() ? std::string() : it->second;
     };
-    const ptsil::Connection connection =
-        ptsil::ConnectionFromFlags(flag("--tls-ca"), flag("--tls-cert"), flag("--tls-key"));
+    const ptsil::Connection connection = ptsil::ConnectionFromFlags(
+        flag("--tls-ca"), flag("--tls-cert"), flag("--tls-key"), flag("--token-file"));
     ptsil::Client client(server, connection);
     if (views_file && ptsil::cli::HasOption(rest, "--render-dir")) {
       return ptsil::cli::RenderViews(client, *views_file, rest);
