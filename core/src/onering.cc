@@ -11,7 +11,19 @@
 namespace ptsil {
 namespace {
 
-constexpr double kTurn = 2 * kPi, kHalfTurn = kPi;  // angles in the reference plane
+// Directions in the reference plane are measured by a pseudo-angle, a monotonic function of the
+// angle from e1 that adds 1 per quarter turn (4 for a full one): the ring's order and every
+// comparison of a gap with a half turn are those of the angle itself, at a fraction of atan2's
+// cost (atan2 was a sixth of the construction's instructions).
+constexpr double kTurn = 4, kHalfTurn = 2;
+
+// The pseudo-angle of direction (x, y): y / (|x| + |y|) along each quadrant, in [0, 4).
+double PseudoAngle(double y, double x) {
+  const double l1 = std::abs(x) + std::abs(y);
+  if (!(l1 > 0)) return 0;
+  if (y >= 0) return x >= 0 ? y / l1 : 1 - x / l1;
+  return x < 0 ? 2 - y / l1 : 3 + x / l1;
+}
 
 // Is the angle between a and b larger than the angle whose cosine is cos_limit?
 bool AngleExceeds(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double cos_limit) {
@@ -19,14 +31,12 @@ bool AngleExceeds(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double cos
 }
 
 // sin(α + β) for α = ∠(u1, v1) and β = ∠(u2, v2), both in [0, π]: negative iff α + β > π.
+// (|u1 × v1| (u2·v2) + (u1·v1) |u2 × v2|) / (|u1| |v1| |u2| |v2|), with one division.
 double SinOfSum(const Eigen::Vector3d& u1, const Eigen::Vector3d& v1, const Eigen::Vector3d& u2,
                 const Eigen::Vector3d& v2) {
-  const double n1 = std::sqrt(u1.squaredNorm() * v1.squaredNorm());
-  const double n2 = std::sqrt(u2.squaredNorm() * v2.squaredNorm());
-  if (n1 <= 0 || n2 <= 0) return 0;
-  const double sin_a = u1.cross(v1).norm() / n1, cos_a = u1.dot(v1) / n1;
-  const double sin_b = u2.cross(v2).norm() / n2, cos_b = u2.dot(v2) / n2;
-  return sin_a * cos_b + cos_a * sin_b;
+  const double norms2 = u1.squaredNorm() * v1.squaredNorm() * u2.squaredNorm() * v2.squaredNorm();
+  if (!(norms2 > 0)) return 0;
+  return (u1.cross(v1).norm() * u2.dot(v2) + u1.dot(v1) * u2.cross(v2).norm()) / std::sqrt(norms2);
 }
 
 // The ring while it is being edited: vertices with their offsets from p and projected angles.
@@ -46,18 +56,18 @@ class Fan {
   // Sorts the candidates by angle; of candidates in the same direction only the nearest stays.
   void Init(const PointId* ids, int count) {
     struct Entry {
-      double angle, len;
+      double angle, len2;
       PointId id;
     };
     Entry entries[kMaxRing];
     int n = 0;
     for (int i = 0; i < count && n < kMaxRing; ++i) {
       const Eigen::Vector3d d = points_[ids[i]] - p_;
-      entries[n++] = {std::atan2(d.dot(e2_), d.dot(e1_)), d.norm(), ids[i]};
+      entries[n++] = {PseudoAngle(d.dot(e2_), d.dot(e1_)), d.squaredNorm(), ids[i]};
     }
     std::sort(entries, entries + n, [](const Entry& a, const Entry& b) {
       if (a.angle != b.angle) return a.angle < b.angle;
-      if (a.len != b.len) return a.len < b.len;
+      if (a.len2 != b.len2) return a.len2 < b.len2;
       return a.id < b.id;
     });
     m_ = 0;

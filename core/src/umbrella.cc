@@ -216,8 +216,9 @@ class Builder {
         BuildOnering(points_, p, cands, count, normal, tg.circumradius, o_, nullptr, &removed);
     // The ring's own normal is a better tangent-plane estimate than any single triangle (§6
     // compares it with PCA): filter and build again on it while it moves and the ring improves.
+    Eigen::Vector3d ring_normal = ring.empty() ? normal : RingNormal(points_, p, ring);
     for (int round = 0; round < kRefineRounds && !ring.empty(); ++round) {
-      const Eigen::Vector3d refined = RingNormal(points_, p, ring);
+      const Eigen::Vector3d refined = ring_normal;
       if (std::abs(refined.dot(ring.normal)) > kRefineConverged) break;
       count = FilterNeighbours(points_, p, nbrs, k_, refined, tg.circumradius, o_, cands);
       bool next_removed = false;
@@ -228,15 +229,16 @@ class Builder {
       if (!better) break;
       ring = next;
       removed = next_removed;
+      ring_normal = RingNormal(points_, p, ring);
     }
-    estimate_[p] = (ring.empty() ? normal : RingNormal(points_, p, ring)).cast<float>();
+    estimate_[p] = ring_normal.cast<float>();
     revisit_[p] = removed || !ring.IsComplete();
     if (ring.empty()) return true;
     out.rings[out.count++] = ring;
     // Points with a single complete umbrella lend their normal in pass 2 (§4.4).
     if (ring.IsComplete()) {
       lender_[p] = 1;
-      lender_normal_[p] = RingNormal(points_, p, ring).cast<float>();
+      lender_normal_[p] = estimate_[p];
     }
     return true;
   }
