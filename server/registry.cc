@@ -47,8 +47,11 @@ std::mutex& PersistMutex() {
 // locks are released by the kernel when the process dies, so a kill -9 never leaves it stale.
 int LockDataDir(const std::string& dir) {
   const std::string path = (fs::path(dir) / kLockFileName).string();
-  // O_NOFOLLOW and O_NONBLOCK: neither a symlink nor a FIFO planted there can redirect or hang us.
-  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_NOFOLLOW | O_NONBLOCK | O_CLOEXEC, 0600);
+  // Read-only: a descriptor open for writing would keep the file system from being remounted
+  // read-only. O_NOFOLLOW and O_NONBLOCK: a symlink or FIFO planted there cannot redirect or hang
+  // us.
+  const int fd =
+      ::open(path.c_str(), O_RDONLY | O_CREAT | O_NOFOLLOW | O_NONBLOCK | O_CLOEXEC, 0600);
   if (fd < 0) {
     throw Error(ErrorCode::kInternal,
                 "cannot open lock file " + path + ": " + std::strerror(errno));
@@ -74,9 +77,11 @@ int LockDataDir(const std::string& dir) {
     throw Error(ErrorCode::kInternal, "cannot lock " + path + ": " + std::strerror(err));
   }
   const std::string pid = std::to_string(::getpid()) + "\n";
-  if (::ftruncate(fd, 0) != 0 || ::pwrite(fd, pid.data(), pid.size(), 0) < 0) {
+  const int out = ::open(path.c_str(), O_WRONLY | O_TRUNC | O_NOFOLLOW | O_CLOEXEC);
+  if (out < 0 || ::write(out, pid.data(), pid.size()) < 0) {
     spdlog::warn("cannot write our pid into {}: {}", path, std::strerror(errno));
   }
+  if (out >= 0) ::close(out);
   return fd;
 }
 
@@ -181,10 +186,21 @@ void Dataset::Notify() {
 
 Registry::Registry(RegistryOptions options) : options_(std::move(options)), pool_(1), io_pool_(1) {
   std::error_code ec;
-  fs::create_directories(options_.data_dir, ec);
+  const bool created = fs::create_directories(options_.data_dir, ec);
   if (ec) {
     throw Error(ErrorCode::kInternal,
                 "cannot create data directory " + options_.data_dir + ": " + ec.message());
+  }
+  if (created) {
+    fs::permissions(options_.data_dir, fs::perms::owner_all, ec);  // snapshots are nobody else's
+  } else {
+    const fs::perms perms = fs::status(options_.data_dir, ec).permissions();
+    if (!ec && (perms & (fs::perms::group_write | fs::perms::others_write)) != fs::perms::none) {
+      spdlog::warn(
+          "data directory {} is writable by group or others, who could replace its "
+          "snapshots: chmod 700 {}",
+          options_.data_dir, options_.data_dir);
+    }
   }
   lock_fd_ = LockDataDir(options_.data_dir);
 }
@@ -215,6 +231,35 @@ std::string Registry::SnapshotPath(const std::string& name) const {
   return (fs::path(options_.data_dir) / (name + kSnapshotSuffix)).string();
 }
 
+// WriteSnapshot reports failures as kInternal (kNotFound for a missing directory) with strerror's
+// text; the cause is recovered so that a full disk or a read-only data directory reaches clients
+// as what it is.
+void Registry::Store(const std::string& path, const Snapshot& snapshot) const {
+  // Whatever sits under the temporary name goes first: WriteSnapshot opens it without
+  // O_NOFOLLOW, so a symlink planted there would redirect the write. We hold the directory's
+  // lock: no other server writes here.
+  const std::string tmp = path + ".tmp";
+  struct stat st {};
+  if (::lstat(tmp.c_str(), &st) == 0 && ::unlink(tmp.c_str()) != 0) {
+    throw FileError("cannot remove the stale temporary file", tmp, errno);
+  }
+  try {
+    WriteSnapshot(path, snapshot);
+  } catch (const Error& e) {
+    if (e.code() == ErrorCode::kNotFound) {
+      throw StatusError(grpc::StatusCode::UNAVAILABLE,
+                        "the data directory " + options_.data_dir + " is gone: " + e.what());
+    }
+    const std::string message = e.what();
+    for (const int err : {ENOSPC, EDQUOT, EFBIG, EROFS, EACCES, EPERM}) {
+      if (message.find(std::strerror(err)) != std::string::npos) {
+        throw StatusError(CodeForErrno(err), message);
+      }
+    }
+    throw StatusError(grpc::StatusCode::UNAVAILABLE, message);
+  }
+}
+
 void Registry::Schedule(const std::shared_ptr<Dataset>& dataset, std::function<void()> job) {
   const bool queued = pool_.Submit([dataset, job = std::move(job)] {
     try {
@@ -224,7 +269,7 @@ void Registry::Schedule(const std::shared_ptr<Dataset>& dataset, std::function<v
       dataset->SetFailed(e.what());
     }
   });
-  if (!queued) dataset->SetFailed("server is shutting down");
+  if (!queued) dataset->Update([](DatasetStatus& s) { s.suspended = true; });
 }
 
 void Registry::LoadStored() {
@@ -232,14 +277,24 @@ void Registry::LoadStored() {
   std::vector<std::string> names;
   for (const auto& entry : fs::directory_iterator(options_.data_dir, ec)) {
     const fs::path path = entry.path();
-    const std::string file = path.filename().string();
-    if (path.extension() == ".tmp") {
-      // A write that never reached its rename: the previous file (if any) is still intact.
+    std::error_code type_ec;
+    const bool regular = entry.symlink_status(type_ec).type() == fs::file_type::regular;
+    if (path.extension() == ".tmp" && path.stem().extension() == kSnapshotSuffix) {
+      // A write of ours that never reached its rename: the previous file (if any) is intact.
+      if (!regular) {
+        spdlog::warn("skipping {}: not a regular file", path.string());
+        continue;
+      }
       spdlog::warn("removing unfinished snapshot {}", path.string());
-      fs::remove(path, ec);
+      fs::remove(path, type_ec);
       continue;
     }
     if (path.extension() != kSnapshotSuffix) continue;
+    if (!regular) {
+      // A FIFO would block the read, a symlink could point anywhere.
+      spdlog::warn("skipping {}: not a regular file", path.string());
+      continue;
+    }
     const std::string name = path.stem().string();
     try {
       ValidateName(name);
@@ -264,7 +319,10 @@ void Registry::LoadStored() {
 }
 
 void Registry::LoadOne(const std::shared_ptr<Dataset>& dataset) {
-  if (dataset->cancelled()) return;
+  if (dataset->cancelled()) {
+    dataset->Update([](DatasetStatus& s) { s.suspended = true; });
+    return;
+  }
   const auto t0 = std::chrono::steady_clock::now();
   const std::string path = SnapshotPath(dataset->name());
   Snapshot s;
@@ -277,6 +335,9 @@ void Registry::LoadOne(const std::shared_ptr<Dataset>& dataset) {
   } catch (const Error& e) {
     spdlog::error("dataset {} not served: {}", dataset->name(), e.what());
     dataset->SetFailed(std::string("stored snapshot unusable: ") + e.what());
+    if (e.code() == ErrorCode::kDataLoss) {
+      dataset->Update([](DatasetStatus& st) { st.data_loss = true; }, false);
+    }
     return;
   }
   dataset->Update([&](DatasetStatus& st) {
@@ -392,22 +453,34 @@ void Registry::PersistPoints(const std::shared_ptr<Dataset>& dataset, Points* po
   } restore{s, points};
   std::lock_guard<std::mutex> lock(PersistMutex());
   if (!Registered(dataset)) throw Error(ErrorCode::kCancelled, "upload cancelled");
-  WriteSnapshot(SnapshotPath(dataset->name()), s);
+  Store(SnapshotPath(dataset->name()), s);
 }
 
 // `persist`: the points are already stored; store the umbrellas with them when done.
 void Registry::Preprocess(const std::shared_ptr<Dataset>& dataset, Points points, bool persist) {
-  if (dataset->cancelled()) return;
+  if (dataset->cancelled()) {
+    if (Registered(dataset)) dataset->Update([](DatasetStatus& s) { s.suspended = true; });
+    return;
+  }
   if (options_.before_preprocess) options_.before_preprocess(dataset->name());
   const auto t0 = std::chrono::steady_clock::now();
   UmbrellaOptions options = dataset->status().options;
   options.threads = options_.threads;
   const std::string path = SnapshotPath(dataset->name());
   // Writes under the persist lock, and only while the dataset is alive (see Delete).
+  // A failed write leaves the stored points, from which a restart preprocesses again, so the
+  // dataset is still served now: the failure is logged, not made the dataset's.
   auto persist_now = [&](Snapshot& s) {
     std::lock_guard<std::mutex> lock(PersistMutex());
     if (!Registered(dataset)) throw Error(ErrorCode::kCancelled, "dataset deleted");
-    WriteSnapshot(path, s);
+    try {
+      Store(path, s);
+    } catch (const StatusError& e) {
+      spdlog::error(
+          "dataset {}: umbrellas not stored (served from memory; preprocessed again "
+          "after a restart): {}",
+          dataset->name(), e.what());
+    }
   };
   try {
     auto stage = [&](double from, double to) -> ProgressFn {
@@ -451,8 +524,13 @@ void Registry::Preprocess(const std::shared_ptr<Dataset>& dataset, Points points
         stats.multi_umbrella);
   } catch (const Error& e) {
     if (e.code() == ErrorCode::kCancelled) {
-      spdlog::info("dataset {}: preprocessing cancelled", dataset->name());
-      dataset->SetFailed("preprocessing cancelled (dataset deleted or server shutting down)");
+      if (Registered(dataset)) {  // shutdown: the stored points are preprocessed after a restart
+        spdlog::info("dataset {}: preprocessing stopped by shutdown", dataset->name());
+        dataset->Update([](DatasetStatus& s) { s.suspended = true; });
+      } else {
+        spdlog::info("dataset {}: preprocessing cancelled (deleted)", dataset->name());
+        dataset->SetFailed("preprocessing cancelled: dataset deleted");
+      }
       return;
     }
     spdlog::error("dataset {}: preprocessing failed: {}", dataset->name(), e.what());
@@ -477,25 +555,38 @@ std::vector<std::shared_ptr<Dataset>> Registry::List() const {
 }
 
 void Registry::Delete(const std::string& name) {
-  std::shared_ptr<Dataset> dataset;
+  std::shared_ptr<Dataset> dataset = Get(name);
   {
+    // The file goes first and the dataset only once it is gone, so that a failed removal leaves
+    // both as they were (and the dataset would not come back after a restart).
+    std::lock_guard<std::mutex> persist(PersistMutex());
+    if (!dataset->builtin()) {
+      const std::string path = SnapshotPath(name);
+      if (::unlink(path.c_str()) != 0 && errno != ENOENT) {
+        throw FileError("cannot delete dataset '" + name + "': cannot remove", path, errno);
+      }
+      SyncDirectory();
+    }
     std::lock_guard<std::mutex> lock(mu_);
     auto it = datasets_.find(name);
-    if (it == datasets_.end()) {
+    if (it == datasets_.end() || it->second != dataset) {
       throw Error(ErrorCode::kNotFound, "dataset '" + name + "' not found");
     }
-    dataset = it->second;
     datasets_.erase(it);
   }
   dataset->Cancel();
-  {
-    std::lock_guard<std::mutex> lock(PersistMutex());
-    std::error_code ec;
-    if (!dataset->builtin()) fs::remove(SnapshotPath(name), ec);
-    if (ec) spdlog::error("dataset {}: cannot remove its snapshot: {}", name, ec.message());
-  }
   dataset->Update([](DatasetStatus& s) { s.deleted = true; });
   spdlog::info("dataset {}: deleted", name);
+}
+
+// A removal is durable only once the directory is synced; failing that is logged, since the
+// removal itself happened.
+void Registry::SyncDirectory() const {
+  const int fd = ::open(options_.data_dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0 || ::fsync(fd) != 0) {
+    spdlog::warn("cannot sync data directory {}: {}", options_.data_dir, std::strerror(errno));
+  }
+  if (fd >= 0) ::close(fd);
 }
 
 bool Registry::Registered(const std::shared_ptr<Dataset>& dataset) const {

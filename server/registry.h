@@ -15,6 +15,7 @@
 #include <grpcpp/support/status.h>
 #include "ptsil/cloud.h"
 #include "ptsil/silhouette.h"
+#include "ptsil/snapshot.h"
 #include "ptsil/umbrella.h"
 #include "worker_pool.h"
 
@@ -31,6 +32,8 @@ struct DatasetStatus {
   double progress = 0;         // [0, 1]
   std::string failure_reason;  // when kFailed
   bool deleted = false;        // removed from the registry
+  bool suspended = false;      // preprocessing stopped by shutdown; resumes after a restart
+  bool data_loss = false;      // FAILED because its stored snapshot is corrupt (DATA_LOSS)
   UmbrellaOptions options;
   std::size_t points = 0;
   UmbrellaStats stats;  // filled when READY
@@ -103,9 +106,11 @@ class Registry {
   Registry(const Registry&) = delete;
   Registry& operator=(const Registry&) = delete;
 
-  /// Registers every <name>.snap of the data directory and loads each on the preprocessing
-  /// pool: with umbrellas it becomes READY without recomputing them; with points only it is
-  /// preprocessed again; a corrupted file makes the dataset FAILED with the reason (never served).
+  /// Registers every regular file <name>.snap of the data directory and loads each on the
+  /// preprocessing pool: with umbrellas it becomes READY without recomputing them; with points
+  /// only it is preprocessed again; a corrupted file makes the dataset FAILED with the reason
+  /// (never served, DATA_LOSS to callers). Removes the server's own unfinished writes
+  /// (<name>.snap.tmp); anything else that is not a regular file is skipped with a warning.
   void LoadStored();
   /// Adds the built-in `demo` dataset (MakeDemoSolid with about `points` points), unless a stored
   /// dataset of that name was loaded.
@@ -126,7 +131,9 @@ class Registry {
   std::shared_ptr<Dataset> Get(const std::string& name) const;
   /// Every dataset, sorted by name.
   std::vector<std::shared_ptr<Dataset>> List() const;
-  /// Removes a dataset from memory and disk, cancelling its preprocessing. Throws kNotFound.
+  /// Removes a dataset from disk, then from memory, cancelling its preprocessing. Throws
+  /// kNotFound, or StatusError (see FileError) if its snapshot cannot be removed: the dataset is
+  /// then kept as it was. May wait for a snapshot write of the same dataset to end.
   void Delete(const std::string& name);
 
   /// Refuses new uploads and cancels preprocessing that has not finished (it resumes from the
@@ -151,6 +158,8 @@ class Registry {
   void BuildDemo(const std::shared_ptr<Dataset>& dataset, std::size_t points);
   bool Registered(const std::shared_ptr<Dataset>& dataset) const;
   void Schedule(const std::shared_ptr<Dataset>& dataset, std::function<void()> job);
+  void Store(const std::string& path, const Snapshot& snapshot) const;
+  void SyncDirectory() const;
 
   const RegistryOptions options_;
   mutable std::mutex mu_;

@@ -58,7 +58,7 @@ std::shared_ptr<const SilhouetteEngine> ReadyEngine(const Registry& registry,
   const auto dataset = registry.Get(name);
   const DatasetStatus s = dataset->status();
   if (s.state == DatasetState::kFailed) {
-    throw Error(ErrorCode::kFailedPrecondition,
+    throw Error(s.data_loss ? ErrorCode::kDataLoss : ErrorCode::kFailedPrecondition,
                 "dataset '" + name + "' is FAILED: " + s.failure_reason);
   }
   auto engine = dataset->engine();
@@ -322,6 +322,12 @@ class WatchReactor : public grpc::ServerWriteReactor<v1::Dataset>,
     if (s.deleted) {
       FinishUnlocking(lock, grpc::Status(grpc::StatusCode::NOT_FOUND,
                                          "dataset '" + dataset_->name() + "' was deleted"));
+      return;
+    }
+    if (s.suspended) {  // not FAILED: it will be READY after a restart
+      FinishUnlocking(lock, grpc::Status(grpc::StatusCode::UNAVAILABLE,
+                                         "server shutting down; dataset '" + dataset_->name() +
+                                             "' resumes preprocessing when it restarts"));
       return;
     }
     message_ = DatasetToProto(*dataset_);
@@ -652,7 +658,7 @@ UmbrellaOptions OptionsFromProto(const v1::UmbrellaParameters& p) {
     }
     o.omega_t = d * kDegree;
   }
-  angle(p.has_phi_deg(), p.phi_deg(), 0, 180, true, "phi_deg", &o.phi);
+  angle(p.has_phi_deg(), p.phi_deg(), 90, 180, true, "phi_deg", &o.phi);
   if (p.has_gamma()) {
     if (!std::isfinite(p.gamma()) || p.gamma() <= 1) {
       Invalid("field 'parameters.gamma' is " + std::to_string(p.gamma()) + ", must be > 1");
@@ -748,10 +754,11 @@ grpc::ServerUnaryReactor* SilhouettesService::DeleteDataset(grpc::CallbackServer
     reactor->Finish(allowed);
     return reactor;
   }
-  // Deleting may wait for a snapshot write to end: keep it off the reactor thread.
+  // Deleting may wait for a snapshot write to end: keep it off the reactor thread and off the
+  // compute workers, which unrelated calls need meanwhile.
   const std::string name = request->name();
   Registry* registry = registry_;
-  if (!compute_->Submit(
+  if (!disk_.Submit(
           [reactor, name, registry] { reactor->Finish(Guard([&] { registry->Delete(name); })); })) {
     reactor->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
   }

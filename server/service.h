@@ -58,6 +58,7 @@ class SilhouettesService final : public v1::Silhouettes::CallbackService {
   WorkerPool* compute_;
   std::size_t max_message_bytes_;
   const TokenAuth* auth_;
+  WorkerPool disk_{1};  // calls that wait for the disk (deletes)
 };
 
 }  // namespace ptsil::server

@@ -1,10 +1,22 @@
 #include "status.h"
 
+#include <cerrno>
+#include <cstring>
 #include <new>
 
 #include "ptsil/error.h"
 
 namespace ptsil::server {
+
+grpc::StatusCode CodeForErrno(int err) {
+  if (err == ENOSPC || err == EDQUOT || err == EFBIG) return grpc::StatusCode::RESOURCE_EXHAUSTED;
+  if (err == EROFS || err == EACCES || err == EPERM) return grpc::StatusCode::FAILED_PRECONDITION;
+  return grpc::StatusCode::UNAVAILABLE;
+}
+
+StatusError FileError(const std::string& what, const std::string& path, int err) {
+  return StatusError(CodeForErrno(err), what + " " + path + ": " + std::strerror(err));
+}
 
 grpc::Status ToStatus(std::exception_ptr error) {
   try {

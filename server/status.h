@@ -20,6 +20,14 @@ class StatusError : public std::runtime_error {
   grpc::StatusCode code_;
 };
 
+/// A failed file operation as the status a client should see: RESOURCE_EXHAUSTED for a full
+/// disk or quota, FAILED_PRECONDITION for a read-only or forbidden path, UNAVAILABLE for the rest
+/// (I/O errors, a vanished directory): never INTERNAL, which is for bugs. The message is
+/// "<what> <path>: <strerror(err)>".
+StatusError FileError(const std::string& what, const std::string& path, int err);
+/// The status code FileError gives `err`.
+grpc::StatusCode CodeForErrno(int err);
+
 /// The one mapping from exceptions to gRPC status: ptsil::Error by its ErrorCode, StatusError as
 /// it says, std::bad_alloc as RESOURCE_EXHAUSTED, anything else INTERNAL. The message is kept.
 grpc::Status ToStatus(std::exception_ptr error);

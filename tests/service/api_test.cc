@@ -15,15 +15,6 @@
 namespace ptsil::testing {
 namespace {
 
-std::string MessageOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const ClientError& e) {
-    return e.what();
-  }
-  return "";
-}
-
 class ApiTest : public ServerWithTruthTest<ApiTest> {
  public:
   static Points MakePoints() { return SmallTorus(); }

@@ -85,12 +85,10 @@ TEST(PersistenceTest, CorruptedSnapshotIsFailedAndNeverServed) {
   EXPECT_EQ(d.state(), v1::DATASET_STATE_FAILED);
   EXPECT_NE(d.failure_reason().find("checksum"), std::string::npos) << d.failure_reason();
   const Eigen::Vector3d eye(3, 0, 0);
-  EXPECT_EQ(CodeOf([&] { s.client->GetSilhouette("torus", eye); }),
-            grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_EQ(CodeOf([&] { s.client->GetSilhouette("torus", eye); }), grpc::StatusCode::DATA_LOSS);
   EXPECT_EQ(CodeOf([&] { s.client->OpenViewStream("torus")->Update(eye, 0); }),
-            grpc::StatusCode::FAILED_PRECONDITION);
-  EXPECT_EQ(CodeOf([&] { s.client->Export("torus", false); }),
-            grpc::StatusCode::FAILED_PRECONDITION);
+            grpc::StatusCode::DATA_LOSS);
+  EXPECT_EQ(CodeOf([&] { s.client->Export("torus", false); }), grpc::StatusCode::DATA_LOSS);
   // The other dataset is unaffected, and the broken one can be deleted and re-uploaded.
   EXPECT_EQ(s.client->Watch("intact").state(), v1::DATASET_STATE_READY);
   s.client->DeleteDataset("torus");

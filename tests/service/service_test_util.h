@@ -58,6 +58,16 @@ inline int CodeOf(const std::function<void()>& f) {
   return 0;
 }
 
+/// The message of the ClientError that `f` throws, or "" if it returns.
+inline std::string MessageOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const ClientError& e) {
+    return e.what();
+  }
+  return "";
+}
+
 /// Options for a small, quick test server: no demo, 2 threads, the given data directory.
 inline server::ServerOptions TestOptions(const std::string& data_dir) {
   server::ServerOptions o;

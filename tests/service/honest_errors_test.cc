@@ -1,0 +1,219 @@
+// Errors that tell the truth and files handled safely, through the real ptsil-server binary: a
+// delete that cannot remove its file fails and keeps the dataset, a full disk is
+// RESOURCE_EXHAUSTED naming the file, a vanished data directory UNAVAILABLE, shutdown during
+// preprocessing UNAVAILABLE (not FAILED) and the dataset READY after the restart, the proto's
+// φ range is the one enforced, and the data directory's foreign or special files are left alone.
+
+#include <signal.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <thread>
+
+#include "process_util.h"
+#include "service_test_util.h"
+
+namespace ptsil::testing {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A tmpfs of `size` mounted at `path` for the test (needs root, as CI runs), unmounted after.
+class Tmpfs {
+ public:
+  Tmpfs(const std::string& path, const std::string& size) : path_(path) {
+    fs::create_directories(path);
+    mounted_ =
+        std::system(("mount -t tmpfs -o size=" + size + ",mode=0700 tmpfs " + path).c_str()) == 0;
+  }
+  ~Tmpfs() {
+    if (mounted_) std::system(("umount -l " + path_).c_str());
+  }
+  bool mounted() const { return mounted_; }
+  bool Remount(const char* mode) {
+    return std::system(("mount -o remount," + std::string(mode) + " " + path_).c_str()) == 0;
+  }
+
+ private:
+  std::string path_;
+  bool mounted_ = false;
+};
+
+// n points on a Fibonacci sphere: a big cloud made fast.
+Points FibonacciSphere(std::size_t n) {
+  Points points(n);
+  const double golden = kPi * (3 - std::sqrt(5.0));
+  for (std::size_t i = 0; i < n; ++i) {
+    const double z = 1 - 2 * (i + 0.5) / n, r = std::sqrt(1 - z * z);
+    points[i] = Eigen::Vector3d(r * std::cos(golden * i), r * std::sin(golden * i), z);
+  }
+  return points;
+}
+
+#define REQUIRE_ROOT() \
+  if (::geteuid() != 0) GTEST_SKIP() << "mounting a tmpfs needs root (CI runs as root)"
+
+TEST(HonestErrorsTest, DeleteThatCannotRemoveItsFileFailsAndKeepsTheDataset) {
+  REQUIRE_ROOT();
+  TempDir dir("readonly");
+  const std::string data = dir.path() + "/data";
+  Tmpfs fs(data, "16m");
+  ASSERT_TRUE(fs.mounted());
+  const Points points = SmallTorus(800, 1);
+  const Eigen::Vector3d eye(3, 0, 1);
+  {
+    ServerProcess server(data, dir.path() + "/server.log");
+    ASSERT_GT(server.port, 0) << Slurp(server.log);
+    Client client(server.target());
+    IngestReady(client, "torus", points);
+    ASSERT_TRUE(fs.Remount("ro"));
+    const std::string message = MessageOf([&] { client.DeleteDataset("torus"); });
+    EXPECT_EQ(CodeOf([&] { client.DeleteDataset("torus"); }),
+              grpc::StatusCode::FAILED_PRECONDITION);
+    EXPECT_NE(message.find(data + "/torus.snap"), std::string::npos) << message;
+    EXPECT_NE(message.find("Read-only file system"), std::string::npos) << message;
+    // Nothing changed: still listed, READY and served.
+    EXPECT_EQ(client.GetDataset("torus").state(), v1::DATASET_STATE_READY);
+    EXPECT_EQ(client.GetSilhouette("torus", eye), LocalEngine(points)->BruteForce(eye));
+    ASSERT_TRUE(fs.Remount("rw"));
+  }
+  ServerProcess again(data, dir.path() + "/again.log");
+  ASSERT_GT(again.port, 0) << Slurp(again.log);
+  Client client(again.target());
+  EXPECT_EQ(client.Watch("torus").state(), v1::DATASET_STATE_READY)
+      << "the dataset is still stored";
+  client.DeleteDataset("torus");
+  EXPECT_FALSE(fs::exists(data + "/torus.snap"));
+}
+
+TEST(HonestErrorsTest, FullDiskIsResourceExhaustedNamingTheFileAndKeepsNothing) {
+  REQUIRE_ROOT();
+  TempDir dir("full");
+  const std::string data = dir.path() + "/data";
+  Tmpfs fs(data, "1m");
+  ASSERT_TRUE(fs.mounted());
+  ServerProcess server(data, dir.path() + "/server.log");
+  ASSERT_GT(server.port, 0) << Slurp(server.log);
+  Client client(server.target());
+  const Points big = FibonacciSphere(100000);  // 2.4 MB of coordinates
+  const std::string message = MessageOf([&] { client.Ingest("big", big); });
+  EXPECT_NE(message.find("No space left on device"), std::string::npos) << message;
+  EXPECT_NE(message.find(data + "/big.snap"), std::string::npos) << message;
+  EXPECT_EQ(CodeOf([&] { client.Ingest("big", big); }), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_TRUE(client.ListDatasets().empty());
+  for (const auto& e : fs::directory_iterator(data)) {
+    EXPECT_EQ(e.path().filename(), server::kLockFileName) << "left behind: " << e.path();
+  }
+  // What fits is still taken.
+  IngestReady(client, "small", SmallTorus(500, 2));
+}
+
+TEST(HonestErrorsTest, VanishedDataDirectoryIsUnavailableNotNotFound) {
+  TempDir dir("vanished");
+  const std::string data = dir.path() + "/data";
+  ServerProcess server(data, dir.path() + "/server.log");
+  ASSERT_GT(server.port, 0) << Slurp(server.log);
+  Client client(server.target());
+  fs::remove_all(data);
+  const std::string message = MessageOf([&] { client.Ingest("torus", SmallTorus(500, 3)); });
+  EXPECT_EQ(CodeOf([&] { client.Ingest("torus", SmallTorus(500, 3)); }),
+            grpc::StatusCode::UNAVAILABLE);
+  EXPECT_NE(message.find("the data directory " + data + " is gone"), std::string::npos) << message;
+  EXPECT_TRUE(client.ListDatasets().empty());
+}
+
+TEST(HonestErrorsTest, ShutdownDuringPreprocessingIsUnavailableAndTheDatasetResumes) {
+  TempDir dir("shutdown");
+  const std::string data = dir.path() + "/data";
+  const Points points = FibonacciSphere(600000);  // several seconds of preprocessing
+  {
+    ServerProcess server(data, dir.path() + "/server.log");
+    ASSERT_GT(server.port, 0) << Slurp(server.log);
+    Client client(server.target());
+    client.Ingest("sphere", points);  // acknowledged: the points are on disk
+    std::atomic<bool> preprocessing{false}, failed{false};
+    int code = -1;
+    std::thread watcher([&] {
+      Client own(server.target());
+      code = CodeOf([&] {
+        own.Watch("sphere", [&](const v1::Dataset& d) {
+          if (d.state() == v1::DATASET_STATE_PREPROCESSING) preprocessing = true;
+          if (d.state() == v1::DATASET_STATE_FAILED) failed = true;
+        });
+      });
+    });
+    for (int i = 0; i < 1000 && !preprocessing; ++i) ::usleep(10000);
+    ASSERT_TRUE(preprocessing);
+    ASSERT_EQ(::kill(server.pid, SIGTERM), 0);
+    watcher.join();
+    EXPECT_EQ(code, grpc::StatusCode::UNAVAILABLE);
+    EXPECT_FALSE(failed) << "FAILED means it will never be READY";
+    EXPECT_EQ(server.ExitStatus(30), 0);
+    EXPECT_NE(Slurp(server.log).find("preprocessing stopped by shutdown"), std::string::npos)
+        << Slurp(server.log);
+  }
+  ServerProcess again(data, dir.path() + "/again.log");
+  ASSERT_GT(again.port, 0) << Slurp(again.log);
+  Client client(again.target());
+  const v1::Dataset d = client.Watch("sphere");
+  EXPECT_EQ(d.state(), v1::DATASET_STATE_READY) << d.failure_reason();
+  EXPECT_EQ(d.stats().points(), points.size());
+}
+
+TEST(HonestErrorsTest, PhiRangeIsTheProtosOne) {
+  TempDir dir("phi");
+  ServerProcess server(dir.path() + "/data", dir.path() + "/server.log");
+  ASSERT_GT(server.port, 0) << Slurp(server.log);
+  Client client(server.target());
+  for (const double phi : {45.0, 90.0, 180.5}) {
+    v1::UmbrellaParameters p;
+    p.set_phi_deg(phi);
+    const std::string message = MessageOf([&] { client.Ingest("x", SmallTorus(300, 1), p); });
+    EXPECT_NE(message.find("field 'parameters.phi_deg'"), std::string::npos) << phi << message;
+    EXPECT_NE(message.find("must be in (90, 180]"), std::string::npos) << phi << message;
+  }
+  v1::UmbrellaParameters p;
+  p.set_phi_deg(100);
+  EXPECT_DOUBLE_EQ(IngestReady(client, "ok", SmallTorus(300, 1), p).parameters().phi_deg(), 100);
+}
+
+TEST(HonestErrorsTest, ForeignAndSpecialFilesInTheDataDirectoryAreLeftAlone) {
+  TempDir dir("files");
+  const std::string data = dir.path() + "/data";
+  fs::create_directories(data);
+  ASSERT_EQ(::mkfifo((data + "/fifo.snap").c_str(), 0600), 0);
+  fs::create_directories(data + "/folder.snap");
+  const std::string outside = dir.path() + "/outside.txt";
+  std::ofstream(outside) << "precious\n";
+  fs::create_symlink(outside, data + "/link.snap");
+  fs::create_symlink(outside, data + "/torus.snap.tmp");  // would redirect the next write
+  std::ofstream(data + "/notes.tmp") << "someone else's\n";
+  std::ofstream(data + "/old.snap.tmp") << "an unfinished write of ours\n";
+
+  ServerProcess server(data, dir.path() + "/server.log");
+  ASSERT_GT(server.port, 0) << Slurp(server.log);  // the FIFO did not hang the start
+  Client client(server.target());
+  EXPECT_TRUE(client.ListDatasets().empty());
+  const std::string log = Slurp(server.log);
+  for (const char* skipped : {"fifo.snap", "folder.snap", "link.snap"}) {
+    EXPECT_NE(log.find("skipping " + data + "/" + skipped + ": not a regular file"),
+              std::string::npos)
+        << log;
+  }
+  EXPECT_TRUE(fs::exists(data + "/notes.tmp")) << "not ours: kept";
+  EXPECT_FALSE(fs::exists(data + "/old.snap.tmp")) << "ours: removed";
+
+  IngestReady(client, "torus", SmallTorus(500, 4));
+  EXPECT_EQ(Slurp(outside), "precious\n") << "the write must not follow the symlink";
+  EXPECT_TRUE(fs::is_regular_file(fs::symlink_status(data + "/torus.snap")));
+  EXPECT_EQ(::kill(server.pid, SIGTERM), 0);
+  EXPECT_EQ(server.ExitStatus(30), 0) << "the FIFO did not hang the shutdown";
+}
+
+}  // namespace
+}  // namespace ptsil::testing
