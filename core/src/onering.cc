@@ -311,7 +311,8 @@ int FilterNeighbours(const Points& points, PointId p, const PointId* nbrs, int k
 
 Onering BuildOnering(const Points& points, PointId p, const PointId* candidates, int count,
                      const Eigen::Vector3d& normal, double r_tg, const UmbrellaOptions& options,
-                     const Eigen::Vector3f* estimates, bool* removed) {
+                     const Eigen::Vector3f* estimates, bool* removed, const PointId* holders,
+                     int num_holders) {
   Onering result;
   result.normal = normal;
   Fan fan(points, p, normal, estimates);
@@ -357,8 +358,12 @@ Onering BuildOnering(const Points& points, PointId p, const PointId* candidates,
   for (int j = 0; j < fan.size(); ++j) {
     if (fan.open_[j]) continue;
     const double r = fan.FaceCircumradius(j);
-    if (r > max_radius || (r > options.gamma * r_tg && !fan.FacePasses(j, cos_half)))
-      fan.open_[j] = 1;
+    if (r > max_radius || (r > options.gamma * r_tg && !fan.FacePasses(j, cos_half))) {
+      const PointId* end = holders + num_holders;
+      const bool held = holders && std::find(holders, end, fan.ids_[j]) != end &&
+                        std::find(holders, end, fan.ids_[fan.Next(j)]) != end;
+      if (!held) fan.open_[j] = 1;
+    }
   }
   for (bool changed = true; changed && fan.size() > 0;) {
     changed = false;

@@ -333,7 +333,9 @@ class Builder {
       PointId cands[kMaxRing];
       const int count = FilterNeighbours(points_, p, nbrs, k, planes[c], r_tg_[p], o_, cands);
       const Onering built =
-          BuildOnering(points_, p, cands, count, planes[c], r_tg_[p], o_, estimate_.data());
+          BuildOnering(points_, p, cands, count, planes[c], r_tg_[p], o_, estimate_.data(), nullptr,
+                       reverse_.data() + reverse_begin_[p],
+                       static_cast<int>(reverse_begin_[p + 1] - reverse_begin_[p]));
       const int built_agree = agreeing(built);
       if (outranks(built, built_agree, ring, ring_agree)) {
         ring = built;
@@ -866,6 +868,7 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
   Stage s1 = RunPass(points, knn, nullptr, options.threads, cancelled, report,
                      [&](PointId p, LocalUmbrellas& l) { return builder.CreateOnering(p, l); });
   builder.BuildReverseKnn();
+  builder.BuildReverseIndex(s1);
   builder.first_lender_ = builder.lender_;
   s1 = RunPass(points, knn, &s1, options.threads, cancelled, report,
                [&](PointId p, LocalUmbrellas& l) { return builder.Reconcile(s1, p, l); });

@@ -110,6 +110,36 @@ TEST(OneringTest, LargeCircumradiusOpensAndEnlargesTheBoundary) {
   EXPECT_EQ(ring.NumFaces(), 6);
 }
 
+TEST(OneringTest, LargeFacesHeldByBothOtherVerticesStay) {
+  // Eight samples around p, the last two (7, 8) three times farther out: they are no Delaunay
+  // neighbours of p and flip away, and the face (p, 6, 1) left over that sparse sector exceeds γ
+  // times the ring's median circumradius, which opens the ring, unless both of its other
+  // vertices hold p (their umbrellas have p; pass 1b passes them as `holders`).
+  Points pts = {Eigen::Vector3d::Zero()};
+  for (int i = 0; i < 8; ++i) {
+    const double a = 2 * kPi * i / 8, r = i >= 6 ? 3.0 : 1.0;
+    pts.emplace_back(r * std::cos(a), r * std::sin(a), 0.0);
+  }
+  const std::vector<PointId> cands = AllBut0(pts);
+  const int count = static_cast<int>(cands.size());
+  auto build = [&](const std::vector<PointId>& holders) {
+    return BuildOnering(
+        pts, 0, cands.data(), count, Eigen::Vector3d::UnitZ(), 0.3, UmbrellaOptions(), nullptr,
+        nullptr, holders.empty() ? nullptr : holders.data(), static_cast<int>(holders.size()));
+  };
+  const std::set<PointId> delaunay = DelaunayNeighbours(pts);
+  EXPECT_EQ(delaunay, (std::set<PointId>{1, 2, 3, 4, 5, 6}));
+  const Onering open = build({});
+  EXPECT_FALSE(open.IsComplete());
+  EXPECT_EQ(open.NumFaces(), 5);
+  const Onering held = build(cands);
+  EXPECT_TRUE(held.IsComplete());
+  EXPECT_EQ(std::set<PointId>(held.ids, held.ids + held.size), delaunay);
+  // One of the face's vertices does not hold p: it opens.
+  EXPECT_FALSE(build({2, 3, 4, 5, 6, 7, 8}).IsComplete());
+  EXPECT_FALSE(build({1, 2, 3, 4, 5, 7, 8}).IsComplete());
+}
+
 TEST(OneringTest, SharpEdgeKeepsOnlyTheGabrielSide) {
   // p on the edge between the plane z = 0 (y ≥ 0) and the plane y = 0 (z ≤ 0), a right angle.
   Points pts = {Eigen::Vector3d::Zero()};

@@ -220,24 +220,29 @@ TEST(UmbrellaTest, UniformRandomClosedSurfacesHaveAlmostNoBoundary) {
 }
 
 // The vertices of a coarse latitude-longitude mesh of an elongated ellipsoid (semi-axes 1, 1, c;
-// `rows` rows of 4·rows vertices, poles included): rows are 4·c/π times farther apart along the
-// meridians than vertices along a row, as on mesh vertices of coarse models. Closed: no
-// boundary. The ω filter and triangle removal leave wedges open at a fifth of these points, and
-// their neighbours are as badly off, so only the fill from the points that hold p (pass 4)
-// closes them.
+// 10 rows of 40 vertices, poles included): rows are 4·c/π times farther apart along the
+// meridians than vertices along a row, as on mesh vertices of coarse models.
+Points LatitudeLongitudeEllipsoid(double c) {
+  const int rows = 10, columns = 40;
+  Points pts;
+  for (int i = 1; i < rows; ++i) {
+    for (int j = 0; j < columns; ++j) {
+      const double theta = kPi * i / rows, phi = 2 * kPi * j / columns;
+      pts.emplace_back(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi),
+                       c * std::cos(theta));
+    }
+  }
+  pts.emplace_back(0, 0, c);
+  pts.emplace_back(0, 0, -c);
+  return pts;
+}
+
+// Closed: no boundary. The ω filter and triangle removal leave wedges open at a fifth of these
+// points, and their neighbours are as badly off, so only the fill from the points that hold p
+// (pass 4) closes them.
 TEST(UmbrellaTest, CoarseAnisotropicMeshVerticesOfAClosedSurfaceHaveNoBoundary) {
   for (const double c : {2.0, 3.0}) {
-    const int rows = 10, columns = 40;
-    Points pts;
-    for (int i = 1; i < rows; ++i) {
-      for (int j = 0; j < columns; ++j) {
-        const double theta = kPi * i / rows, phi = 2 * kPi * j / columns;
-        pts.emplace_back(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi),
-                         c * std::cos(theta));
-      }
-    }
-    pts.emplace_back(0, 0, c);
-    pts.emplace_back(0, 0, -c);
+    const Points pts = LatitudeLongitudeEllipsoid(c);
     const Umbrellas u = Build(pts);
     const UmbrellaStats s = ComputeStats(u);
     EXPECT_LE(s.boundary, pts.size() / 100) << "c = " << c;  // ≤ 1 %, the bound

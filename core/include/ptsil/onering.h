@@ -52,10 +52,13 @@ int FilterNeighbours(const Points& points, PointId p, const PointId* nbrs, int k
 /// With `estimates` (a unit normal per point id, zero where unknown), triangle removal spares a
 /// face whose three vertices' normals agree with each other and with the face within ω: on coarse
 /// curved parts faces tilt beyond ω from p's plane without spanning a crease or another sheet.
-/// `removed`, when given, tells whether triangle removal removed a vertex.
+/// `removed`, when given, tells whether triangle removal removed a vertex. With `holders` (the
+/// points whose umbrellas hold p), a face whose two other vertices both hold p is no boundary by
+/// the γ test: on coarse mesh vertices faces over sparse sectors are large without being holes.
 Onering BuildOnering(const Points& points, PointId p, const PointId* candidates, int count,
                      const Eigen::Vector3d& normal, double r_tg, const UmbrellaOptions& options,
-                     const Eigen::Vector3f* estimates = nullptr, bool* removed = nullptr);
+                     const Eigen::Vector3f* estimates = nullptr, bool* removed = nullptr,
+                     const PointId* holders = nullptr, int num_holders = 0);
 
 /// Turns a cyclic ring with open slots into an Onering: a complete ring as it is (needs ≥ 3
 /// vertices), otherwise the largest contiguous run of faces, rotated so its open slot is last.
