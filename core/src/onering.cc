@@ -111,9 +111,31 @@ class Fan {
   bool MergedPasses(int from, int to, double cos_omega) const {
     const Eigen::Vector3d f = d_[from].cross(d_[to]);
     const double len = f.norm();
-    return len > 0 &&
-           (f.dot(normal_) > cos_omega * len || OnOnePatch(f / len, from, to, cos_omega));
+    return len > 0 && (f.dot(normal_) > cos_omega * len ||
+                       OnOnePatch(f / len, from, to, cos_omega) || IsHeld(f, from, to));
   }
+  // Whether face (p, ids[a], ids[b]) with normal f (not a fold-over) is held: both other vertices
+  // hold p, and the three vertices' own normals agree pairwise within 2ω. On coarse mesh vertices
+  // the faces of a curved patch tilt beyond ω and their vertices' normals differ by as much; a
+  // face across a crease departs by more, and the vertices across it rarely hold p.
+  bool IsHeld(const Eigen::Vector3d& f, int a, int b) const {
+    if (!estimates_ || !(f.dot(normal_) > 0) || !BothHold(a, b)) return false;
+    const Eigen::Vector3d& np = own_estimate_;
+    const Eigen::Vector3d na = estimates_[ids_[a]].cast<double>();
+    const Eigen::Vector3d nb = estimates_[ids_[b]].cast<double>();
+    if (np.squaredNorm() == 0 || na.squaredNorm() == 0 || nb.squaredNorm() == 0) return false;
+    return std::abs(np.dot(na)) > cos_two_omega_ && std::abs(np.dot(nb)) > cos_two_omega_ &&
+           std::abs(na.dot(nb)) > cos_two_omega_;
+  }
+  // Whether ids[a] and ids[b] both hold p.
+  bool BothHold(int a, int b) const {
+    const PointId* end = holders_ + num_holders_;
+    return holders_ && std::find(holders_, end, ids_[a]) != end &&
+           std::find(holders_, end, ids_[b]) != end;
+  }
+  const PointId* holders_ = nullptr;  // the points whose umbrellas hold p (pass 1b), or null
+  int num_holders_ = 0;
+  double cos_two_omega_ = 1;
   // Whether face (p, ids[a], ids[b]) with unit normal f lies on one smooth patch by the normals
   // its three vertices estimated for themselves: they agree pairwise within ω, f is within ω of
   // their mean, and the face is no larger than the γ bound. Curvature tilts such a face away from
@@ -316,6 +338,9 @@ Onering BuildOnering(const Points& points, PointId p, const PointId* candidates,
   Onering result;
   result.normal = normal;
   Fan fan(points, p, normal, estimates);
+  fan.holders_ = holders;
+  fan.num_holders_ = num_holders;
+  fan.cos_two_omega_ = std::cos(std::min(kPi / 2, 2 * options.omega));
   fan.Init(candidates, count);
   if (fan.size() < 2) return result;
   const double cos_omega = std::cos(options.omega);
@@ -359,10 +384,7 @@ Onering BuildOnering(const Points& points, PointId p, const PointId* candidates,
     if (fan.open_[j]) continue;
     const double r = fan.FaceCircumradius(j);
     if (r > max_radius || (r > options.gamma * r_tg && !fan.FacePasses(j, cos_half))) {
-      const PointId* end = holders + num_holders;
-      const bool held = holders && std::find(holders, end, fan.ids_[j]) != end &&
-                        std::find(holders, end, fan.ids_[fan.Next(j)]) != end;
-      if (!held) fan.open_[j] = 1;
+      if (!fan.BothHold(j, fan.Next(j))) fan.open_[j] = 1;
     }
   }
   for (bool changed = true; changed && fan.size() > 0;) {

@@ -54,7 +54,9 @@ int FilterNeighbours(const Points& points, PointId p, const PointId* nbrs, int k
 /// curved parts faces tilt beyond ω from p's plane without spanning a crease or another sheet.
 /// `removed`, when given, tells whether triangle removal removed a vertex. With `holders` (the
 /// points whose umbrellas hold p), a face whose two other vertices both hold p is no boundary by
-/// the γ test: on coarse mesh vertices faces over sparse sectors are large without being holes.
+/// the γ test: on coarse mesh vertices faces over sparse sectors are large without being holes;
+/// with `estimates` too, triangle removal also spares such a face when the three vertices'
+/// normals agree pairwise within 2ω (coarse curvature, not a crease).
 Onering BuildOnering(const Points& points, PointId p, const PointId* candidates, int count,
                      const Eigen::Vector3d& normal, double r_tg, const UmbrellaOptions& options,
                      const Eigen::Vector3f* estimates = nullptr, bool* removed = nullptr,
