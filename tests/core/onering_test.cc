@@ -140,6 +140,42 @@ TEST(OneringTest, LargeFacesHeldByBothOtherVerticesStay) {
   EXPECT_FALSE(build({1, 2, 3, 4, 5, 7, 8}).IsComplete());
 }
 
+TEST(OneringTest, RemovalSparesHeldFacesOfACoarseCurvedPatch) {
+  // Eight samples around p, two adjacent ones (2, 3) raised by 0.8: the faces at them tilt beyond
+  // ω from p's plane and triangle removal drops them, unless their vertices hold p and estimated
+  // normals within 2ω of p's and of each other (a coarse curved patch, 40° here). Estimated 80°
+  // off (a crease), they still go.
+  Points pts = {Eigen::Vector3d::Zero()};
+  for (int i = 0; i < 8; ++i) {
+    const double a = 2 * kPi * i / 8;
+    pts.emplace_back(std::cos(a), std::sin(a), i == 1 || i == 2 ? 0.8 : 0.0);
+  }
+  const std::vector<PointId> cands = AllBut0(pts);
+  const int count = static_cast<int>(cands.size());
+  auto build = [&](double tilt_deg, bool held, bool* removed) {
+    std::vector<Eigen::Vector3f> estimates(pts.size(), Eigen::Vector3f::UnitZ());
+    const double t = tilt_deg * kPi / 180, towards = 2 * kPi * 1.5 / 8;  // away from 2 and 3
+    estimates[2] = estimates[3] = Eigen::Vector3f(-std::sin(t) * std::cos(towards),
+                                                  -std::sin(t) * std::sin(towards), std::cos(t));
+    return BuildOnering(pts, 0, cands.data(), count, Eigen::Vector3d::UnitZ(), 0.5,
+                        UmbrellaOptions(), estimates.data(), removed, held ? cands.data() : nullptr,
+                        held ? count : 0);
+  };
+  bool removed = false;
+  Onering ring = build(40, false, &removed);
+  EXPECT_TRUE(removed);
+  EXPECT_LT(ring.Find(2), 0);
+  EXPECT_LT(ring.Find(3), 0);
+  ring = build(40, true, &removed);
+  EXPECT_FALSE(removed);
+  EXPECT_TRUE(ring.IsComplete());
+  EXPECT_EQ(ring.size, 8);
+  ring = build(80, true, &removed);
+  EXPECT_TRUE(removed);
+  EXPECT_LT(ring.Find(2), 0);
+  EXPECT_LT(ring.Find(3), 0);
+}
+
 TEST(OneringTest, SharpEdgeKeepsOnlyTheGabrielSide) {
   // p on the edge between the plane z = 0 (y ≥ 0) and the plane y = 0 (z ≤ 0), a right angle.
   Points pts = {Eigen::Vector3d::Zero()};
