@@ -2,6 +2,7 @@
 # service tests and benchmarks also run in process.
 add_library(ptsil_server_lib STATIC
   auth.cc
+  call_limits.cc
   listen.cc
   registry.cc
   server.cc

@@ -1,5 +1,7 @@
 // ptsil-server: flags → ServerOptions → Server → wait for SIGINT/SIGTERM → graceful shutdown.
 
+#include <sys/resource.h>
+
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -34,12 +36,47 @@ options:
                        stricter; reloaded on SIGHUP
   --reflection         offer gRPC server reflection (off by default)
   --insecure           allow a non-loopback --listen without TLS and tokens
+
+limits (RESOURCE_EXHAUSTED names the flag; a client is its token, else its IP address):
+  --max-uploads N                Ingest streams in flight (default 8) ...
+  --max-uploads-per-client N     ... and per client (default 2)
+  --upload-idle-timeout S        cancel an upload that sends nothing for S s (default 30) ...
+  --upload-min-rate BYTES        ... or averages fewer bytes/s once older than S (default 1048576)
+  --max-streams N                open view streams (default 1024) ...
+  --max-streams-per-client N     ... and per client (default 128)
+  --max-streams-per-connection N concurrent calls per HTTP/2 connection (default 100)
+  --max-queued-calls N           GetSilhouette calls waiting or running (default 256) ...
+  --max-queued-calls-per-client N  ... and per client (default 32)
+  --idle-timeout S               close connections without calls after S s (default 300)
   --help               print this help and exit
 )";
 
 [[noreturn]] void UsageError(const std::string& message) {
   std::cerr << "ptsil-server: " << message << "\n(see ptsil-server --help)\n";
   std::exit(2);
+}
+
+// `text` as a number in [lo, hi], else a usage error naming `flag`.
+double Number(const std::string& flag, const std::string& text, double lo, double hi) {
+  char* end = nullptr;
+  const double v = std::strtod(text.c_str(), &end);
+  if (text.empty() || *end != '\0' || !(v >= lo && v <= hi)) {
+    UsageError(flag + " must be a number in [" + std::to_string(lo) + ", " + std::to_string(hi) +
+               "], got '" + text + "'");
+  }
+  return v;
+}
+
+// Connections and files share the descriptor limit; the soft default (often 1024) would let a
+// thousand idle sockets lock every new client out.
+void RaiseOpenFileLimit() {
+  struct rlimit limit {};
+  if (::getrlimit(RLIMIT_NOFILE, &limit) != 0 || limit.rlim_cur >= limit.rlim_max) return;
+  const rlim_t before = limit.rlim_cur;
+  limit.rlim_cur = limit.rlim_max;
+  if (::setrlimit(RLIMIT_NOFILE, &limit) == 0) {
+    spdlog::info("open-file limit raised from {} to {}", before, limit.rlim_cur);
+  }
 }
 
 }  // namespace
@@ -89,6 +126,26 @@ int main(int argc, char** argv) {
       options.reflection = true;
     } else if (arg == "--insecure") {
       options.insecure = true;
+    } else if (arg == "--max-uploads") {
+      options.limits.max_uploads = static_cast<int>(Number(arg, value(), 1, 1e6));
+    } else if (arg == "--max-uploads-per-client") {
+      options.limits.max_uploads_per_client = static_cast<int>(Number(arg, value(), 1, 1e6));
+    } else if (arg == "--upload-idle-timeout") {
+      options.limits.upload_idle_timeout_s = Number(arg, value(), 0.1, 86400);
+    } else if (arg == "--upload-min-rate") {
+      options.limits.upload_min_rate = Number(arg, value(), 0, 1e12);
+    } else if (arg == "--max-streams") {
+      options.limits.max_streams = static_cast<int>(Number(arg, value(), 1, 1e6));
+    } else if (arg == "--max-streams-per-client") {
+      options.limits.max_streams_per_client = static_cast<int>(Number(arg, value(), 1, 1e6));
+    } else if (arg == "--max-streams-per-connection") {
+      options.limits.max_streams_per_connection = static_cast<int>(Number(arg, value(), 1, 1e6));
+    } else if (arg == "--max-queued-calls") {
+      options.limits.max_queued_calls = static_cast<int>(Number(arg, value(), 1, 1e6));
+    } else if (arg == "--max-queued-calls-per-client") {
+      options.limits.max_queued_calls_per_client = static_cast<int>(Number(arg, value(), 1, 1e6));
+    } else if (arg == "--idle-timeout") {
+      options.limits.idle_timeout_s = Number(arg, value(), 0.1, 86400 * 24);
     } else {
       UsageError("unknown option '" + arg + "'");
     }
@@ -105,6 +162,7 @@ int main(int argc, char** argv) {
   }
   spdlog::set_level(level);
   spdlog::set_pattern("[%Y-%m-%d %H:%M:%S.%e] [%^%l%$] %v");
+  RaiseOpenFileLimit();
 
   // Block the signals in every thread (threads inherit the mask), then wait for them here.
   sigset_t signals;

@@ -111,8 +111,8 @@ void Server::Start() {
   registry_->LoadStored();
   if (options_.demo) registry_->AddDemo(options_.demo_points);
   impl_->compute = std::make_unique<WorkerPool>(ResolveThreads(options_.threads));
-  impl_->service = std::make_unique<SilhouettesService>(registry_.get(), impl_->compute.get(),
-                                                        options_.max_send_bytes, auth_.get());
+  impl_->service = std::make_unique<SilhouettesService>(
+      registry_.get(), impl_->compute.get(), options_.max_send_bytes, auth_.get(), options_.limits);
   grpc::EnableDefaultHealthCheckService(true);  // open to all: probes carry no token
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
@@ -122,6 +122,17 @@ void Server::Start() {
   // gRPC sets SO_REUSEPORT by default, which lets a second server bind the same port and take
   // half of the new connections; a port in use must make the second server fail instead.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
+  // Connections: a bounded number of concurrent streams each; closed when idle; peers that stop
+  // answering pings are dropped, and clients that ping too often are sent away.
+  const Limits& l = options_.limits;
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONCURRENT_STREAMS, l.max_streams_per_connection);
+  builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS,
+                             static_cast<int>(l.idle_timeout_s * 1000));
+  builder.AddChannelArgument(GRPC_ARG_SERVER_HANDSHAKE_TIMEOUT_MS, 20000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, 60000);
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 2);
   builder.SetMaxReceiveMessageSize(static_cast<int>(options_.max_receive_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(options_.max_send_bytes));
   builder.RegisterService(impl_->service.get());

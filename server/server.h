@@ -9,6 +9,7 @@
 #include <string>
 
 #include "auth.h"
+#include "call_limits.h"
 #include "registry.h"
 
 namespace grpc {
@@ -33,6 +34,7 @@ struct ServerOptions {
   std::string auth_tokens;    // "ROLE TOKEN" lines (see TokenAuth); empty = no authentication
   bool reflection = false;    // offer gRPC server reflection
   bool insecure = false;      // allow a non-loopback listen address without TLS and tokens
+  Limits limits;              // uploads, streams, queued calls, idle connections
   /// Test hook, see RegistryOptions::before_preprocess.
   std::function<void(const std::string&)> before_preprocess;
 };

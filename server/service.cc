@@ -139,9 +139,9 @@ void AppendArcs(const std::vector<Arc>& arcs, google::protobuf::RepeatedField<st
 // the current chunk is appended, so HTTP/2 flow control throttles a fast client.
 class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
  public:
-  IngestReactor(Registry* registry, grpc::CallbackServerContext* context,
-                v1::IngestResponse* response)
-      : registry_(registry), context_(context), response_(response) {
+  IngestReactor(SilhouettesService* service, Registry* registry,
+                grpc::CallbackServerContext* context, v1::IngestResponse* response)
+      : service_(service), registry_(registry), context_(context), response_(response) {
     StartRead(&request_);
   }
 
@@ -161,6 +161,8 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
 
   void OnDone() override {
     if (dataset_ && !committed_) registry_->AbortIngest(dataset_);
+    service_->ForgetUpload(this);
+    if (slot_) service_->upload_slots().Release(client_);
     delete this;
   }
 
@@ -180,9 +182,16 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
                         ", above the server's limit of " + std::to_string(registry_->max_points()) +
                         " points");
       }
+      client_ = ClientOf(*context_);
+      const grpc::Status slot = service_->upload_slots().Acquire(client_);
+      if (!slot.ok()) throw StatusError(slot.error_code(), slot.error_message());
+      slot_ = true;
       dataset_ = registry_->BeginIngest(h.name(), options);
       expected_points_ = h.expected_points();
-      points_.reserve(expected_points_);
+      // Memory follows the bytes that arrive, never the header's claim.
+      points_.reserve(std::min<std::size_t>(expected_points_, 1 << 16));
+      const auto now = std::chrono::steady_clock::now();
+      service_->WatchUpload(this, {context_, h.name(), now, now});
       spdlog::info("dataset {}: upload started", h.name());
       return;
     }
@@ -209,6 +218,7 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
     }
     points_.resize(first + count);
     std::memcpy(static_cast<void*>(points_[first].data()), xyz.data(), count * 3 * sizeof(double));
+    service_->UploadProgress(this, count * 3 * sizeof(double));
   }
 
   void Complete() {
@@ -235,6 +245,7 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
       return;
     }
     committed_ = true;
+    service_->ForgetUpload(this);  // complete: storing it may take long, that is not idling
     const std::uint64_t bytes = n * 3 * sizeof(double);
     std::shared_ptr<Dataset> dataset = dataset_;
     registry_->CommitIngest(
@@ -257,10 +268,13 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
     Finish(status);
   }
 
+  SilhouettesService* service_;
   Registry* registry_;
   grpc::CallbackServerContext* context_;
   v1::IngestResponse* response_;
   v1::IngestRequest request_;
+  std::string client_;  // for the per-client upload limit
+  bool slot_ = false;   // holds an upload slot
   std::shared_ptr<Dataset> dataset_;
   std::size_t expected_points_ = 0;
   std::size_t message_index_ = 0;
@@ -440,9 +454,11 @@ class ExportReactor : public grpc::ServerWriteReactor<v1::ExportChunk> {
 class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>,
                           public std::enable_shared_from_this<ViewStreamReactor> {
  public:
-  static ViewStreamReactor* Start(Registry* registry, WorkerPool* pool, std::size_t max_bytes) {
+  static ViewStreamReactor* Start(Registry* registry, WorkerPool* pool, std::size_t max_bytes,
+                                  std::function<void()> on_done) {
     auto reactor = std::shared_ptr<ViewStreamReactor>(new ViewStreamReactor(registry, pool));
     reactor->max_bytes_ = max_bytes;
+    reactor->on_done_ = std::move(on_done);
     reactor->self_ = reactor;
     reactor->StartRead(&reactor->request_);
     return reactor.get();
@@ -484,6 +500,7 @@ class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::Si
   }
 
   void OnDone() override {
+    if (on_done_) on_done_();
     std::shared_ptr<ViewStreamReactor> keep;
     std::lock_guard<std::mutex> lock(mu_);
     keep = std::move(self_);
@@ -602,6 +619,7 @@ class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::Si
   Registry* registry_;
   WorkerPool* pool_;
   std::size_t max_bytes_ = 0;
+  std::function<void()> on_done_;  // releases the stream's slot
   std::mutex mu_;
   std::shared_ptr<ViewStreamReactor> self_;
   v1::ViewRequest request_;
@@ -703,8 +721,74 @@ v1::Dataset DatasetToProto(const Dataset& dataset) {
 }
 
 SilhouettesService::SilhouettesService(Registry* registry, WorkerPool* compute,
-                                       std::size_t max_message_bytes, const TokenAuth* auth)
-    : registry_(registry), compute_(compute), max_message_bytes_(max_message_bytes), auth_(auth) {}
+                                       std::size_t max_message_bytes, const TokenAuth* auth,
+                                       const Limits& limits)
+    : registry_(registry),
+      compute_(compute),
+      max_message_bytes_(max_message_bytes),
+      auth_(auth),
+      limits_(limits),
+      uploads_(limits.max_uploads, limits.max_uploads_per_client, "uploads in flight",
+               "--max-uploads", "--max-uploads-per-client"),
+      streams_(limits.max_streams, limits.max_streams_per_client, "view streams open",
+               "--max-streams", "--max-streams-per-client"),
+      calls_(limits.max_queued_calls, limits.max_queued_calls_per_client,
+             "GetSilhouette calls queued", "--max-queued-calls", "--max-queued-calls-per-client"),
+      watchdog_([this] { Watchdog(); }) {}
+
+SilhouettesService::~SilhouettesService() {
+  {
+    std::lock_guard<std::mutex> lock(uploads_mu_);
+    stopping_ = true;
+  }
+  uploads_cv_.notify_all();
+  watchdog_.join();
+}
+
+void SilhouettesService::WatchUpload(const void* key, Upload upload) {
+  std::lock_guard<std::mutex> lock(uploads_mu_);
+  watched_.emplace(key, std::move(upload));
+}
+
+void SilhouettesService::UploadProgress(const void* key, std::size_t bytes) {
+  std::lock_guard<std::mutex> lock(uploads_mu_);
+  auto it = watched_.find(key);
+  if (it == watched_.end()) return;
+  it->second.bytes += bytes;
+  it->second.last = std::chrono::steady_clock::now();
+}
+
+void SilhouettesService::ForgetUpload(const void* key) {
+  std::lock_guard<std::mutex> lock(uploads_mu_);
+  watched_.erase(key);
+}
+
+// Twice a second: an upload that sent nothing for upload_idle_timeout_s, or that is older than
+// that and averages below upload_min_rate, is cancelled, which aborts it and frees its name.
+// Under uploads_mu_, which the reactors take before they are deleted, so contexts are alive.
+void SilhouettesService::Watchdog() {
+  std::unique_lock<std::mutex> lock(uploads_mu_);
+  while (!stopping_) {
+    uploads_cv_.wait_for(lock, std::chrono::milliseconds(200));
+    const auto now = std::chrono::steady_clock::now();
+    for (auto& [key, u] : watched_) {
+      if (u.cancelled) continue;
+      const double idle = std::chrono::duration<double>(now - u.last).count();
+      const double age = std::chrono::duration<double>(now - u.start).count();
+      std::string why;
+      if (idle > limits_.upload_idle_timeout_s) {
+        why = "idle for " + std::to_string(static_cast<int>(idle)) + " s (--upload-idle-timeout)";
+      } else if (age > limits_.upload_idle_timeout_s && u.bytes < limits_.upload_min_rate * age) {
+        why = "at " + std::to_string(static_cast<long>(u.bytes / age)) +
+              " bytes/s, below --upload-min-rate";
+      }
+      if (why.empty()) continue;
+      spdlog::warn("dataset {}: upload cancelled: {}", u.name, why);
+      u.cancelled = true;
+      u.context->TryCancel();
+    }
+  }
+}
 
 grpc::Status SilhouettesService::Authorize(const grpc::CallbackServerContext* context, Role role,
                                            const char* method) const {
@@ -716,7 +800,7 @@ grpc::ServerReadReactor<v1::IngestRequest>* SilhouettesService::Ingest(
   const grpc::Status allowed = Authorize(context, Role::kWrite, "Ingest");
   if (!allowed.ok())
     return new RejectedReactor<grpc::ServerReadReactor<v1::IngestRequest>>(allowed);
-  return new IngestReactor(registry_, context, response);
+  return new IngestReactor(this, registry_, context, response);
 }
 
 grpc::ServerUnaryReactor* SilhouettesService::GetDataset(grpc::CallbackServerContext* context,
@@ -786,7 +870,13 @@ SilhouettesService::StreamSilhouettes(grpc::CallbackServerContext* context) {
     return new RejectedReactor<grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>>(
         allowed);
   }
-  return ViewStreamReactor::Start(registry_, compute_, max_message_bytes_);
+  const std::string client = ClientOf(*context);
+  const grpc::Status slot = streams_.Acquire(client);
+  if (!slot.ok()) {
+    return new RejectedReactor<grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>>(slot);
+  }
+  return ViewStreamReactor::Start(registry_, compute_, max_message_bytes_,
+                                  [this, client] { streams_.Release(client); });
 }
 
 grpc::ServerUnaryReactor* SilhouettesService::GetSilhouette(grpc::CallbackServerContext* context,
@@ -810,8 +900,16 @@ grpc::ServerUnaryReactor* SilhouettesService::GetSilhouette(grpc::CallbackServer
     reactor->Finish(status);
     return reactor;
   }
+  // Excess calls fail fast rather than wait behind thousands of others, and one client's excess
+  // leaves room for the others.
+  const std::string client = ClientOf(*context);
+  if (const grpc::Status slot = calls_.Acquire(client); !slot.ok()) {
+    reactor->Finish(slot);
+    return reactor;
+  }
   const std::size_t max_bytes = max_message_bytes_;
-  const bool queued = compute_->Submit([reactor, response, engine, view, max_bytes] {
+  Slots* calls = &calls_;
+  const bool queued = compute_->Submit([reactor, response, engine, view, max_bytes, calls, client] {
     const auto t0 = std::chrono::steady_clock::now();
     reactor->Finish(Guard([&] {
       const std::vector<PointId> s = view.method == SilhouetteMethod::kSgs
@@ -828,8 +926,10 @@ grpc::ServerUnaryReactor* SilhouettesService::GetSilhouette(grpc::CallbackServer
                         " bytes, above the limit of " + std::to_string(max_bytes));
       }
     }));
+    calls->Release(client);
   });
   if (!queued) {
+    calls_.Release(client);
     reactor->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));
   }
   return reactor;

@@ -3,9 +3,16 @@
 // The gRPC service: stateless shells over the Registry. Every handler uses the callback API;
 // anything that blocks or computes runs on a WorkerPool, never on gRPC's reactor threads.
 
+#include <atomic>
+#include <chrono>
+#include <condition_variable>
 #include <cstddef>
+#include <map>
+#include <mutex>
+#include <thread>
 
 #include "auth.h"
+#include "call_limits.h"
 #include "ptsil/umbrella.h"
 #include "ptsil/v1/ptsil.grpc.pb.h"
 #include "registry.h"
@@ -25,8 +32,27 @@ class SilhouettesService final : public v1::Silhouettes::CallbackService {
  public:
   /// `compute` runs silhouette updates and exports; `max_message_bytes` caps each response;
   /// `auth`, if set, decides who may call what (health and reflection are other services).
+  /// `limits` bound uploads, streams and queued calls (see Limits).
   SilhouettesService(Registry* registry, WorkerPool* compute, std::size_t max_message_bytes,
-                     const TokenAuth* auth = nullptr);
+                     const TokenAuth* auth = nullptr, const Limits& limits = {});
+  /// Stops the upload watchdog.
+  ~SilhouettesService() override;
+
+  /// An upload the watchdog checks: its context, when it started and last received bytes.
+  struct Upload {
+    grpc::CallbackServerContext* context;
+    std::string name;
+    std::chrono::steady_clock::time_point start, last;
+    std::size_t bytes = 0;
+    bool cancelled = false;
+  };
+  /// Called by the Ingest reactors: register once the header is accepted, report each chunk,
+  /// unregister when the points are complete (or the call ends).
+  void WatchUpload(const void* key, Upload upload);
+  void UploadProgress(const void* key, std::size_t bytes);
+  void ForgetUpload(const void* key);
+  Slots& upload_slots() { return uploads_; }
+  Slots& stream_slots() { return streams_; }
 
   grpc::ServerReadReactor<v1::IngestRequest>* Ingest(grpc::CallbackServerContext* context,
                                                      v1::IngestResponse* response) override;
@@ -58,7 +84,17 @@ class SilhouettesService final : public v1::Silhouettes::CallbackService {
   WorkerPool* compute_;
   std::size_t max_message_bytes_;
   const TokenAuth* auth_;
-  WorkerPool disk_{1};  // calls that wait for the disk (deletes)
+  const Limits limits_;
+  Slots uploads_, streams_, calls_;  // calls_: GetSilhouette calls waiting or running
+  WorkerPool disk_{1};               // calls that wait for the disk (deletes)
+
+  // The upload watchdog: cancels uploads idle or slower than the limits allow.
+  void Watchdog();
+  std::mutex uploads_mu_;
+  std::condition_variable uploads_cv_;
+  std::map<const void*, Upload> watched_;
+  bool stopping_ = false;
+  std::thread watchdog_;
 };
 
 }  // namespace ptsil::server

@@ -44,17 +44,6 @@ class Tmpfs {
   bool mounted_ = false;
 };
 
-// n points on a Fibonacci sphere: a big cloud made fast.
-Points FibonacciSphere(std::size_t n) {
-  Points points(n);
-  const double golden = kPi * (3 - std::sqrt(5.0));
-  for (std::size_t i = 0; i < n; ++i) {
-    const double z = 1 - 2 * (i + 0.5) / n, r = std::sqrt(1 - z * z);
-    points[i] = Eigen::Vector3d(r * std::cos(golden * i), r * std::sin(golden * i), z);
-  }
-  return points;
-}
-
 #define REQUIRE_ROOT() \
   if (::geteuid() != 0) GTEST_SKIP() << "mounting a tmpfs needs root (CI runs as root)"
 

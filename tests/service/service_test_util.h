@@ -99,6 +99,17 @@ inline Points SmallTorus(std::size_t n = 2500, std::uint64_t seed = 3) {
   return MakeTorus(o).points;
 }
 
+/// n points on a Fibonacci sphere of radius 1: a big cloud made fast.
+inline Points FibonacciSphere(std::size_t n) {
+  Points points(n);
+  const double golden = kPi * (3 - std::sqrt(5.0));
+  for (std::size_t i = 0; i < n; ++i) {
+    const double z = 1 - 2 * (i + 0.5) / n, r = std::sqrt(1 - z * z);
+    points[i] = Eigen::Vector3d(r * std::cos(golden * i), r * std::sin(golden * i), z);
+  }
+  return points;
+}
+
 /// The truth: the core engine built here, from the same points and options.
 inline std::shared_ptr<const SilhouetteEngine> LocalEngine(const Points& points,
                                                            UmbrellaOptions options = {}) {
