@@ -20,9 +20,10 @@ struct Limits {
   double upload_idle_timeout_s = 30;     // --upload-idle-timeout: no chunk for this long: cancelled
   double upload_min_rate = 1 << 20;      // --upload-min-rate (bytes/s), checked once an upload is
                                          // older than upload_idle_timeout_s
-  int max_streams = 1024;                // --max-streams: open view streams, overall
-  int max_streams_per_client = 128;      // --max-streams-per-client
-  int max_streams_per_connection = 100;  // --max-streams-per-connection (HTTP/2 setting)
+  int max_streams = 4096;                // --max-streams: open view streams, overall
+  int max_streams_per_client = 2048;     // --max-streams-per-client
+  int max_streams_per_connection = 256;  // --max-streams-per-connection (HTTP/2 setting); calls
+                                         // beyond it wait on the client for a free slot
   int max_queued_calls = 256;            // --max-queued-calls: GetSilhouette calls waiting or
                                          // running, overall
   int max_queued_calls_per_client = 32;  // --max-queued-calls-per-client
