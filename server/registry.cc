@@ -334,10 +334,10 @@ void Registry::LoadOne(const std::shared_ptr<Dataset>& dataset) {
     }
   } catch (const Error& e) {
     spdlog::error("dataset {} not served: {}", dataset->name(), e.what());
-    dataset->SetFailed(std::string("stored snapshot unusable: ") + e.what());
-    if (e.code() == ErrorCode::kDataLoss) {
+    if (e.code() == ErrorCode::kDataLoss) {  // before SetFailed: a watcher told FAILED must see it
       dataset->Update([](DatasetStatus& st) { st.data_loss = true; }, false);
     }
+    dataset->SetFailed(std::string("stored snapshot unusable: ") + e.what());
     return;
   }
   dataset->Update([&](DatasetStatus& st) {
