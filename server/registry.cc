@@ -235,9 +235,9 @@ std::string Registry::SnapshotPath(const std::string& name) const {
 // text; the cause is recovered so that a full disk or a read-only data directory reaches clients
 // as what it is.
 void Registry::Store(const std::string& path, const Snapshot& snapshot) const {
-  // Whatever sits under the temporary name goes first: WriteSnapshot opens it without
-  // O_NOFOLLOW, so a symlink planted there would redirect the write. We hold the directory's
-  // lock: no other server writes here.
+  // Whatever sits under the temporary name goes first (WriteSnapshot creates it exclusively and
+  // never follows a symlink there, so anything left would fail the write). We hold the
+  // directory's lock: no other server writes here.
   const std::string tmp = path + ".tmp";
   struct stat st {};
   if (::lstat(tmp.c_str(), &st) == 0 && ::unlink(tmp.c_str()) != 0) {

@@ -264,7 +264,18 @@ std::uint32_t Crc32c(const void* data, std::size_t size, std::uint32_t crc) {
 void WriteSnapshot(const std::string& path, const Snapshot& s) {
   if (!LittleEndianHost()) throw Error(ErrorCode::kInternal, "snapshots need a little-endian host");
   const std::string tmp = path + ".tmp";
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  // Created, never opened: a symlink or any other file planted under the temporary name fails the
+  // write instead of redirecting it. A regular file left there by an interrupted write is removed
+  // once and the creation retried (still exclusive, so a file planted in between fails too).
+  auto create = [&] {
+    return ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0644);
+  };
+  int fd = create();
+  struct stat st {};
+  if (fd < 0 && errno == EEXIST && ::lstat(tmp.c_str(), &st) == 0 && S_ISREG(st.st_mode) &&
+      ::unlink(tmp.c_str()) == 0) {
+    fd = create();
+  }
   if (fd < 0) {
     const ErrorCode code = errno == ENOENT ? ErrorCode::kNotFound : ErrorCode::kInternal;
     throw Error(code, "cannot create " + tmp + ": " + ErrnoText());
@@ -322,7 +333,8 @@ void WriteSnapshot(const std::string& path, const Snapshot& s) {
 
 Snapshot ReadSnapshot(const std::string& path) {
   if (!LittleEndianHost()) throw Error(ErrorCode::kInternal, "snapshots need a little-endian host");
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  // O_NONBLOCK: opening a FIFO planted under the name must not wait for a writer.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_CLOEXEC);
   if (fd < 0) {
     const ErrorCode code = errno == ENOENT ? ErrorCode::kNotFound : ErrorCode::kDataLoss;
     throw Error(code, "cannot open " + path + ": " + ErrnoText());
@@ -334,6 +346,7 @@ Snapshot ReadSnapshot(const std::string& path) {
 
   struct stat st {};
   if (::fstat(fd, &st) != 0) throw Error(ErrorCode::kDataLoss, "cannot stat " + path);
+  if (!S_ISREG(st.st_mode)) throw Error(ErrorCode::kDataLoss, path + ": not a regular file");
   std::array<unsigned char, kHeaderSize> hb{};
   std::size_t got = 0;
   while (got < kHeaderSize) {

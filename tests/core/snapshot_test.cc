@@ -1,5 +1,6 @@
 #include "ptsil/snapshot.h"
 
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -122,6 +123,31 @@ TEST(SnapshotTest, RoundTripPointsOnlyAndOverwrite) {
   ExpectEqual(back, s);
   EXPECT_FALSE(back.has_umbrellas);
   EXPECT_EQ(back.umbrellas.num_points(), 0u);
+  std::remove(path.c_str());
+}
+
+TEST(SnapshotTest, TheTemporaryFileIsCreatedNeverFollowed) {
+  // A symlink planted under the temporary name fails the write; its target stays as it was.
+  const std::string path = TempPath("planted.snap"), victim = TempPath("victim");
+  WriteBytes(victim, {'k', 'e', 'e', 'p'});
+  ASSERT_EQ(::symlink(victim.c_str(), (path + ".tmp").c_str()), 0);
+  EXPECT_THROW(WriteSnapshot(path, MakePyramid()), Error);
+  EXPECT_EQ(ReadBytes(victim), (std::vector<char>{'k', 'e', 'e', 'p'}));
+  EXPECT_NE(::access(path.c_str(), F_OK), 0);
+  std::remove((path + ".tmp").c_str());
+  // A regular file left by an interrupted write is replaced.
+  WriteBytes(path + ".tmp", {'o', 'l', 'd'});
+  WriteSnapshot(path, MakePyramid());
+  ExpectEqual(ReadSnapshot(path), MakePyramid());
+  EXPECT_NE(::access((path + ".tmp").c_str(), F_OK), 0);
+  std::remove(path.c_str());
+  std::remove(victim.c_str());
+}
+
+TEST(SnapshotTest, AFifoUnderTheNameIsDataLossNotAHang) {
+  const std::string path = TempPath("fifo.snap");
+  ASSERT_EQ(::mkfifo(path.c_str(), 0600), 0);
+  EXPECT_EQ(ReadCode(path), ErrorCode::kDataLoss);
   std::remove(path.c_str());
 }
 
