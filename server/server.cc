@@ -1,11 +1,7 @@
 #include "server.h"
 
 #include <algorithm>
-#include <cerrno>
 #include <chrono>
-#include <cstring>
-#include <fstream>
-#include <sstream>
 
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
@@ -16,6 +12,7 @@
 
 #include "listen.h"
 #include "ptsil/error.h"
+#include "ptsil/io.h"
 #include "ptsil/parallel.h"
 #include "service.h"
 #include "worker_pool.h"
@@ -40,17 +37,6 @@ class WithoutReflection : public grpc::ServerBuilderOption {
   }
 };
 
-std::string ReadPem(const std::string& path, const char* flag) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  if (in) s << in.rdbuf();
-  if (!in || in.bad()) {
-    throw Error(ErrorCode::kInvalidArgument,
-                std::string(flag) + " " + path + ": cannot read: " + std::strerror(errno));
-  }
-  return s.str();
-}
-
 // Plaintext, TLS, or TLS that requires a client certificate signed by tls_client_ca.
 std::shared_ptr<grpc::ServerCredentials> Credentials(const ServerOptions& o) {
   if (o.tls_cert.empty() != o.tls_key.empty()) {
@@ -66,8 +52,9 @@ std::shared_ptr<grpc::ServerCredentials> Credentials(const ServerOptions& o) {
       o.tls_client_ca.empty() ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
                               : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
   ssl.pem_key_cert_pairs.push_back(
-      {ReadPem(o.tls_key, "--tls-key"), ReadPem(o.tls_cert, "--tls-cert")});
-  if (!o.tls_client_ca.empty()) ssl.pem_root_certs = ReadPem(o.tls_client_ca, "--tls-client-ca");
+      {ReadWholeFile(o.tls_key, "--tls-key"), ReadWholeFile(o.tls_cert, "--tls-cert")});
+  if (!o.tls_client_ca.empty())
+    ssl.pem_root_certs = ReadWholeFile(o.tls_client_ca, "--tls-client-ca");
   return grpc::SslServerCredentials(ssl);
 }
 

@@ -1,30 +1,16 @@
 #include "ptsil/connection.h"
 
-#include <cerrno>
 #include <cstdlib>
-#include <cstring>
-#include <fstream>
-#include <sstream>
 #include <vector>
 
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/support/client_interceptor.h>
 
 #include "ptsil/error.h"
+#include "ptsil/io.h"
 
 namespace ptsil {
 namespace {
-
-std::string ReadFile(const std::string& path, const char* what) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  if (in) s << in.rdbuf();
-  if (!in || in.bad()) {
-    throw Error(ErrorCode::kInvalidArgument,
-                std::string("cannot read ") + what + " " + path + ": " + std::strerror(errno));
-  }
-  return s.str();
-}
 
 // Adds the bearer token to every call's initial metadata, so that no call site can forget it
 // (call credentials would do the same but gRPC refuses them on plaintext channels, which a
@@ -75,7 +61,7 @@ Connection ConnectionFromFlags(const std::string& tls_ca, const std::string& tls
   c.tls_cert = tls_cert;
   c.tls_key = tls_key;
   if (!token_file.empty()) {
-    std::string token = ReadFile(token_file, "token file");
+    std::string token = ReadWholeFile(token_file, "token file");
     token = token.substr(0, token.find('\n'));
     while (!token.empty() && (token.back() == '\r' || token.back() == ' ')) token.pop_back();
     if (token.empty()) {
@@ -106,10 +92,10 @@ std::shared_ptr<grpc::Channel> CreateChannel(const std::string& target,
   std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
   if (!connection.tls_ca.empty()) {
     grpc::SslCredentialsOptions ssl;
-    ssl.pem_root_certs = ReadFile(connection.tls_ca, "TLS CA file");
+    ssl.pem_root_certs = ReadWholeFile(connection.tls_ca, "TLS CA file");
     if (!connection.tls_cert.empty()) {
-      ssl.pem_cert_chain = ReadFile(connection.tls_cert, "TLS certificate");
-      ssl.pem_private_key = ReadFile(connection.tls_key, "TLS key");
+      ssl.pem_cert_chain = ReadWholeFile(connection.tls_cert, "TLS certificate");
+      ssl.pem_private_key = ReadWholeFile(connection.tls_key, "TLS key");
     }
     credentials = grpc::SslCredentials(ssl);
   }

@@ -8,6 +8,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <limits>
 #include <memory>
 #include <optional>
@@ -1319,6 +1320,17 @@ void WritePly(const std::string& path, const Points& points,
   PlyWriteOptions options;
   options.double_coords = double_coords;
   WritePly(path, points, properties, faces, options);
+}
+
+std::string ReadWholeFile(const std::string& path, const std::string& what) {
+  std::ifstream in(path, std::ios::binary);
+  std::string contents;
+  if (in) contents.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  if (!in || in.bad()) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "cannot read " + what + " " + path + ": " + std::strerror(errno));
+  }
+  return contents;
 }
 
 }  // namespace ptsil

@@ -565,18 +565,23 @@ class Builder {
     // filled with the reciprocal edges: the points whose umbrellas hold p. The paper looks for
     // them in Q_k(p) only; on anisotropic sampling they often lie outside it (kNN is not
     // symmetric), so every point that holds p counts.
-    PointId cands[2 * kMaxRing];
+    PointId cands[kMaxRing];
+    const int count = RingAndHolders(p, ring, cands);
+    Onering filled = SortedFan(points_, p, cands, count, ring.normal);
+    if (filled.NumFaces() >= ring.NumFaces()) ring = filled;
+    return true;
+  }
+
+  // The fill candidates of §4.5 and pass 4: the ring's vertices, then every point whose umbrella
+  // holds p (reverse index), each once, at most kMaxRing. Returns their number.
+  int RingAndHolders(PointId p, const Onering& ring, PointId* cands) const {
     int count = 0;
     for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
     for (std::uint32_t r = reverse_begin_[p]; r < reverse_begin_[p + 1] && count < kMaxRing; ++r) {
       const PointId q = reverse_[r];
-      bool have = false;
-      for (int c = 0; c < count && !have; ++c) have = cands[c] == q;
-      if (!have) cands[count++] = q;
+      if (std::find(cands, cands + count, q) == cands + count) cands[count++] = q;
     }
-    Onering filled = SortedFan(points_, p, cands, count, ring.normal);
-    if (filled.NumFaces() >= ring.NumFaces()) ring = filled;
-    return true;
+    return count;
   }
 
   // A partial umbrella none of whose own vertices (those it does not share as boundary vertices
@@ -631,12 +636,7 @@ class Builder {
     Onering& ring = out.rings[0];
     if (ring.IsComplete()) return false;
     PointId cands[kMaxRing];
-    int count = 0;
-    for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
-    for (std::uint32_t r = reverse_begin_[p]; r < reverse_begin_[p + 1] && count < kMaxRing; ++r) {
-      const PointId q = reverse_[r];
-      if (std::find(cands, cands + count, q) == cands + count) cands[count++] = q;
-    }
+    const int count = RingAndHolders(p, ring, cands);
     const Eigen::Vector3d normal = RingNormal(points_, p, ring);
     const Onering filled = SortedFan(points_, p, cands, count, normal);
     if (!filled.IsComplete() || MaxAngularGap(points_, p, filled, normal) > kFillGap) return false;

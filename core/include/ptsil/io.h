@@ -74,4 +74,8 @@ void WritePly(std::ostream& out, const std::string& name, const Points& points,
               const std::vector<PlyProperty>& properties,
               const std::vector<std::array<PointId, 3>>& faces, const PlyWriteOptions& options);
 
+/// The whole contents of the file at `path` (certificates, keys, token files). Throws
+/// Error(kInvalidArgument) "cannot read <what> <path>: <reason>" when it cannot be read.
+std::string ReadWholeFile(const std::string& path, const std::string& what);
+
 }  // namespace ptsil
