@@ -10,6 +10,7 @@
 #include <spdlog/spdlog.h>
 
 #include "ptsil/error.h"
+#include "ptsil/id_codec.h"
 #include "status.h"
 
 namespace ptsil::server {
@@ -511,6 +512,7 @@ class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::Si
     std::uint64_t seq = 0;
     ViewSpec view;
     bool resync = false;
+    bool rice = false;  // ID_ENCODING_RICE: the id lists go in the *_rice bytes fields
   };
 
   ViewStreamReactor(Registry* registry, WorkerPool* pool) : registry_(registry), pool_(pool) {}
@@ -531,6 +533,9 @@ class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::Si
     p.view = ParseView(where, r.has_eye(), r.eye(), r.method(), r.has_threshold(), r.threshold(),
                        r.arcs(), r.boundary());
     p.resync = r.resync();
+    if (r.ids() != v1::ID_ENCODING_PLAIN && r.ids() != v1::ID_ENCODING_RICE)
+      Invalid(where + "field 'ids' has unknown value " + std::to_string(r.ids()));
+    p.rice = r.ids() == v1::ID_ENCODING_RICE;
     if (pending_) {
       ++coalesced_;
       p.resync = p.resync || pending_->resync;  // a skipped view's resync request still holds
@@ -583,10 +588,19 @@ class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::Si
       const SilhouetteDelta delta = tracker_->Update(p.view.eye);
       response_.Clear();
       response_.set_seq(p.seq);
-      response_.mutable_added()->Add(delta.added.begin(), delta.added.end());
-      response_.mutable_removed()->Add(delta.removed.begin(), delta.removed.end());
-      AppendArcs(delta.arcs_added, response_.mutable_arcs_added());
-      AppendArcs(delta.arcs_removed, response_.mutable_arcs_removed());
+      if (p.rice) {
+        response_.set_added_rice(EncodeSortedIds(delta.added.data(), delta.added.size()));
+        response_.set_removed_rice(EncodeSortedIds(delta.removed.data(), delta.removed.size()));
+        response_.set_arcs_added_rice(
+            EncodeSortedPairs(delta.arcs_added.data(), delta.arcs_added.size()));
+        response_.set_arcs_removed_rice(
+            EncodeSortedPairs(delta.arcs_removed.data(), delta.arcs_removed.size()));
+      } else {
+        response_.mutable_added()->Add(delta.added.begin(), delta.added.end());
+        response_.mutable_removed()->Add(delta.removed.begin(), delta.removed.end());
+        AppendArcs(delta.arcs_added, response_.mutable_arcs_added());
+        AppendArcs(delta.arcs_removed, response_.mutable_arcs_removed());
+      }
       response_.set_size(tracker_->silhouette().size());
       response_.set_arcs_size(tracker_->arcs().size());
       response_.set_coalesced(coalesced);

@@ -39,6 +39,8 @@ void PrintReport(const LoadOptions& o, const LoadReport& r) {
       "p99 %.3f)\n",
       r.p50_ms, r.p95_ms, r.p99_ms, r.max_ms, r.server_p50_ms, r.server_p99_ms);
   std::printf("  silhouette  %.0f ids on average\n", r.mean_set_size);
+  std::printf("  deltas      %.1f bytes each, %.2f bytes per id (%s ids)\n", r.bytes_per_delta,
+              r.bytes_per_id, r.compact_ids ? "Rice-coded" : "plain");
   std::printf("  streams     %llu opened, %llu verified against GetSilhouette, %llu mismatched\n",
               static_cast<unsigned long long>(r.streams),
               static_cast<unsigned long long>(r.verified_streams),
@@ -58,7 +60,7 @@ int Load(const std::string& server, const Connection& connection,
   const Options o(args,
                   {"--dataset", "--viewers", "--rate", "--duration", "--views", "--channels",
                    "--method", "--threshold", "--boundary", "--orbit-deg-per-s", "--churn"},
-                  {"--json"});
+                  {"--json", "--plain-ids"});
   if (!o.positional().empty()) Usage("unexpected argument '" + o.positional()[0] + "' for load");
   LoadOptions l;
   l.dataset = o.value("--dataset").value_or("demo");
@@ -76,6 +78,7 @@ int Load(const std::string& server, const Connection& connection,
   l.method = o.method();
   l.threshold = o.threshold();
   l.boundary = o.boundary();
+  l.compact_ids = !o.flag("--plain-ids");
   if (const auto v = o.number("--orbit-deg-per-s")) l.orbit_deg_per_s = *v;
   if (const auto v = o.number("--churn")) {
     if (!(*v >= 0)) Usage("--churn must be >= 0 seconds");

@@ -36,9 +36,11 @@ constexpr char kUsage[] = R"(usage: ptsil-client [--server HOST:PORT] COMMAND [o
       Write one vertex per point (x y z nx ny nz boundary feature umbrellas); with --faces
       also every umbrella triangle.
   --stream-views FILE [--dataset demo] [--method sgs|threshold] [--threshold T]
-                 [--boundary none|front|always] [--full] [--arcs] [--out FILE.jsonl]
+                 [--boundary none|front|always] [--full] [--arcs] [--plain-ids]
+                 [--out FILE.jsonl]
       Send each view of FILE (lines "ex ey ez [tx ty tz [ux uy uz [fov_deg]]]") on one
-      stream and write one JSON object per view.
+      stream and write one JSON object per view. Deltas travel with Rice-coded ids unless
+      --plain-ids (the output is the same).
       --boundary: how boundary edges take part in the silhouette test (paper §3). none (the
       default): the silhouette is the contour generator, the points whose umbrella faces are
       both front- and back-facing; boundaries are their own curve class (export flags,
@@ -47,13 +49,16 @@ constexpr char kUsage[] = R"(usage: ptsil-client [--server HOST:PORT] COMMAND [o
 
   load [--dataset demo] [--viewers 16] [--rate 60] [--duration 10] [--views FILE]
        [--channels C] [--method sgs|threshold] [--threshold T]
-       [--boundary none|front|always] [--orbit-deg-per-s 30] [--churn S] [--json]
+       [--boundary none|front|always] [--orbit-deg-per-s 30] [--churn S] [--plain-ids]
+       [--json]
       N concurrent view streams sending views at HZ each for S seconds (an orbit around the
       dataset, each viewer at its own phase, distance and elevation, or FILE's views), then
       a report: views sent and answered, achieved rate, latency from view sent to delta
       received (p50, p95, p99, max), coalesced views, errors by status code, and whether
-      every stream's set equals GetSilhouette. --churn S: streams are replaced every S
-      seconds. Exit status 1 unless every stream ended OK and verified.
+      every stream's set equals GetSilhouette, and the deltas' size on the wire (bytes per
+      delta and per id). --churn S: streams are replaced every S seconds. --plain-ids: ask
+      for plain id lists instead of Rice-coded ones, to compare. Exit status 1 unless every
+      stream ended OK and verified.
 
 global options (before or after the command):
   --server HOST:PORT        default $PTSIL_SERVER, else 127.0.0.1:50051
@@ -300,7 +305,7 @@ std::vector<T> Minus(const std::vector<T>& a, const std::vector<T>& b) {
 int StreamViews(ptsil::Client& client, const std::string& views_file,
                 const std::vector<std::string>& argv) {
   const Args args(argv, {"--dataset", "--method", "--threshold", "--boundary", "--out"},
-                  {"--full", "--arcs"});
+                  {"--full", "--arcs", "--plain-ids"});
   if (!args.positional().empty()) {
     Usage("unexpected argument '" + args.positional()[0] + "' with --stream-views");
   }
@@ -309,6 +314,7 @@ int StreamViews(ptsil::Client& client, const std::string& views_file,
   options.threshold = args.threshold();
   options.arcs = args.flag("--arcs");
   options.boundary = args.boundary();
+  options.compact_ids = !args.flag("--plain-ids");
   const bool full = args.flag("--full");
   const std::string dataset = args.value("--dataset").value_or("demo");
 
@@ -342,16 +348,11 @@ int StreamViews(ptsil::Client& client, const std::string& views_file,
       AppendNumber(&line, views[seq].eye[a]);
     }
     line += "], \"added\": ";
-    // A resync delta is relative to the empty set; report it relative to the previous view.
-    if (delta.resync()) {
-      AppendIds(&line, Minus(stream->silhouette(), previous));
-      line += ", \"removed\": ";
-      AppendIds(&line, Minus(previous, stream->silhouette()));
-    } else {
-      AppendIds(&line, delta.added());
-      line += ", \"removed\": ";
-      AppendIds(&line, delta.removed());
-    }
+    // Relative to the previous view also after a resync (whose delta is relative to the empty
+    // set), and whichever id encoding the delta used.
+    AppendIds(&line, Minus(stream->silhouette(), previous));
+    line += ", \"removed\": ";
+    AppendIds(&line, Minus(previous, stream->silhouette()));
     line += ", \"size\": " + std::to_string(stream->silhouette().size());
     line += ", \"latency_ms\": ";
     AppendNumber(&line, std::round(latency_ms * 1000) / 1000);

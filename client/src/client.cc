@@ -5,6 +5,9 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include "ptsil/error.h"
+#include "ptsil/id_codec.h"
+
 namespace ptsil {
 namespace {
 
@@ -132,18 +135,47 @@ ClientError::ClientError(int code, const std::string& message)
 
 const char* ClientError::code_name() const { return StatusCodeName(code_); }
 
-void ApplyDelta(const v1::SilhouetteDelta& delta, std::vector<PointId>* ids,
-                std::vector<Arc>* arcs) {
+DeltaLists DecodeDelta(const v1::SilhouetteDelta& delta) {
+  const bool plain = !delta.added().empty() || !delta.removed().empty() ||
+                     !delta.arcs_added().empty() || !delta.arcs_removed().empty();
+  const bool rice = !delta.added_rice().empty() || !delta.removed_rice().empty() ||
+                    !delta.arcs_added_rice().empty() || !delta.arcs_removed_rice().empty();
+  if (plain && rice) {
+    throw ClientError(grpc::StatusCode::INTERNAL,
+                      "view seq " + std::to_string(delta.seq()) +
+                          ": the delta carries both plain and Rice-coded id lists");
+  }
+  DeltaLists lists;
+  if (!rice) {
+    lists.added.assign(delta.added().begin(), delta.added().end());
+    lists.removed.assign(delta.removed().begin(), delta.removed().end());
+    lists.arcs_added = ArcsFromFlat(delta.arcs_added());
+    lists.arcs_removed = ArcsFromFlat(delta.arcs_removed());
+    return lists;
+  }
+  try {
+    DecodeSortedIds(delta.added_rice(), "added_rice", &lists.added);
+    DecodeSortedIds(delta.removed_rice(), "removed_rice", &lists.removed);
+    DecodeSortedPairs(delta.arcs_added_rice(), "arcs_added_rice", &lists.arcs_added);
+    DecodeSortedPairs(delta.arcs_removed_rice(), "arcs_removed_rice", &lists.arcs_removed);
+  } catch (const Error& e) {
+    throw ClientError(grpc::StatusCode::INTERNAL,
+                      "view seq " + std::to_string(delta.seq()) + ": " + e.what());
+  }
+  return lists;
+}
+
+std::size_t ApplyDelta(const v1::SilhouetteDelta& delta, std::vector<PointId>* ids,
+                       std::vector<Arc>* arcs) {
   if (delta.resync()) {
     ids->clear();
     arcs->clear();
   }
-  ApplySorted(ids, delta.added().data(), delta.added().size(), delta.removed().data(),
-              delta.removed().size(), "ids");
-  if (!delta.arcs_added().empty() || !delta.arcs_removed().empty()) {
-    const std::vector<Arc> added = ArcsFromFlat(delta.arcs_added());
-    const std::vector<Arc> removed = ArcsFromFlat(delta.arcs_removed());
-    ApplySorted(arcs, added.data(), added.size(), removed.data(), removed.size(), "arcs");
+  const DeltaLists d = DecodeDelta(delta);
+  ApplySorted(ids, d.added.data(), d.added.size(), d.removed.data(), d.removed.size(), "ids");
+  if (!d.arcs_added.empty() || !d.arcs_removed.empty()) {
+    ApplySorted(arcs, d.arcs_added.data(), d.arcs_added.size(), d.arcs_removed.data(),
+                d.arcs_removed.size(), "arcs");
   }
   if (ids->size() != delta.size() || arcs->size() != delta.arcs_size()) {
     throw ClientError(grpc::StatusCode::INTERNAL,
@@ -152,6 +184,7 @@ void ApplyDelta(const v1::SilhouetteDelta& delta, std::vector<PointId>* ids,
                           " arcs, the server says " + std::to_string(delta.size()) + " and " +
                           std::to_string(delta.arcs_size()));
   }
+  return d.added.size() + d.removed.size();
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -181,6 +214,7 @@ bool ViewStream::Send(const Eigen::Vector3d& eye, std::uint64_t seq, bool resync
   request.set_arcs(options_.arcs);
   request.set_boundary(BoundaryToProto(options_.boundary));
   request.set_resync(resync);
+  request.set_ids(options_.compact_ids ? v1::ID_ENCODING_RICE : v1::ID_ENCODING_PLAIN);
   return stream_->Write(request);
 }
 

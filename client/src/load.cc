@@ -55,6 +55,7 @@ struct StreamResult {
   std::optional<Eigen::Vector3d> last_eye;  // the eye of the last answered view
   std::vector<float> latency_ms, server_ms;
   std::uint64_t answered = 0, coalesced = 0, set_sizes = 0;
+  std::uint64_t delta_bytes = 0, delta_ids = 0;  // serialized deltas, ids they carried
 };
 
 // One view stream on gRPC's callback API. The run's scheduler thread sends (at most one write
@@ -69,6 +70,7 @@ class ViewerStream : public grpc::ClientBidiReactor<v1::ViewRequest, v1::Silhoue
     request_.set_method(MethodToProto(options.method));
     if (options.threshold) request_.set_threshold(*options.threshold);
     request_.set_boundary(BoundaryToProto(options.boundary));
+    request_.set_ids(options.compact_ids ? v1::ID_ENCODING_RICE : v1::ID_ENCODING_PLAIN);
     stub->async()->StreamSilhouettes(&context_, this);
     AddHold();
     StartRead(&delta_);
@@ -136,7 +138,8 @@ class ViewerStream : public grpc::ClientBidiReactor<v1::ViewRequest, v1::Silhoue
       std::lock_guard<std::mutex> lock(mu_);
       StreamResult& r = result_;
       try {
-        ApplyDelta(delta_, &r.set, &arcs_);
+        r.delta_ids += ApplyDelta(delta_, &r.set, &arcs_);
+        r.delta_bytes += delta_.ByteSizeLong();
       } catch (const ClientError&) {
         mismatch = true;
       }
@@ -366,15 +369,18 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
   report.viewers = viewers;
   report.channels = num_channels;
   report.rate_hz = options.rate_hz;
+  report.compact_ids = options.compact_ids;
   std::atomic<std::uint64_t> answered{0};
   std::vector<float> latency, server;
-  std::uint64_t set_sizes = 0;
+  std::uint64_t set_sizes = 0, delta_ids = 0;
   Verifier verifier(channels[0], options);
 
   auto retire = [&](std::unique_ptr<ViewerStream> stream) {
     StreamResult& r = stream->result();
     report.coalesced += r.coalesced;
     set_sizes += r.set_sizes;
+    report.delta_bytes += r.delta_bytes;
+    delta_ids += r.delta_ids;
     latency.insert(latency.end(), r.latency_ms.begin(), r.latency_ms.end());
     server.insert(server.end(), r.server_ms.begin(), r.server_ms.end());
     if (r.mismatch) {
@@ -500,6 +506,9 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
   report.answered = answered.load();
   report.achieved_hz = report.answered / (viewers * report.duration_s);
   report.mean_set_size = report.answered ? static_cast<double>(set_sizes) / report.answered : 0;
+  report.bytes_per_delta =
+      report.answered ? static_cast<double>(report.delta_bytes) / report.answered : 0;
+  report.bytes_per_id = delta_ids ? static_cast<double>(report.delta_bytes) / delta_ids : 0;
   report.p50_ms = Quantile(&latency, 0.50);
   report.p95_ms = Quantile(&latency, 0.95);
   report.p99_ms = Quantile(&latency, 0.99);
@@ -537,7 +546,11 @@ std::string LoadReportJson(const LoadReport& r) {
          ", \"mismatched_streams\": " + std::to_string(r.mismatched_streams) +
          ", \"server_p50_ms\": " + num(r.server_p50_ms) +
          ", \"server_p99_ms\": " + num(r.server_p99_ms) +
-         ", \"mean_set_size\": " + num(r.mean_set_size) + "}";
+         ", \"mean_set_size\": " + num(r.mean_set_size) +
+         ", \"compact_ids\": " + (r.compact_ids ? "true" : "false") +
+         ", \"delta_bytes\": " + std::to_string(r.delta_bytes) +
+         ", \"bytes_per_delta\": " + num(r.bytes_per_delta) +
+         ", \"bytes_per_id\": " + num(r.bytes_per_id) + "}";
 }
 
 }  // namespace ptsil

@@ -83,6 +83,32 @@ TEST_F(LoadCliTest, JsonReportAtTheAskedRateAndVerified) {
   EXPECT_GE(p50, JsonNumber(j, "server_p50_ms")) << "a round trip includes the server's compute";
 }
 
+// The deltas' size on the wire: Rice-coded ids by default, plain ones with --plain-ids; the same
+// views either way, every stream verified.
+TEST_F(LoadCliTest, ReportsBytesPerDeltaAndPerIdForBothEncodings) {
+  const CliRun compact = Load("--viewers 2 --rate 30 --duration 1 --json");
+  const CliRun plain = Load("--viewers 2 --rate 30 --duration 1 --plain-ids --json");
+  ASSERT_EQ(compact.status, 0) << compact.out << compact.err;
+  ASSERT_EQ(plain.status, 0) << plain.out << plain.err;
+  EXPECT_EQ(JsonValue(compact.out, "compact_ids"), "true");
+  EXPECT_EQ(JsonValue(plain.out, "compact_ids"), "false");
+  for (const CliRun* r : {&compact, &plain}) {
+    const double per_delta = JsonNumber(r->out, "bytes_per_delta");
+    const double per_id = JsonNumber(r->out, "bytes_per_id");
+    EXPECT_GT(per_delta, 0) << r->out;
+    EXPECT_GT(per_id, 0) << r->out;
+    EXPECT_NEAR(per_delta * JsonNumber(r->out, "answered"), JsonNumber(r->out, "delta_bytes"),
+                1e-3 * JsonNumber(r->out, "delta_bytes") + 1);
+  }
+  // 3000 points: plain varints take 2 bytes for nearly every id (ids ≥ 128) plus each delta's
+  // other fields; Rice-coded gaps take well under that.
+  EXPECT_GT(JsonNumber(plain.out, "bytes_per_id"), 2.0) << plain.out;
+  EXPECT_LT(JsonNumber(compact.out, "bytes_per_id"), JsonNumber(plain.out, "bytes_per_id"));
+  const CliRun text = Load("--viewers 1 --rate 20 --duration 0.5");
+  ASSERT_EQ(text.status, 0) << text.out << text.err;
+  EXPECT_NE(text.out.find("bytes per id (Rice-coded ids)"), std::string::npos) << text.out;
+}
+
 TEST_F(LoadCliTest, TextReportChurnViewsFileAndThreshold) {
   // Streams replaced every 0.4 s: more streams than viewers, each checked when it closes.
   CliRun r = Load("--viewers 4 --rate 30 --duration 1.6 --churn 0.4 --json");

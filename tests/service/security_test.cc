@@ -179,7 +179,8 @@ TEST_F(SecurityTest, TlsServerAnswersTlsClientsThatTrustItsCaOnly) {
   IngestReady(tls, "torus", SmallTorus(600, 1));
   EXPECT_EQ(tls.ListDatasets().size(), 1u);
   auto stream = tls.OpenViewStream("torus");
-  EXPECT_FALSE(stream->Update(Eigen::Vector3d(3, 0, 1), 0).added().empty());
+  stream->Update(Eigen::Vector3d(3, 0, 1), 0);
+  EXPECT_FALSE(stream->silhouette().empty());
   stream->Close();
 
   Client plaintext(server.target());

@@ -50,11 +50,22 @@ struct ExportedDataset {
   Umbrellas umbrellas;         // normals, flags and counts always; rings with include_umbrellas
 };
 
+/// A delta's lists, whichever IdEncoding carried them.
+struct DeltaLists {
+  std::vector<PointId> added, removed;
+  std::vector<Arc> arcs_added, arcs_removed;
+};
+
+/// Reads a delta's lists from its plain or its Rice-coded fields. Throws ClientError(INTERNAL)
+/// for a malformed list or a delta that fills both kinds of field.
+DeltaLists DecodeDelta(const v1::SilhouetteDelta& delta);
+
 /// Applies one delta to a stream's sorted ids and arcs: clears them first if `delta.resync()`,
 /// then removes and adds. Throws ClientError(INTERNAL) unless it applies exactly (removes only
-/// held items, adds only new ones, and ends at the sizes the server states).
-void ApplyDelta(const v1::SilhouetteDelta& delta, std::vector<PointId>* ids,
-                std::vector<Arc>* arcs);
+/// held items, adds only new ones, and ends at the sizes the server states). Returns the number
+/// of ids the delta carried (added plus removed).
+std::size_t ApplyDelta(const v1::SilhouetteDelta& delta, std::vector<PointId>* ids,
+                       std::vector<Arc>* arcs);
 
 /// The wire values of the core enums.
 v1::Method MethodToProto(SilhouetteMethod method);
@@ -66,6 +77,7 @@ struct ViewOptions {
   std::optional<double> threshold;              // for kThreshold, (0, 1); unset = the server's 0.1
   bool arcs = false;                            // also track consensus arcs
   BoundaryMode boundary = BoundaryMode::kNone;  // how boundary edges count (kSgs; see sgs.h)
+  bool compact_ids = true;  // ask for ID_ENCODING_RICE deltas (false: the plain repeated fields)
 };
 
 /// One StreamSilhouettes stream. Not thread-safe; Send and Receive may be interleaved freely

@@ -30,6 +30,7 @@ struct LoadOptions {
   SilhouetteMethod method = SilhouetteMethod::kSgs;
   std::optional<double> threshold;  // for kThreshold, (0, 1); unset = the server's default
   BoundaryMode boundary = BoundaryMode::kNone;  // how boundary edges count (kSgs)
+  bool compact_ids = true;  // ask for Rice-coded id lists (ID_ENCODING_RICE); false: plain
   // Views each viewer walks through cyclically, viewer i starting at i·size/viewers. Empty: an
   // orbit around the dataset's bounding box, viewer i at its own phase (2πi/viewers), distance
   // (2–4 half-diagonals from the centre) and elevation (within ±45°).
@@ -59,6 +60,11 @@ struct LoadReport {
   double p50_ms = 0, p95_ms = 0, p99_ms = 0, max_ms = 0;  // view sent → delta received
   double server_p50_ms = 0, server_p99_ms = 0;            // the deltas' server_ms
   double mean_set_size = 0;                               // ids per answered delta
+  bool compact_ids = false;                               // the deltas were Rice-coded
+  // The answered deltas' serialized size (the gRPC message payload, as sent on the wire), in all,
+  // per delta and per id carried (added plus removed).
+  std::uint64_t delta_bytes = 0;
+  double bytes_per_delta = 0, bytes_per_id = 0;
   std::uint64_t streams = 0;           // streams opened (more than viewers with churn)
   std::uint64_t verified_streams = 0;  // streams whose final set equalled GetSilhouette
   std::uint64_t mismatched_streams = 0;
@@ -75,7 +81,8 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
                    const std::function<void(double, const LoadReport&)>& progress = {});
 
 /// The report as one JSON object (keys: viewers, rate_hz, duration_s, answered, achieved_hz,
-/// p50_ms, p95_ms, p99_ms, max_ms, coalesced, errors, verified, and the other fields above).
+/// p50_ms, p95_ms, p99_ms, max_ms, coalesced, errors, verified, bytes_per_delta, bytes_per_id,
+/// and the other fields above).
 std::string LoadReportJson(const LoadReport& report);
 
 }  // namespace ptsil
