@@ -4,6 +4,9 @@
 #include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
+#ifdef __GLIBC__
+#include <malloc.h>
+#endif
 
 #include <algorithm>
 #include <cerrno>
@@ -457,7 +460,19 @@ void Registry::PersistPoints(const std::shared_ptr<Dataset>& dataset, Points* po
 }
 
 // `persist`: the points are already stored; store the umbrellas with them when done.
+// Gives the heap that preprocessing freed (the kNN graph, the passes' stages, the index build's
+// scratch: several times the dataset's resident size) back to the system; glibc keeps it
+// otherwise, and the server's RSS would stay at its peak after every ingest.
+struct ReturnFreedMemory {
+  ~ReturnFreedMemory() {
+#ifdef __GLIBC__
+    malloc_trim(0);
+#endif
+  }
+};
+
 void Registry::Preprocess(const std::shared_ptr<Dataset>& dataset, Points points, bool persist) {
+  const ReturnFreedMemory trim_at_exit;
   if (dataset->cancelled()) {
     if (Registered(dataset)) dataset->Update([](DatasetStatus& s) { s.suspended = true; });
     return;
