@@ -788,30 +788,48 @@ bool HasConfirmedBoundary(const Stage& s, const LocalUmbrellas& l) {
   return false;
 }
 
-// Whether point q has face (q, a, b) or (q, b, a) in one of its umbrellas.
-bool HasFace(const Stage& s, PointId q, PointId a, PointId b) {
-  const std::size_t u0 = s.u.first_umbrella[q];
-  for (std::size_t u = u0; u < u0 + s.u.umbrella_count[q]; ++u) {
-    const std::uint32_t begin = s.u.ring_begin[u], m = s.u.ring_begin[u + 1] - begin;
-    for (std::uint32_t j = 0; j < m; ++j) {
-      if (s.u.open[begin + j]) continue;
-      const PointId x = s.u.ring[begin + j], y = s.u.ring[begin + (j + 1) % m];
-      if ((x == a && y == b) || (x == b && y == a)) return true;
+// Whether some point x of the segment a–b is strictly nearer to q than to every point of
+// `others` (which holds a and b): q's Voronoi cell among them meets the segment. With
+// x = a + t·(b − a), each condition |x − q|² < |x − s|² is linear in t:
+// |a − q|² − |a − s|² + 2t·(b − a)·(s − q) < 0, so the t that satisfy all form an interval.
+bool CellMeetsSegment(const Points& points, PointId q, PointId a, PointId b, const PointId* others,
+                      int count) {
+  const Eigen::Vector3d& Q = points[q];
+  const Eigen::Vector3d& A = points[a];
+  const Eigen::Vector3d d = points[b] - A;
+  const double aq2 = (A - Q).squaredNorm();
+  double lo = 0, hi = 1;
+  for (int i = 0; i < count && lo < hi; ++i) {
+    const PointId s = others[i];
+    if (s == q) continue;
+    const double c0 = aq2 - (A - points[s]).squaredNorm();
+    const double c1 = 2 * d.dot(points[s] - Q);
+    if (c1 > 0) {
+      hi = std::min(hi, -c0 / c1);
+    } else if (c1 < 0) {
+      lo = std::max(lo, -c0 / c1);
+    } else if (c0 >= 0) {
+      hi = lo;
     }
   }
-  return false;
+  return lo < hi;
 }
 
 // A point carries a curve when the curve crosses its Voronoi cell (§3, Figure 4). A boundary arc
-// a–b (each end has the other as an unshared boundary vertex) bounds the face (q, a, b) of a point
-// q behind it; when that face is obtuse at q its circumcentre, a vertex of q's Voronoi cell, lies
-// beyond the arc, so q's cell meets the boundary although q has no boundary edge: flag it too.
-// On uniform-random clouds these are a fifth of the true boundary points.
+// a–b (each end has the other as an unshared boundary vertex) can cross the cell of a point q
+// that has no boundary edge: where the boundary is sampled unevenly, q's cell reaches past the
+// arc's ends or between them (an angle over π/2 at q in the face (q, a, b) is one case, but q
+// need not be a vertex of a face on the arc at all). So the k nearest neighbours of a and b are
+// tested against the arc, with q's own k nearest neighbours and a, b as the competing samples,
+// and flagged when their cell meets it. On uniform-random clouds these are a fifth of the true
+// boundary points.
 void MarkVoronoiBoundary(const Points& points, const KnnGraph& knn, const Stage& s,
                          std::vector<std::uint8_t>& flags) {
   const std::size_t n = points.size();
   std::vector<PointId> marked;
   LocalUmbrellas l, m;
+  PointId tested[2 * kMaxRing];
+  PointId others[kMaxRing + 2];
   for (std::size_t a = 0; a < n; ++a) {
     if (!(flags[a] & kBoundary)) continue;
     Load(s, static_cast<PointId>(a), l);
@@ -826,12 +844,20 @@ void MarkVoronoiBoundary(const Points& points, const KnnGraph& knn, const Stage&
         for (int j = 0; j < m.count && !reciprocal; ++j)
           reciprocal = IsOpenEndOf(m, j, static_cast<PointId>(a));
         if (!reciprocal) continue;
-        const PointId* row = knn.Row(static_cast<PointId>(a));
-        for (int t = 0; t < knn.k; ++t) {
-          const PointId q = row[t];
-          if (q == b || (flags[q] & kBoundary)) continue;
-          const Eigen::Vector3d qa = points[a] - points[q], qb = points[b] - points[q];
-          if (qa.dot(qb) < 0 && HasFace(s, q, static_cast<PointId>(a), b)) marked.push_back(q);
+        int num_tested = 0;
+        for (const PointId e : {static_cast<PointId>(a), b}) {
+          for (int j = 0; j < knn.k; ++j) {
+            const PointId q = knn.Row(e)[j];
+            if (q == a || q == b || (flags[q] & kBoundary)) continue;
+            if (std::find(tested, tested + num_tested, q) != tested + num_tested) continue;
+            tested[num_tested++] = q;
+            int count = 0;
+            others[count++] = static_cast<PointId>(a);
+            others[count++] = b;
+            for (int t = 0; t < knn.k; ++t) others[count++] = knn.Row(q)[t];
+            if (CellMeetsSegment(points, q, static_cast<PointId>(a), b, others, count))
+              marked.push_back(q);
+          }
         }
       }
     }

@@ -237,7 +237,7 @@ void ExpectSeparated(const std::string& shape, const Run& r) {
   EXPECT_LT(f.ours_p90, f.pca_p90) << Label(shape, r);
 }
 
-// ---- Uniform-random clouds: no worse than recorded.
+// ---- Uniform-random clouds: the same thresholds, or no worse than recorded where not met yet.
 
 // A figure compared with its recorded value.
 struct Metric {
@@ -269,38 +269,33 @@ const std::vector<Metric> kSeparationMetrics = {
 using Key = std::pair<std::string, std::size_t>;  // shape, n
 using Record = std::map<std::string, double>;     // metric name -> recorded value
 
-// The uniform-random figures as the suite printed them, rounded to 2 decimals towards the
-// lenient side (at-least figures down, at-most figures up). A run may be better, never worse.
-// Measured on 2026-12-13 after the two-sheet and finger gaps became 0.75 of the 16-NN radius and
-// the reciprocity check of §4.5 was extended to multi-umbrella points; do not raise.
+// Uniform-random runs are held to the thresholds above, like blue noise, except the shapes and
+// sizes listed here, which do not meet them yet (issue 10, item 5, stays open for them): for
+// those, the figures as the suite printed them, rounded to 2 decimals towards the lenient side
+// (at-least figures down, at-most figures up), guard against regressions only. A run may be
+// better, never worse; remove an entry once its run meets the thresholds. Measured on 2026-12-17
+// after boundary points were also found by their Voronoi cells meeting a boundary arc (not only
+// through an obtuse face behind it); do not raise.
 const std::map<Key, Record>& RecordedUniform() {
   static const std::map<Key, Record> table = {
-      {{"sphere", 4000}, {{"one_complete_pct", 71.70}, {"median_ratio_vs_pca", 0.91}}},
-      {{"sphere", 16000}, {{"one_complete_pct", 71.42}, {"median_ratio_vs_pca", 0.93}}},
-      {{"torus", 4000}, {{"one_complete_pct", 70.47}, {"median_ratio_vs_pca", 0.68}}},
-      {{"torus", 16000}, {{"one_complete_pct", 71.88}, {"median_ratio_vs_pca", 0.68}}},
-      {{"disk", 4000}, {{"missed_pct", 11.01}, {"extra_pct", 320.45}}},
-      {{"disk", 16000}, {{"missed_pct", 11.10}, {"extra_pct", 649.55}}},
-      {{"saddle", 4000}, {{"missed_pct", 16.80}, {"extra_pct", 238.03}}},
-      {{"saddle", 16000}, {{"missed_pct", 13.22}, {"extra_pct", 531.93}}},
-      {{"hemisphere", 4000}, {{"missed_pct", 14.84}, {"extra_pct", 463.14}}},
-      {{"hemisphere", 16000}, {{"missed_pct", 17.49}, {"extra_pct", 980.60}}},
+      {{"disk", 4000}, {{"missed_pct", 1.58}, {"extra_pct", 2.52}}},
+      {{"disk", 16000}, {{"missed_pct", 3.65}, {"extra_pct", 2.44}}},
+      {{"saddle", 4000}, {{"missed_pct", 2.23}, {"extra_pct", 2.47}}},
+      {{"saddle", 16000}, {{"missed_pct", 3.37}, {"extra_pct", 2.12}}},
+      {{"hemisphere", 4000}, {{"missed_pct", 5.09}, {"extra_pct", 1.70}}},
+      {{"hemisphere", 16000}, {{"missed_pct", 3.63}, {"extra_pct", 3.20}}},
       {{"cube", 4000},
-       {{"edge_pct", 50.00}, {"corner_pct", 0.00}, {"smooth_pct", 69.00}, {"spanning_pct", 5.29}}},
+       {{"edge_pct", 75.33}, {"corner_pct", 12.50}, {"smooth_pct", 98.94}, {"spanning_pct", 4.71}}},
       {{"cube", 16000},
-       {{"edge_pct", 50.16}, {"corner_pct", 0.00}, {"smooth_pct", 70.31}, {"spanning_pct", 2.44}}},
+       {{"edge_pct", 74.01}, {"corner_pct", 25.00}, {"smooth_pct", 99.37}, {"spanning_pct", 2.44}}},
       {{"csg", 4000},
-       {{"edge_pct", 45.90}, {"corner_pct", 8.33}, {"smooth_pct", 69.28}, {"spanning_pct", 7.14}}},
+       {{"edge_pct", 68.14}, {"corner_pct", 8.33}, {"smooth_pct", 98.28}, {"spanning_pct", 6.82}}},
       {{"csg", 16000},
-       {{"edge_pct", 49.20}, {"corner_pct", 0.00}, {"smooth_pct", 70.62}, {"spanning_pct", 3.55}}},
+       {{"edge_pct", 73.58}, {"corner_pct", 8.33}, {"smooth_pct", 99.21}, {"spanning_pct", 3.36}}},
       {{"two_sheets", 4000},
-       {{"mixing_faces", 102.00}, {"ours_median_deg", 0.00}, {"ours_p90_deg", 0.00}}},
+       {{"mixing_faces", 5.00}, {"ours_median_deg", 0.00}, {"ours_p90_deg", 0.00}}},
       {{"two_sheets", 16000},
-       {{"mixing_faces", 388.00}, {"ours_median_deg", 0.00}, {"ours_p90_deg", 0.00}}},
-      {{"fingers", 4000},
-       {{"mixing_faces", 3.00}, {"ours_median_deg", 1.82}, {"ours_p90_deg", 4.99}}},
-      {{"fingers", 16000},
-       {{"mixing_faces", 12.00}, {"ours_median_deg", 0.87}, {"ours_p90_deg", 2.27}}},
+       {{"mixing_faces", 43.00}, {"ours_median_deg", 0.00}, {"ours_p90_deg", 0.00}}},
   };
   return table;
 }
@@ -321,12 +316,18 @@ std::string RecordEntry(const std::string& shape, const Run& r,
   return entry + "}},";
 }
 
-void ExpectNoWorseThanRecorded(const std::string& shape, const Run& r,
-                               const std::vector<Metric>& metrics) {
+using Check = void (*)(const std::string&, const Run&);
+
+// A uniform-random run: the thresholds (`check`), unless RecordedUniform lists it.
+void ExpectThresholdsOrNoWorseThanRecorded(const std::string& shape, const Run& r, Check check,
+                                           const std::vector<Metric>& metrics) {
   const auto it = RecordedUniform().find({shape, r.n});
   if (it == RecordedUniform().end()) {
-    std::cout << "no recorded figures for " << Label(shape, r) << "; measured:\n  "
-              << RecordEntry(shape, r, metrics) << "\n";
+    check(shape, r);
+    if (::testing::Test::HasFailure()) {
+      std::cout << "to record " << Label(shape, r) << " as not meeting the thresholds yet:\n  "
+                << RecordEntry(shape, r, metrics) << "\n";
+    }
     return;
   }
   for (const Metric& m : metrics) {
@@ -345,15 +346,13 @@ void ExpectNoWorseThanRecorded(const std::string& shape, const Run& r,
   }
 }
 
-using Check = void (*)(const std::string&, const Run&);
-
 void RunAndCheck(const std::string& shape, Check check, const std::vector<Metric>& metrics) {
   for (const Run& r : RunShape(shape)) {
     // The 4x density gradient is held to the blue-noise thresholds (issue 10, item 5).
     if (r.sampling == Sampling::kBlueNoise || r.sampling == Sampling::kDensityGradient) {
       check(shape, r);
     } else {
-      ExpectNoWorseThanRecorded(shape, r, metrics);
+      ExpectThresholdsOrNoWorseThanRecorded(shape, r, check, metrics);
     }
   }
 }
