@@ -2,7 +2,7 @@
 # and line files with cairo (no gRPC).
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(CAIRO REQUIRED IMPORTED_TARGET cairo)
-add_library(ptsil_render src/render.cc)
+add_library(ptsil_render src/render.cc src/views.cc)
 add_library(ptsil::render ALIAS ptsil_render)
 target_include_directories(ptsil_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ptsil_render PUBLIC ptsil::core PkgConfig::CAIRO PRIVATE ptsil_build_flags)

@@ -14,6 +14,7 @@ PACKAGES=(
   libbenchmark-dev       # benchmarks
   libcairo2-dev          # PNG/SVG pictures (client render)
   openssl                # test certificates for the TLS tests
+  clang libclang-rt-dev  # libFuzzer and the sanitizer runtimes (deploy/fuzz.sh)
 )
 
 missing=()

@@ -2,6 +2,7 @@
 # service tests and benchmarks also run in process.
 add_library(ptsil_server_lib STATIC
   auth.cc
+  ingest_decoder.cc
   call_limits.cc
   listen.cc
   registry.cc

@@ -9,6 +9,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "ingest_decoder.h"
 #include "ptsil/error.h"
 #include "ptsil/id_codec.h"
 #include "status.h"
@@ -20,7 +21,6 @@ constexpr double kDegree = kPi / 180.0;
 constexpr double kDefaultThreshold = 0.1;
 constexpr std::uint32_t kDefaultExportChunk = 16384;
 constexpr std::uint32_t kMaxExportChunk = 65536;
-constexpr std::size_t kMinPoints = 4;
 
 double MillisecondsSince(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
@@ -156,7 +156,6 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
       Fail(status);
       return;
     }
-    ++message_index_;
     StartRead(&request_);
   }
 
@@ -168,58 +167,20 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
   }
 
  private:
-  std::string Where() const { return "message " + std::to_string(message_index_) + ": "; }
-
   void Consume() {
     if (!dataset_) {
-      if (!request_.has_header()) {
-        Invalid(Where() + "the first Ingest message must carry 'header' (name and parameters)");
-      }
-      const v1::IngestHeader& h = request_.header();
-      const UmbrellaOptions options = OptionsFromProto(h.parameters());
-      if (h.expected_points() > registry_->max_points()) {
-        throw Error(ErrorCode::kResourceExhausted,
-                    "header.expected_points is " + std::to_string(h.expected_points()) +
-                        ", above the server's limit of " + std::to_string(registry_->max_points()) +
-                        " points");
-      }
+      const IngestHeaderInfo h = decoder_.Header(request_);
       client_ = ClientOf(*context_);
       const grpc::Status slot = service_->upload_slots().Acquire(client_);
       if (!slot.ok()) throw StatusError(slot.error_code(), slot.error_message());
       slot_ = true;
-      dataset_ = registry_->BeginIngest(h.name(), options);
-      expected_points_ = h.expected_points();
-      // Memory follows the bytes that arrive, never the header's claim.
-      points_.reserve(std::min<std::size_t>(expected_points_, 1 << 16));
+      dataset_ = registry_->BeginIngest(h.name, h.options);
       const auto now = std::chrono::steady_clock::now();
-      service_->WatchUpload(this, {context_, h.name(), now, now});
-      spdlog::info("dataset {}: upload started", h.name());
+      service_->WatchUpload(this, {context_, h.name, now, now});
+      spdlog::info("dataset {}: upload started", h.name);
       return;
     }
-    if (request_.has_header()) Invalid(Where() + "a second 'header'; only chunks may follow");
-    if (!request_.has_chunk()) Invalid(Where() + "neither 'header' nor 'chunk' is set");
-    const auto& xyz = request_.chunk().xyz();
-    if (xyz.size() % 3 != 0) {
-      Invalid(Where() + "chunk.xyz has " + std::to_string(xyz.size()) +
-              " values, not a multiple of 3");
-    }
-    const std::size_t first = points_.size();
-    const std::size_t count = static_cast<std::size_t>(xyz.size()) / 3;
-    if (first + count > registry_->max_points()) {
-      throw Error(ErrorCode::kResourceExhausted, "the upload exceeds the server's limit of " +
-                                                     std::to_string(registry_->max_points()) +
-                                                     " points");
-    }
-    for (int j = 0; j < xyz.size(); ++j) {
-      if (!std::isfinite(xyz[j])) {
-        const char* axis[] = {"x", "y", "z"};
-        Invalid(Where() + "point " + std::to_string(first + j / 3) + " has a non-finite " +
-                axis[j % 3] + " coordinate (" + std::to_string(xyz[j]) + ")");
-      }
-    }
-    points_.resize(first + count);
-    std::memcpy(static_cast<void*>(points_[first].data()), xyz.data(), count * 3 * sizeof(double));
-    service_->UploadProgress(this, count * 3 * sizeof(double));
+    service_->UploadProgress(this, decoder_.Chunk(request_));
   }
 
   void Complete() {
@@ -227,30 +188,19 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
       Fail(grpc::Status(grpc::StatusCode::CANCELLED, "upload cancelled by the client"));
       return;
     }
-    if (!dataset_) {
-      Fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        "the Ingest stream ended before its header"));
+    Points points;
+    const grpc::Status decoded = Guard([&] { points = decoder_.Finish(); });
+    if (!decoded.ok()) {
+      Fail(decoded);
       return;
     }
-    const std::size_t n = points_.size();
-    if (expected_points_ != 0 && n != expected_points_) {
-      Fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        "header.expected_points is " + std::to_string(expected_points_) + " but " +
-                            std::to_string(n) + " points were received"));
-      return;
-    }
-    if (n < kMinPoints) {
-      Fail(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                        "the cloud has " + std::to_string(n) + " points; at least " +
-                            std::to_string(kMinPoints) + " are needed"));
-      return;
-    }
+    const std::size_t n = points.size();
     committed_ = true;
     service_->ForgetUpload(this);  // complete: storing it may take long, that is not idling
     const std::uint64_t bytes = n * 3 * sizeof(double);
     std::shared_ptr<Dataset> dataset = dataset_;
     registry_->CommitIngest(
-        dataset, std::move(points_), [this, dataset, bytes](const grpc::Status& status) {
+        dataset, std::move(points), [this, dataset, bytes](const grpc::Status& status) {
           if (status.ok()) {
             *response_->mutable_dataset() = DatasetToProto(*dataset);
             response_->set_bytes_received(bytes);
@@ -277,9 +227,7 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
   std::string client_;  // for the per-client upload limit
   bool slot_ = false;   // holds an upload slot
   std::shared_ptr<Dataset> dataset_;
-  std::size_t expected_points_ = 0;
-  std::size_t message_index_ = 0;
-  Points points_;
+  IngestDecoder decoder_{registry_->max_points()};
   bool committed_ = false;
 };
 
@@ -661,45 +609,6 @@ class RejectedReactor : public Base {
 };
 
 }  // namespace
-
-UmbrellaOptions OptionsFromProto(const v1::UmbrellaParameters& p) {
-  UmbrellaOptions o;
-  if (p.has_k()) {
-    if (p.k() < 3 || p.k() > 64) {
-      Invalid("field 'parameters.k' is " + std::to_string(p.k()) + ", must be in [3, 64]");
-    }
-    o.k = static_cast<int>(p.k());
-  }
-  auto angle = [](bool has, double deg, double lo, double hi, bool hi_inclusive, const char* name,
-                  double* out) {
-    if (!has) return;
-    const bool ok = std::isfinite(deg) && deg > lo && (hi_inclusive ? deg <= hi : deg < hi);
-    if (!ok) {
-      Invalid(std::string("field 'parameters.") + name + "' is " + std::to_string(deg) +
-              ", must be in (" + std::to_string(static_cast<int>(lo)) + ", " +
-              std::to_string(static_cast<int>(hi)) + (hi_inclusive ? "]" : ")"));
-    }
-    *out = deg * kDegree;
-  };
-  angle(p.has_omega_deg(), p.omega_deg(), 0, 90, false, "omega_deg", &o.omega);
-  if (p.has_omega_t_deg()) {
-    const double d = p.omega_t_deg();
-    if (!std::isfinite(d) || d < 0 || d * kDegree >= o.omega) {
-      Invalid("field 'parameters.omega_t_deg' is " + std::to_string(d) +
-              ", must be in [0, omega_deg)");
-    }
-    o.omega_t = d * kDegree;
-  }
-  angle(p.has_phi_deg(), p.phi_deg(), 90, 180, true, "phi_deg", &o.phi);
-  if (p.has_gamma()) {
-    if (!std::isfinite(p.gamma()) || p.gamma() <= 1) {
-      Invalid("field 'parameters.gamma' is " + std::to_string(p.gamma()) + ", must be > 1");
-    }
-    o.gamma = p.gamma();
-  }
-  ValidateOptions(o);
-  return o;
-}
 
 v1::UmbrellaParameters OptionsToProto(const UmbrellaOptions& o) {
   v1::UmbrellaParameters p;

@@ -13,6 +13,7 @@
 
 #include "auth.h"
 #include "call_limits.h"
+#include "ingest_decoder.h"
 #include "ptsil/umbrella.h"
 #include "ptsil/v1/ptsil.grpc.pb.h"
 #include "registry.h"
@@ -20,9 +21,6 @@
 
 namespace ptsil::server {
 
-/// Umbrella options from the wire parameters: unset fields take the defaults, angles are
-/// converted from degrees. Throws Error(kInvalidArgument) naming the field (`parameters.k`, ...).
-UmbrellaOptions OptionsFromProto(const v1::UmbrellaParameters& parameters);
 /// The wire form of options, every field set.
 v1::UmbrellaParameters OptionsToProto(const UmbrellaOptions& options);
 /// The wire form of a dataset's name, state and statistics.
