@@ -9,6 +9,7 @@ PACKAGES=(
   libeigen3-dev          # dense linear algebra (core)
   libnanoflann-dev       # k-d tree for kNN (core, private)
   libspdlog-dev          # logging (server, client)
+  prometheus-cpp-dev     # the server's /metrics (--metrics-listen)
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc  # wire
   libgtest-dev libgmock-dev  # tests
   libbenchmark-dev       # benchmarks

@@ -25,12 +25,14 @@ grpc::Status Slots::Acquire(const std::string& client) {
   int& mine = by_client_[client];
   if (mine >= per_client_) {
     if (mine == 0) by_client_.erase(client);
+    ++rejected_client_;
     return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
                         "this client has " + std::to_string(per_client_) + " " + what_ +
                             ", the limit (" + client_flag_ + ")");
   }
   if (used_ >= total_) {
     if (mine == 0) by_client_.erase(client);
+    ++rejected_total_;
     return grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
                         "the server has " + std::to_string(total_) + " " + what_ + ", the limit (" +
                             total_flag_ + ")");
@@ -46,6 +48,16 @@ void Slots::Release(const std::string& client) {
   if (it == by_client_.end()) return;
   --used_;
   if (--it->second == 0) by_client_.erase(it);
+}
+
+int Slots::used() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return used_;
+}
+
+std::map<std::string, std::uint64_t> Slots::rejections() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return {{total_flag_, rejected_total_}, {client_flag_, rejected_client_}};
 }
 
 }  // namespace ptsil::server

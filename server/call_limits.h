@@ -4,6 +4,7 @@
 // per client, each refusal a RESOURCE_EXHAUSTED that names its flag.
 
 #include <cstddef>
+#include <cstdint>
 #include <map>
 #include <mutex>
 #include <string>
@@ -43,13 +44,18 @@ class Slots {
   /// Takes a slot for `client`, or returns RESOURCE_EXHAUSTED naming the limit that is full.
   grpc::Status Acquire(const std::string& client);
   void Release(const std::string& client);
+  /// Slots held now.
+  int used() const;
+  /// Refusals so far, by the flag of the limit that refused.
+  std::map<std::string, std::uint64_t> rejections() const;
 
  private:
   const int total_, per_client_;
   const std::string what_, total_flag_, client_flag_;
-  std::mutex mu_;
+  mutable std::mutex mu_;
   int used_ = 0;
   std::map<std::string, int> by_client_;
+  std::uint64_t rejected_total_ = 0, rejected_client_ = 0;
 };
 
 }  // namespace ptsil::server

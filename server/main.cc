@@ -35,7 +35,10 @@ options:
                        line, ROLE read, write (+ ingest) or admin (+ delete); mode 600 or
                        stricter; reloaded on SIGHUP
   --reflection         offer gRPC server reflection (off by default)
-  --insecure           allow a non-loopback --listen without TLS and tokens
+  --insecure           allow a non-loopback --listen (or --metrics-listen) without TLS and
+                       tokens
+  --metrics-listen HOST:PORT  serve Prometheus text metrics at http://HOST:PORT/metrics (off by
+                       default; loopback only unless --insecure; port 0 = any free port)
 
 limits (RESOURCE_EXHAUSTED names the flag; a client is its token, else its IP address):
   --max-uploads N                Ingest streams in flight (default 8) ...
@@ -67,6 +70,16 @@ double Number(const std::string& flag, const std::string& text, double lo, doubl
   return v;
 }
 
+// `text` if it is a valid HOST:PORT, else a usage error naming `flag` and the problem.
+std::string Address(const std::string& flag, const std::string& text) {
+  try {
+    ptsil::server::ParseListenAddress(text);
+  } catch (const ptsil::Error& e) {
+    UsageError(flag + ": " + e.what());
+  }
+  return text;
+}
+
 // Connections and files share the descriptor limit; the soft default (often 1024) would let a
 // thousand idle sockets lock every new client out.
 void RaiseOpenFileLimit() {
@@ -94,12 +107,7 @@ int main(int argc, char** argv) {
       std::cout << kUsage;
       return 0;
     } else if (arg == "--listen") {
-      options.listen = value();
-      try {
-        ptsil::server::ParseListenAddress(options.listen);
-      } catch (const ptsil::Error& e) {
-        UsageError(std::string("--listen: ") + e.what());
-      }
+      options.listen = Address(arg, value());
     } else if (arg == "--data-dir") {
       options.data_dir = value();
     } else if (arg == "--no-demo") {
@@ -126,6 +134,8 @@ int main(int argc, char** argv) {
       options.reflection = true;
     } else if (arg == "--insecure") {
       options.insecure = true;
+    } else if (arg == "--metrics-listen") {
+      options.metrics_listen = Address(arg, value());
     } else if (arg == "--max-uploads") {
       options.limits.max_uploads = static_cast<int>(Number(arg, value(), 1, 1e6));
     } else if (arg == "--max-uploads-per-client") {

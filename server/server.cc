@@ -11,6 +11,7 @@
 #include <spdlog/spdlog.h>
 
 #include "listen.h"
+#include "metrics.h"
 #include "ptsil/error.h"
 #include "ptsil/io.h"
 #include "ptsil/parallel.h"
@@ -62,6 +63,7 @@ struct Server::Impl {
   std::unique_ptr<WorkerPool> compute;
   std::unique_ptr<SilhouettesService> service;
   std::unique_ptr<grpc::Server> server;
+  std::unique_ptr<Metrics> metrics;  // last: gone before what it reads
 };
 
 Server::Server(ServerOptions options) : options_(std::move(options)), impl_(new Impl) {
@@ -103,6 +105,7 @@ void Server::Start() {
   grpc::EnableDefaultHealthCheckService(true);  // open to all: probes carry no token
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
+  if (!options_.metrics_listen.empty()) StartMetrics(&builder);
   // Reflection tells anyone the whole API; off unless asked for.
   if (!options_.reflection) builder.SetOption(std::make_unique<WithoutReflection>());
   builder.AddListeningPort(options_.listen, credentials, &port_);
@@ -137,6 +140,24 @@ void Server::Start() {
                                                 : "TLS with client certificates",
                options_.data_dir);
 }
+
+// /metrics has no TLS and no tokens: off-host only with --insecure.
+void Server::StartMetrics(grpc::ServerBuilder* builder) {
+  const ListenAddress address = ParseListenAddress(options_.metrics_listen);
+  if (!address.loopback && !options_.insecure) {
+    throw Error(ErrorCode::kFailedPrecondition,
+                "refusing to serve metrics on " + options_.metrics_listen +
+                    ": /metrics has no TLS and no tokens and names every dataset. Use a loopback "
+                    "address, or --insecure if the network is trusted");
+  }
+  impl_->metrics =
+      std::make_unique<Metrics>(options_.metrics_listen, registry_.get(), impl_->service.get());
+  builder->experimental().SetInterceptorCreators(impl_->metrics->InterceptorFactories());
+  spdlog::info("metrics on http://{}/metrics (metrics port {})", options_.metrics_listen,
+               impl_->metrics->port());
+}
+
+int Server::metrics_port() const { return impl_->metrics ? impl_->metrics->port() : 0; }
 
 bool Server::ReloadTokens() {
   if (!auth_) {

@@ -14,7 +14,8 @@
 
 namespace grpc {
 class Server;
-}
+class ServerBuilder;
+}  // namespace grpc
 
 namespace ptsil::server {
 
@@ -28,13 +29,14 @@ struct ServerOptions {
   std::size_t max_datasets = 64;
   std::size_t max_receive_bytes = 4 << 20;  // per incoming message (Ingest chunks)
   std::size_t max_send_bytes = 64 << 20;    // per outgoing message (deltas, silhouettes)
-  std::string tls_cert;       // PEM certificate chain file; with tls_key, serve TLS only
-  std::string tls_key;        // PEM private key file of tls_cert
-  std::string tls_client_ca;  // PEM CA file: require client certificates it signed (mTLS)
-  std::string auth_tokens;    // "ROLE TOKEN" lines (see TokenAuth); empty = no authentication
-  bool reflection = false;    // offer gRPC server reflection
-  bool insecure = false;      // allow a non-loopback listen address without TLS and tokens
-  Limits limits;              // uploads, streams, queued calls, idle connections
+  std::string tls_cert;        // PEM certificate chain file; with tls_key, serve TLS only
+  std::string tls_key;         // PEM private key file of tls_cert
+  std::string tls_client_ca;   // PEM CA file: require client certificates it signed (mTLS)
+  std::string auth_tokens;     // "ROLE TOKEN" lines (see TokenAuth); empty = no authentication
+  bool reflection = false;     // offer gRPC server reflection
+  bool insecure = false;       // allow a non-loopback listen address without TLS and tokens
+  std::string metrics_listen;  // HOST:PORT for Prometheus text at /metrics; empty = none
+  Limits limits;               // uploads, streams, queued calls, idle connections
   /// Test hook, see RegistryOptions::before_preprocess.
   std::function<void(const std::string&)> before_preprocess;
 };
@@ -58,6 +60,8 @@ class Server {
   void Start();
   /// The bound TCP port (after Start).
   int port() const { return port_; }
+  /// The bound metrics port (after Start), 0 without metrics_listen.
+  int metrics_port() const;
   /// Graceful stop: reports NOT_SERVING, refuses uploads and cancels preprocessing, lets running
   /// calls end (up to `grace_seconds`, then cancels them), and joins every worker. Idempotent.
   void Shutdown(double grace_seconds = 5.0);
@@ -67,6 +71,8 @@ class Server {
   bool ReloadTokens();
 
  private:
+  void StartMetrics(grpc::ServerBuilder* builder);
+
   struct Impl;
   ServerOptions options_;
   std::unique_ptr<TokenAuth> auth_;

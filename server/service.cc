@@ -668,6 +668,14 @@ SilhouettesService::~SilhouettesService() {
   watchdog_.join();
 }
 
+std::map<std::string, std::uint64_t> SilhouettesService::LimitRejections() const {
+  std::map<std::string, std::uint64_t> all;
+  for (const Slots* slots : {&uploads_, &streams_, &calls_}) all.merge(slots->rejections());
+  std::lock_guard<std::mutex> lock(uploads_mu_);
+  for (const auto& [flag, n] : watchdog_cancels_) all[flag] += n;
+  return all;
+}
+
 void SilhouettesService::WatchUpload(const void* key, Upload upload) {
   std::lock_guard<std::mutex> lock(uploads_mu_);
   watched_.emplace(key, std::move(upload));
@@ -698,14 +706,16 @@ void SilhouettesService::Watchdog() {
       if (u.cancelled) continue;
       const double idle = std::chrono::duration<double>(now - u.last).count();
       const double age = std::chrono::duration<double>(now - u.start).count();
-      std::string why;
+      std::string why, flag;
       if (idle > limits_.upload_idle_timeout_s) {
-        why = "idle for " + std::to_string(static_cast<int>(idle)) + " s (--upload-idle-timeout)";
+        flag = "--upload-idle-timeout";
+        why = "idle for " + std::to_string(static_cast<int>(idle)) + " s (" + flag + ")";
       } else if (age > limits_.upload_idle_timeout_s && u.bytes < limits_.upload_min_rate * age) {
-        why = "at " + std::to_string(static_cast<long>(u.bytes / age)) +
-              " bytes/s, below --upload-min-rate";
+        flag = "--upload-min-rate";
+        why = "at " + std::to_string(static_cast<long>(u.bytes / age)) + " bytes/s, below " + flag;
       }
       if (why.empty()) continue;
+      ++watchdog_cancels_[flag];
       spdlog::warn("dataset {}: upload cancelled: {}", u.name, why);
       u.cancelled = true;
       u.context->TryCancel();

@@ -50,6 +50,10 @@ class SilhouettesService final : public v1::Silhouettes::CallbackService {
   void UploadProgress(const void* key, std::size_t bytes);
   void ForgetUpload(const void* key);
   Slots& upload_slots() { return uploads_; }
+  int UploadsInFlight() const { return uploads_.used(); }
+  /// Calls and uploads refused or cancelled by a limit so far, by the limit's flag (every flag
+  /// of the slot limits and the upload watchdog is present, 0 until it refuses).
+  std::map<std::string, std::uint64_t> LimitRejections() const;
   Slots& stream_slots() { return streams_; }
 
   grpc::ServerReadReactor<v1::IngestRequest>* Ingest(grpc::CallbackServerContext* context,
@@ -88,9 +92,11 @@ class SilhouettesService final : public v1::Silhouettes::CallbackService {
 
   // The upload watchdog: cancels uploads idle or slower than the limits allow.
   void Watchdog();
-  std::mutex uploads_mu_;
+  mutable std::mutex uploads_mu_;
   std::condition_variable uploads_cv_;
   std::map<const void*, Upload> watched_;
+  std::map<std::string, std::uint64_t> watchdog_cancels_{{"--upload-idle-timeout", 0},
+                                                         {"--upload-min-rate", 0}};
   bool stopping_ = false;
   std::thread watchdog_;
 };

@@ -1,0 +1,42 @@
+#pragma once
+
+// Prometheus metrics (--metrics-listen HOST:PORT, text format at /metrics): RPCs by method and
+// status code, open streams by method, the time each silhouette delta took, coalesced views,
+// uploads in flight, resident bytes per dataset, and refusals by limit. prometheus-cpp stays
+// behind this header.
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <grpcpp/support/server_interceptor.h>
+
+namespace ptsil::server {
+
+class Registry;
+class SilhouettesService;
+
+class Metrics {
+ public:
+  /// Serves /metrics on `listen` (HOST:PORT, port 0 = any free one) for `registry` and
+  /// `service`, which must outlive it. Throws Error(kFailedPrecondition) if the address cannot
+  /// be bound.
+  Metrics(const std::string& listen, const Registry* registry, const SilhouettesService* service);
+  ~Metrics();
+  Metrics(const Metrics&) = delete;
+  Metrics& operator=(const Metrics&) = delete;
+
+  /// The bound TCP port.
+  int port() const;
+  /// For ServerBuilder::experimental().SetInterceptorCreators: counts every call, its status
+  /// and, for view streams, each delta sent.
+  std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
+  InterceptorFactories();
+
+  struct Impl;
+
+ private:
+  std::shared_ptr<Impl> impl_;
+};
+
+}  // namespace ptsil::server

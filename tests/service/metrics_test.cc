@@ -1,0 +1,275 @@
+// --metrics-listen through the real ptsil-server binary on 127.0.0.1: /metrics is scraped over
+// HTTP, and each metric moves as the calls the test makes say it must (counted by the test).
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <optional>
+#include <regex>
+#include <sstream>
+#include <thread>
+
+#include <grpcpp/grpcpp.h>
+
+#include "process_util.h"
+#include "service_test_util.h"
+
+namespace ptsil::testing {
+namespace {
+
+constexpr char kService[] = "ptsil.v1.Silhouettes/";
+
+// The body of an HTTP/1.0 GET of `path` on 127.0.0.1:`port`, or "" on any failure.
+std::string HttpGet(int port, const std::string& path, std::string* status_line = nullptr) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return "";
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<std::uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  timeval timeout{10, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+  std::string reply;
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0) {
+    const std::string request = "GET " + path + " HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n";
+    if (::send(fd, request.data(), request.size(), 0) == static_cast<ssize_t>(request.size())) {
+      char buffer[65536];
+      ssize_t n;
+      while ((n = ::recv(fd, buffer, sizeof buffer, 0)) > 0) reply.append(buffer, n);
+    }
+  }
+  ::close(fd);
+  const std::size_t body = reply.find("\r\n\r\n");
+  if (status_line) *status_line = reply.substr(0, reply.find("\r\n"));
+  return body == std::string::npos ? "" : reply.substr(body + 4);
+}
+
+// One scrape: every sample line as name, labels and value.
+class Scrape {
+ public:
+  explicit Scrape(const std::string& text) : text_(text) {
+    static const std::regex sample(R"(^([a-zA-Z_:][a-zA-Z0-9_:]*)(\{(.*)\})? (\S+)$)");
+    static const std::regex label(R"re(([a-zA-Z_][a-zA-Z0-9_]*)="([^"]*)")re");
+    std::istringstream lines(text);
+    std::string line;
+    while (std::getline(lines, line)) {
+      std::smatch m;
+      if (line.empty() || line[0] == '#' || !std::regex_match(line, m, sample)) continue;
+      Sample s;
+      s.name = m[1];
+      s.value = std::stod(m[4]);
+      const std::string labels = m[3];
+      for (std::sregex_iterator it(labels.begin(), labels.end(), label), end; it != end; ++it) {
+        s.labels[(*it)[1]] = (*it)[2];
+      }
+      samples_.push_back(std::move(s));
+    }
+  }
+  /// The sum over the samples named `name` whose labels include `labels`; nullopt if none.
+  std::optional<double> Get(const std::string& name,
+                            const std::map<std::string, std::string>& labels = {}) const {
+    std::optional<double> sum;
+    for (const Sample& s : samples_) {
+      if (s.name != name) continue;
+      bool match = true;
+      for (const auto& [k, v] : labels) {
+        auto it = s.labels.find(k);
+        match = match && it != s.labels.end() && it->second == v;
+      }
+      if (match) sum = sum.value_or(0) + s.value;
+    }
+    return sum;
+  }
+  double operator()(const std::string& name,
+                    const std::map<std::string, std::string>& labels = {}) const {
+    return Get(name, labels).value_or(-1);
+  }
+  const std::string& text() const { return text_; }
+
+ private:
+  struct Sample {
+    std::string name;
+    std::map<std::string, std::string> labels;
+    double value = 0;
+  };
+  std::string text_;
+  std::vector<Sample> samples_;
+};
+
+int MetricsPort(const std::string& log) {
+  for (int i = 0; i < 3000; ++i) {
+    const std::string text = Slurp(log);
+    const std::size_t at = text.find("(metrics port ");
+    if (at != std::string::npos) return std::stoi(text.substr(at + 14));
+    ::usleep(10000);
+  }
+  return 0;
+}
+
+bool Eventually(const std::function<bool()>& condition, double seconds = 10) {
+  const auto t0 = std::chrono::steady_clock::now();
+  while (!condition()) {
+    if (std::chrono::steady_clock::now() - t0 > std::chrono::duration<double>(seconds)) {
+      return false;
+    }
+    ::usleep(20000);
+  }
+  return true;
+}
+
+std::map<std::string, std::string> Rpc(const std::string& method, const std::string& code) {
+  return {{"method", kService + method}, {"code", code}};
+}
+
+TEST(MetricsTest, ScrapedValuesFollowTheCalls) {
+  TempDir dir("metrics");
+  ServerProcess server(dir.path() + "/data", dir.path() + "/server.log",
+                       {"--metrics-listen", "127.0.0.1:0", "--max-uploads-per-client", "1"});
+  ASSERT_GT(server.port, 0) << Slurp(server.log);
+  const int port = MetricsPort(server.log);
+  ASSERT_GT(port, 0) << Slurp(server.log);
+  auto scrape = [&] { return Scrape(HttpGet(port, "/metrics")); };
+
+  const Scrape s0 = scrape();
+  ASSERT_EQ(s0("ptsil_uploads_in_flight"), 0) << s0.text();
+  EXPECT_EQ(s0("ptsil_limit_rejections_total", {{"limit", "--max-uploads-per-client"}}), 0)
+      << s0.text();
+  EXPECT_EQ(s0("ptsil_delta_seconds_count"), 0) << s0.text();
+  EXPECT_FALSE(s0.Get("ptsil_dataset_resident_bytes").has_value()) << "no datasets yet";
+
+  // One upload: one OK Ingest, and the dataset's resident bytes hold at least its points.
+  Client client(server.target());
+  const Points torus = SmallTorus(1500, 4);
+  IngestReady(client, "torus", torus);
+  Scrape s = scrape();
+  EXPECT_EQ(s("ptsil_rpcs_total", Rpc("Ingest", "OK")), 1) << s.text();
+  EXPECT_GE(s("ptsil_dataset_resident_bytes", {{"dataset", "torus"}}),
+            static_cast<double>(torus.size() * sizeof(Eigen::Vector3d)))
+      << s.text();
+  const double watches =
+      s("ptsil_rpcs_total", {{"method", std::string(kService) + "WatchDataset"}});
+  EXPECT_GE(watches, 1) << s.text();
+
+  // Calls by code: three NOT_FOUND GetDataset calls, two INVALID_ARGUMENT GetSilhouette ones
+  // and one OK.
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(CodeOf([&] { client.GetDataset("nope"); }), 5);
+  const Eigen::Vector3d nowhere(std::nan(""), 0, 0), eye(3, 0, 1);
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ(CodeOf([&] { client.GetSilhouette("torus", nowhere); }), 3);
+  }
+  client.GetSilhouette("torus", eye);
+  s = scrape();
+  EXPECT_EQ(s("ptsil_rpcs_total", Rpc("GetDataset", "NOT_FOUND")), 3) << s.text();
+  EXPECT_EQ(s("ptsil_rpcs_total", Rpc("GetSilhouette", "INVALID_ARGUMENT")), 2) << s.text();
+  EXPECT_EQ(s("ptsil_rpcs_total", Rpc("GetSilhouette", "OK")), 1) << s.text();
+
+  // A view stream: open while it is, one histogram sample per delta, and the coalesced views the
+  // deltas themselves report.
+  const std::string stream_method = std::string(kService) + "StreamSilhouettes";
+  std::uint64_t deltas = 0, coalesced = 0;
+  {
+    auto stream = client.OpenViewStream("torus");
+    const auto eyes = OrbitEyes(12);
+    for (std::size_t i = 0; i < 6; ++i) {
+      const v1::SilhouetteDelta d = stream->Update(eyes[i], i);
+      ++deltas;
+      coalesced += d.coalesced();
+    }
+    s = scrape();
+    EXPECT_EQ(s("ptsil_open_streams", {{"method", stream_method}}), 1) << s.text();
+    // A burst without waiting: the server may skip views; it says how many it did.
+    for (std::size_t i = 6; i < eyes.size(); ++i) ASSERT_TRUE(stream->Send(eyes[i], i));
+    v1::SilhouetteDelta d;
+    do {
+      ASSERT_TRUE(stream->Receive(&d));
+      ++deltas;
+      coalesced += d.coalesced();
+    } while (d.seq() != eyes.size() - 1);
+    stream->Close();
+  }
+  ASSERT_TRUE(Eventually([&] {
+    return scrape()("ptsil_open_streams", {{"method", stream_method}}) == 0;
+  })) << scrape().text();
+  s = scrape();
+  EXPECT_EQ(s("ptsil_delta_seconds_count"), static_cast<double>(deltas)) << s.text();
+  EXPECT_GT(s("ptsil_delta_seconds_sum"), 0) << s.text();
+  EXPECT_EQ(s("ptsil_delta_seconds_bucket", {{"le", "+Inf"}}), static_cast<double>(deltas));
+  EXPECT_EQ(s("ptsil_coalesced_views_total"), static_cast<double>(coalesced)) << s.text();
+  EXPECT_EQ(s("ptsil_rpcs_total", Rpc("StreamSilhouettes", "OK")), 1) << s.text();
+
+  // An upload in flight, and a second one from the same client refused by its limit.
+  auto stub = v1::Silhouettes::NewStub(
+      grpc::CreateChannel(server.target(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext held_context;
+  v1::IngestResponse held_response;
+  auto held = stub->Ingest(&held_context, &held_response);
+  v1::IngestRequest header;
+  header.mutable_header()->set_name("held");
+  ASSERT_TRUE(held->Write(header));
+  ASSERT_TRUE(Eventually([&] { return scrape()("ptsil_uploads_in_flight") == 1; }))
+      << scrape().text();
+  {
+    grpc::ClientContext context;
+    v1::IngestResponse response;
+    auto second = stub->Ingest(&context, &response);
+    header.mutable_header()->set_name("second");
+    second->Write(header);
+    second->WritesDone();
+    EXPECT_EQ(second->Finish().error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  }
+  s = scrape();
+  EXPECT_EQ(s("ptsil_limit_rejections_total", {{"limit", "--max-uploads-per-client"}}), 1)
+      << s.text();
+  EXPECT_EQ(s("ptsil_rpcs_total", Rpc("Ingest", "RESOURCE_EXHAUSTED")), 1) << s.text();
+  EXPECT_EQ(s("ptsil_open_streams", {{"method", std::string(kService) + "Ingest"}}), 1) << s.text();
+  held_context.TryCancel();
+  held->Finish();
+  ASSERT_TRUE(Eventually([&] { return scrape()("ptsil_uploads_in_flight") == 0; }))
+      << scrape().text();
+
+  // Deleted: its resident bytes are gone from the scrape.
+  client.DeleteDataset("torus");
+  s = scrape();
+  EXPECT_FALSE(s.Get("ptsil_dataset_resident_bytes", {{"dataset", "torus"}}).has_value())
+      << s.text();
+  EXPECT_EQ(s("ptsil_rpcs_total", Rpc("DeleteDataset", "OK")), 1) << s.text();
+
+  std::string status;
+  HttpGet(port, "/nothing-here", &status);
+  EXPECT_NE(status.find("404"), std::string::npos) << status;
+}
+
+TEST(MetricsTest, MetricsAddressIsCheckedAndOffHostNeedsInsecure) {
+  TempDir dir("metrics-flags");
+  const std::string log = dir.path() + "/bad.log";
+  EXPECT_EQ(WaitExitFor(Spawn({"--metrics-listen", "127.0.0.1:99999", "--data-dir",
+                               dir.path() + "/a", "--no-demo"},
+                              log),
+                        20),
+            2);
+  EXPECT_NE(Slurp(log).find("--metrics-listen: "), std::string::npos) << Slurp(log);
+  ServerProcess open(dir.path() + "/b", dir.path() + "/open.log",
+                     {"--metrics-listen", "0.0.0.0:0"});
+  EXPECT_EQ(open.ExitStatus(20), 1) << Slurp(open.log);
+  EXPECT_NE(Slurp(open.log).find("refusing to serve metrics on 0.0.0.0:0"), std::string::npos)
+      << Slurp(open.log);
+  // The port is taken by another listener: the server says so and exits.
+  ServerProcess first(dir.path() + "/c", dir.path() + "/first.log",
+                      {"--metrics-listen", "127.0.0.1:0"});
+  const int taken = MetricsPort(first.log);
+  ASSERT_GT(taken, 0) << Slurp(first.log);
+  ServerProcess second(dir.path() + "/d", dir.path() + "/second.log",
+                       {"--metrics-listen", "127.0.0.1:" + std::to_string(taken)});
+  EXPECT_EQ(second.ExitStatus(20), 1) << Slurp(second.log);
+  EXPECT_NE(Slurp(second.log).find("--metrics-listen: cannot listen on"), std::string::npos)
+      << Slurp(second.log);
+}
+
+}  // namespace
+}  // namespace ptsil::testing
