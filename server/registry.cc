@@ -234,32 +234,16 @@ std::string Registry::SnapshotPath(const std::string& name) const {
   return (fs::path(options_.data_dir) / (name + kSnapshotSuffix)).string();
 }
 
-// WriteSnapshot reports failures as kInternal (kNotFound for a missing directory) with strerror's
-// text; the cause is recovered so that a full disk or a read-only data directory reaches clients
-// as what it is.
+// WriteSnapshot's codes reach clients as they are (a full disk RESOURCE_EXHAUSTED, a read-only
+// directory FAILED_PRECONDITION, ...), except a missing directory: the data dir is gone, which
+// is UNAVAILABLE, not NOT_FOUND (that would name the dataset).
 void Registry::Store(const std::string& path, const Snapshot& snapshot) const {
-  // Whatever sits under the temporary name goes first (WriteSnapshot creates it exclusively and
-  // never follows a symlink there, so anything left would fail the write). We hold the
-  // directory's lock: no other server writes here.
-  const std::string tmp = path + ".tmp";
-  struct stat st {};
-  if (::lstat(tmp.c_str(), &st) == 0 && ::unlink(tmp.c_str()) != 0) {
-    throw FileError("cannot remove the stale temporary file", tmp, errno);
-  }
   try {
     WriteSnapshot(path, snapshot);
   } catch (const Error& e) {
-    if (e.code() == ErrorCode::kNotFound) {
-      throw StatusError(grpc::StatusCode::UNAVAILABLE,
-                        "the data directory " + options_.data_dir + " is gone: " + e.what());
-    }
-    const std::string message = e.what();
-    for (const int err : {ENOSPC, EDQUOT, EFBIG, EROFS, EACCES, EPERM}) {
-      if (message.find(std::strerror(err)) != std::string::npos) {
-        throw StatusError(CodeForErrno(err), message);
-      }
-    }
-    throw StatusError(grpc::StatusCode::UNAVAILABLE, message);
+    if (e.code() != ErrorCode::kNotFound) throw;
+    throw StatusError(grpc::StatusCode::UNAVAILABLE,
+                      "the data directory " + options_.data_dir + " is gone: " + e.what());
   }
 }
 
@@ -282,7 +266,7 @@ void Registry::LoadStored() {
     const fs::path path = entry.path();
     std::error_code type_ec;
     const bool regular = entry.symlink_status(type_ec).type() == fs::file_type::regular;
-    if (path.extension() == ".tmp" && path.stem().extension() == kSnapshotSuffix) {
+    if (IsSnapshotTempName(path.filename().string(), kSnapshotSuffix)) {
       // A write of ours that never reached its rename: the previous file (if any) is intact.
       if (!regular) {
         spdlog::warn("skipping {}: not a regular file", path.string());

@@ -9,9 +9,14 @@
 namespace ptsil::server {
 
 grpc::StatusCode CodeForErrno(int err) {
-  if (err == ENOSPC || err == EDQUOT || err == EFBIG) return grpc::StatusCode::RESOURCE_EXHAUSTED;
-  if (err == EROFS || err == EACCES || err == EPERM) return grpc::StatusCode::FAILED_PRECONDITION;
-  return grpc::StatusCode::UNAVAILABLE;
+  switch (ErrorCodeForErrno(err)) {
+    case ErrorCode::kResourceExhausted:
+      return grpc::StatusCode::RESOURCE_EXHAUSTED;
+    case ErrorCode::kFailedPrecondition:
+      return grpc::StatusCode::FAILED_PRECONDITION;
+    default:  // a vanished file or directory too: the storage, not the request, is at fault
+      return grpc::StatusCode::UNAVAILABLE;
+  }
 }
 
 StatusError FileError(const std::string& what, const std::string& path, int err) {
@@ -38,6 +43,9 @@ grpc::Status ToStatus(std::exception_ptr error) {
         break;
       case ErrorCode::kDataLoss:
         code = grpc::StatusCode::DATA_LOSS;
+        break;
+      case ErrorCode::kUnavailable:
+        code = grpc::StatusCode::UNAVAILABLE;
         break;
       case ErrorCode::kCancelled:
         code = grpc::StatusCode::CANCELLED;

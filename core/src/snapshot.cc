@@ -1,11 +1,14 @@
 #include "ptsil/snapshot.h"
 
 #include <fcntl.h>
+#include <sys/random.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
 #include <array>
 #include <cerrno>
+#include <chrono>
+#include <cstdio>
 #include <cstring>
 #include <limits>
 #include <type_traits>
@@ -80,6 +83,23 @@ __attribute__((target("sse4.2"))) std::uint32_t Crc32cHardware(const unsigned ch
 
 std::string ErrnoText() { return std::strerror(errno); }
 
+// "<what> <path>: <strerror>", with the code errno calls for; reads errno, so call it first.
+Error FileError(const std::string& what, const std::string& path) {
+  const int err = errno;
+  return Error(ErrorCodeForErrno(err), what + " " + path + ": " + std::strerror(err));
+}
+
+// 16 hex digits from the kernel's random source (the clock if that fails).
+std::string RandomTag() {
+  std::uint64_t r = 0;
+  if (::getrandom(&r, sizeof r, 0) != static_cast<ssize_t>(sizeof r)) {
+    r = static_cast<std::uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count());
+  }
+  char tag[17];
+  std::snprintf(tag, sizeof tag, "%016llx", static_cast<unsigned long long>(r));
+  return tag;
+}
+
 // Sequential writer that checksums the payload as it goes.
 class Writer {
  public:
@@ -92,7 +112,7 @@ class Writer {
       const ssize_t w = ::write(fd_, p, left);
       if (w < 0) {
         if (errno == EINTR) continue;
-        throw Error(ErrorCode::kInternal, "cannot write " + path_ + ": " + ErrnoText());
+        throw FileError("cannot write", path_);
       }
       p += w;
       left -= static_cast<std::size_t>(w);
@@ -239,15 +259,37 @@ void FsyncDirectoryOf(const std::string& path) {
   const std::string dir =
       slash == std::string::npos ? "." : (slash == 0 ? "/" : path.substr(0, slash));
   const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-  if (fd < 0)
-    throw Error(ErrorCode::kInternal, "cannot open directory " + dir + ": " + ErrnoText());
-  const int rc = ::fsync(fd);
-  const std::string err = rc != 0 ? ErrnoText() : "";
+  if (fd < 0) throw FileError("cannot open directory", dir);
+  if (::fsync(fd) != 0) {
+    const Error error = FileError("cannot fsync directory", dir);
+    ::close(fd);
+    throw error;
+  }
   ::close(fd);
-  if (rc != 0) throw Error(ErrorCode::kInternal, "cannot fsync directory " + dir + ": " + err);
 }
 
 }  // namespace
+
+std::string SnapshotTempPath(const std::string& path, const std::string& tag) {
+  return path + "." + tag + ".tmp";
+}
+
+bool IsSnapshotTempName(const std::string& file_name, const std::string& suffix) {
+  // NAME<suffix>.<16 lowercase hex digits>.tmp, NAME non-empty; or NAME<suffix>.tmp, the single
+  // temporary name of earlier versions.
+  auto ends_with = [&](const std::string& s, const std::string& end) {
+    return s.size() >= end.size() && s.compare(s.size() - end.size(), end.size(), end) == 0;
+  };
+  if (!ends_with(file_name, ".tmp")) return false;
+  const std::string stem = file_name.substr(0, file_name.size() - 4);
+  if (ends_with(stem, suffix)) return stem.size() > suffix.size();
+  if (stem.size() < 17 + suffix.size() + 1 || stem[stem.size() - 17] != '.') return false;
+  for (std::size_t i = stem.size() - 16; i < stem.size(); ++i) {
+    const char c = stem[i];
+    if (!((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f'))) return false;
+  }
+  return ends_with(stem.substr(0, stem.size() - 17), suffix);
+}
 
 std::uint32_t Crc32c(const void* data, std::size_t size, std::uint32_t crc) {
   const auto* p = static_cast<const unsigned char*>(data);
@@ -263,23 +305,16 @@ std::uint32_t Crc32c(const void* data, std::size_t size, std::uint32_t crc) {
 
 void WriteSnapshot(const std::string& path, const Snapshot& s) {
   if (!LittleEndianHost()) throw Error(ErrorCode::kInternal, "snapshots need a little-endian host");
-  const std::string tmp = path + ".tmp";
-  // Created, never opened: a symlink or any other file planted under the temporary name fails the
-  // write instead of redirecting it. A regular file left there by an interrupted write is removed
-  // once and the creation retried (still exclusive, so a file planted in between fails too).
-  auto create = [&] {
-    return ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0644);
-  };
-  int fd = create();
-  struct stat st {};
-  if (fd < 0 && errno == EEXIST && ::lstat(tmp.c_str(), &st) == 0 && S_ISREG(st.st_mode) &&
-      ::unlink(tmp.c_str()) == 0) {
-    fd = create();
+  // A fresh name each time, created, never opened: a symlink or any other file planted there
+  // fails the creation instead of redirecting the write; a name in use is never reused.
+  std::string tmp;
+  int fd = -1;
+  for (int attempt = 0; attempt < 8 && fd < 0; ++attempt) {
+    tmp = SnapshotTempPath(path, RandomTag());
+    fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0644);
+    if (fd < 0 && errno != EEXIST) break;
   }
-  if (fd < 0) {
-    const ErrorCode code = errno == ENOENT ? ErrorCode::kNotFound : ErrorCode::kInternal;
-    throw Error(code, "cannot create " + tmp + ": " + ErrnoText());
-  }
+  if (fd < 0) throw FileError("cannot create", tmp);
   try {
     Writer w(fd, tmp);
     w.Raw(std::array<unsigned char, kHeaderSize>{}.data(), kHeaderSize);  // placeholder
@@ -309,24 +344,26 @@ void WriteSnapshot(const std::string& path, const Snapshot& s) {
     h.payload_size = w.bytes();
     h.payload_crc = w.crc();
     const auto header = EncodeHeader(h);
-    if (::pwrite(fd, header.data(), kHeaderSize, 0) != static_cast<ssize_t>(kHeaderSize)) {
-      throw Error(ErrorCode::kInternal, "cannot write header of " + tmp + ": " + ErrnoText());
+    const ssize_t wrote = ::pwrite(fd, header.data(), kHeaderSize, 0);
+    if (wrote != static_cast<ssize_t>(kHeaderSize)) {
+      if (wrote >= 0) errno = ENOSPC;  // a short write of 40 bytes: the disk is full
+      throw FileError("cannot write the header of", tmp);
     }
-    if (::fsync(fd) != 0)
-      throw Error(ErrorCode::kInternal, "cannot fsync " + tmp + ": " + ErrnoText());
+    if (::fsync(fd) != 0) throw FileError("cannot fsync", tmp);
   } catch (...) {
     ::close(fd);
     ::unlink(tmp.c_str());
     throw;
   }
   if (::close(fd) != 0) {
+    const Error error = FileError("cannot close", tmp);
     ::unlink(tmp.c_str());
-    throw Error(ErrorCode::kInternal, "cannot close " + tmp + ": " + ErrnoText());
+    throw error;
   }
   if (::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string err = ErrnoText();
+    const Error error = FileError("cannot rename " + tmp + " to", path);
     ::unlink(tmp.c_str());
-    throw Error(ErrorCode::kInternal, "cannot rename " + tmp + " to " + path + ": " + err);
+    throw error;
   }
   FsyncDirectoryOf(path);
 }

@@ -3,7 +3,9 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <string>
@@ -28,6 +30,21 @@ std::vector<char> ReadBytes(const std::string& path) {
 void WriteBytes(const std::string& path, const std::vector<char>& bytes) {
   std::ofstream out(path, std::ios::binary | std::ios::trunc);
   out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+}
+
+// The temporary files of WriteSnapshot(path) present beside it (its fresh names).
+std::vector<std::string> TempFilesBeside(const std::string& path) {
+  namespace fs = std::filesystem;
+  const fs::path p(path);
+  std::vector<std::string> found;
+  for (const auto& e : fs::directory_iterator(p.parent_path())) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind(p.filename().string() + ".", 0) == 0 && IsSnapshotTempName(name, ".snap") &&
+        name != p.filename().string() + ".tmp") {
+      found.push_back(name);
+    }
+  }
+  return found;
 }
 
 // A square pyramid: apex 4 over the base 0..3. The apex has one complete umbrella over the base;
@@ -107,8 +124,7 @@ TEST(SnapshotTest, RoundTripWithUmbrellas) {
   const Snapshot s = MakePyramid();
   WriteSnapshot(path, s);
   ExpectEqual(ReadSnapshot(path), s);
-  std::ifstream tmp(path + ".tmp");
-  EXPECT_FALSE(tmp.good()) << "the temporary file must be renamed away";
+  EXPECT_TRUE(TempFilesBeside(path).empty()) << "the temporary file must be renamed away";
   std::remove(path.c_str());
 }
 
@@ -126,22 +142,66 @@ TEST(SnapshotTest, RoundTripPointsOnlyAndOverwrite) {
   std::remove(path.c_str());
 }
 
-TEST(SnapshotTest, TheTemporaryFileIsCreatedNeverFollowed) {
-  // A symlink planted under the temporary name fails the write; its target stays as it was.
+TEST(SnapshotTest, TemporaryNamesAreFreshAndNeverFollowed) {
+  // A symlink under the old fixed temporary name redirects nothing: the names are fresh.
   const std::string path = TempPath("planted.snap"), victim = TempPath("victim");
   WriteBytes(victim, {'k', 'e', 'e', 'p'});
   ASSERT_EQ(::symlink(victim.c_str(), (path + ".tmp").c_str()), 0);
-  EXPECT_THROW(WriteSnapshot(path, MakePyramid()), Error);
-  EXPECT_EQ(ReadBytes(victim), (std::vector<char>{'k', 'e', 'e', 'p'}));
-  EXPECT_NE(::access(path.c_str(), F_OK), 0);
-  std::remove((path + ".tmp").c_str());
-  // A regular file left by an interrupted write is replaced.
-  WriteBytes(path + ".tmp", {'o', 'l', 'd'});
+  WriteSnapshot(path, MakePyramid());
   WriteSnapshot(path, MakePyramid());
   ExpectEqual(ReadSnapshot(path), MakePyramid());
-  EXPECT_NE(::access((path + ".tmp").c_str(), F_OK), 0);
+  EXPECT_EQ(ReadBytes(victim), (std::vector<char>{'k', 'e', 'e', 'p'}));
+  EXPECT_TRUE(TempFilesBeside(path).empty());
+  std::remove((path + ".tmp").c_str());
   std::remove(path.c_str());
   std::remove(victim.c_str());
+}
+
+TEST(SnapshotTest, TemporaryNamesAreRecognisedAndNothingElse) {
+  EXPECT_EQ(SnapshotTempPath("/d/a.snap", "0123456789abcdef"), "/d/a.snap.0123456789abcdef.tmp");
+  for (const char* ours :
+       {"a.snap.0123456789abcdef.tmp", "x.y.snap.ffffffffffffffff.tmp", "a.snap.tmp"}) {
+    EXPECT_TRUE(IsSnapshotTempName(ours, ".snap")) << ours;
+  }
+  for (const char* foreign :
+       {"notes.tmp", ".snap.tmp", ".snap.0123456789abcdef.tmp", "a.snap.0123456789ABCDEF.tmp",
+        "a.snap.0123456789abcde.tmp", "a.snap.backup.tmp", "a.snap", "a.snap.tmpx",
+        "a.snapx.0123456789abcdef.tmp", "a.0123456789abcdef.tmp"}) {
+    EXPECT_FALSE(IsSnapshotTempName(foreign, ".snap")) << foreign;
+  }
+}
+
+TEST(SnapshotTest, FailedWritesReportTheCodeTheirErrnoCallsFor) {
+  EXPECT_EQ(ErrorCodeForErrno(ENOSPC), ErrorCode::kResourceExhausted);
+  EXPECT_EQ(ErrorCodeForErrno(EDQUOT), ErrorCode::kResourceExhausted);
+  EXPECT_EQ(ErrorCodeForErrno(EROFS), ErrorCode::kFailedPrecondition);
+  EXPECT_EQ(ErrorCodeForErrno(EACCES), ErrorCode::kFailedPrecondition);
+  EXPECT_EQ(ErrorCodeForErrno(ENOENT), ErrorCode::kNotFound);
+  EXPECT_EQ(ErrorCodeForErrno(EIO), ErrorCode::kUnavailable);
+  // A missing directory: kNotFound naming the temporary file.
+  try {
+    WriteSnapshot(TempPath("no-such-dir") + "/x.snap", MakePyramid());
+    ADD_FAILURE() << "written into a missing directory";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kNotFound);
+    EXPECT_NE(std::string(e.what()).find("cannot create " + TempPath("no-such-dir") + "/x.snap."),
+              std::string::npos)
+        << e.what();
+  }
+  // A directory where the file should be: the rename fails, no temporary file is left.
+  const std::string dir = TempPath("a-directory.snap");
+  ::mkdir(dir.c_str(), 0700);
+  ::mkdir((dir + "/inside").c_str(), 0700);
+  try {
+    WriteSnapshot(dir, MakePyramid());
+    ADD_FAILURE() << "renamed over a non-empty directory";
+  } catch (const Error& e) {
+    EXPECT_NE(e.code(), ErrorCode::kInternal) << e.what();
+    EXPECT_NE(std::string(e.what()).find("cannot rename"), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(TempFilesBeside(dir).empty());
+  ::rmdir((dir + "/inside").c_str());
+  ::rmdir(dir.c_str());
 }
 
 TEST(SnapshotTest, AFifoUnderTheNameIsDataLossNotAHang) {

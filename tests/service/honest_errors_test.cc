@@ -66,6 +66,14 @@ TEST(HonestErrorsTest, DeleteThatCannotRemoveItsFileFailsAndKeepsTheDataset) {
               grpc::StatusCode::FAILED_PRECONDITION);
     EXPECT_NE(message.find(data + "/torus.snap"), std::string::npos) << message;
     EXPECT_NE(message.find("Read-only file system"), std::string::npos) << message;
+    // An upload cannot be stored either: FAILED_PRECONDITION naming its temporary file (the
+    // code comes from the write's errno), and nothing of it is left.
+    const std::string refused = MessageOf([&] { client.Ingest("more", points); });
+    EXPECT_EQ(CodeOf([&] { client.Ingest("more", points); }),
+              grpc::StatusCode::FAILED_PRECONDITION);
+    EXPECT_NE(refused.find("cannot create " + data + "/more.snap."), std::string::npos) << refused;
+    EXPECT_NE(refused.find("Read-only file system"), std::string::npos) << refused;
+    EXPECT_EQ(client.ListDatasets().size(), 1u);
     // Nothing changed: still listed, READY and served.
     EXPECT_EQ(client.GetDataset("torus").state(), v1::DATASET_STATE_READY);
     EXPECT_EQ(client.GetSilhouette("torus", eye), LocalEngine(points)->BruteForce(eye));
@@ -180,9 +188,11 @@ TEST(HonestErrorsTest, ForeignAndSpecialFilesInTheDataDirectoryAreLeftAlone) {
   const std::string outside = dir.path() + "/outside.txt";
   std::ofstream(outside) << "precious\n";
   fs::create_symlink(outside, data + "/link.snap");
-  fs::create_symlink(outside, data + "/torus.snap.tmp");  // would redirect the next write
+  fs::create_symlink(outside, data + "/torus.snap.tmp");  // our old temporary name: a link
   std::ofstream(data + "/notes.tmp") << "someone else's\n";
-  std::ofstream(data + "/old.snap.tmp") << "an unfinished write of ours\n";
+  std::ofstream(data + "/other.snap.backup.tmp") << "not one of our names\n";
+  std::ofstream(data + "/old.snap.tmp") << "an unfinished write of an earlier version\n";
+  std::ofstream(data + "/cut.snap.0123456789abcdef.tmp") << "an unfinished write of ours\n";
 
   ServerProcess server(data, dir.path() + "/server.log");
   ASSERT_GT(server.port, 0) << Slurp(server.log);  // the FIFO did not hang the start
@@ -195,7 +205,10 @@ TEST(HonestErrorsTest, ForeignAndSpecialFilesInTheDataDirectoryAreLeftAlone) {
         << log;
   }
   EXPECT_TRUE(fs::exists(data + "/notes.tmp")) << "not ours: kept";
+  EXPECT_TRUE(fs::exists(data + "/other.snap.backup.tmp")) << "not ours: kept";
   EXPECT_FALSE(fs::exists(data + "/old.snap.tmp")) << "ours: removed";
+  EXPECT_FALSE(fs::exists(data + "/cut.snap.0123456789abcdef.tmp")) << "ours: removed";
+  EXPECT_TRUE(fs::is_symlink(fs::symlink_status(data + "/torus.snap.tmp"))) << "skipped, kept";
 
   IngestReady(client, "torus", SmallTorus(500, 4));
   EXPECT_EQ(Slurp(outside), "precious\n") << "the write must not follow the symlink";

@@ -12,6 +12,7 @@ enum class ErrorCode {
   kFailedPrecondition,  // the object is not in a state that allows the call
   kResourceExhausted,   // a size or count limit was hit
   kDataLoss,            // stored data failed its checksum or is truncated
+  kUnavailable,         // a resource the call needs (the disk) failed; a retry may work
   kCancelled,           // a long computation was cancelled through its progress callback
   kInternal,            // a broken invariant: a bug
 };
@@ -26,5 +27,11 @@ class Error : public std::runtime_error {
  private:
   ErrorCode code_;
 };
+
+/// The ErrorCode for a failed file operation's errno: kResourceExhausted for a full disk or quota
+/// (ENOSPC, EDQUOT, EFBIG), kFailedPrecondition for a read-only or forbidden path (EROFS, EACCES,
+/// EPERM), kNotFound for a missing directory (ENOENT, ENOTDIR), kUnavailable for the rest (EIO,
+/// ...): never kInternal, which is for bugs.
+ErrorCode ErrorCodeForErrno(int err);
 
 }  // namespace ptsil

@@ -26,12 +26,24 @@ struct Snapshot {
 /// Current on-disk format version. Files of other versions are rejected.
 constexpr std::uint32_t kSnapshotVersion = 1;
 
-/// Writes `snapshot` to `path` atomically: to `path + ".tmp"`, fsync, rename over `path`, fsync
-/// the directory; a crash leaves either the old file or the new one. Layout: a 40-byte header
-/// (magic "PTSILSNP", version, payload size, CRC-32C of the payload, CRC-32C of the header), then
-/// the payload: little-endian fields and arrays, each array preceded by its element count.
-/// Throws Error(kNotFound) if the directory does not exist and Error(kInternal) on I/O failure.
+/// Writes `snapshot` to `path` atomically: to a temporary file of a fresh name
+/// (SnapshotTempPath with 16 random hex digits) created with O_CREAT|O_EXCL|O_NOFOLLOW, fsync,
+/// rename over `path`, fsync the directory; a crash leaves either the old file or the new one
+/// (and perhaps the temporary file). Layout: a 40-byte header (magic "PTSILSNP", version, payload
+/// size, CRC-32C of the payload, CRC-32C of the header), then the payload: little-endian fields
+/// and arrays, each array preceded by its element count. A failed system call throws
+/// Error(ErrorCodeForErrno(errno)) naming the file and the reason: kNotFound if the directory does
+/// not exist, kResourceExhausted for a full disk, kFailedPrecondition for a read-only or forbidden
+/// directory, kUnavailable for I/O errors; the temporary file is removed.
 void WriteSnapshot(const std::string& path, const Snapshot& snapshot);
+
+/// The temporary name WriteSnapshot uses for `path`: "<path>.<tag>.tmp".
+std::string SnapshotTempPath(const std::string& path, const std::string& tag);
+
+/// Whether `file_name` (no directory) is a temporary file WriteSnapshot makes for a file ending
+/// in `suffix` (e.g. ".snap"): NAME<suffix>.<16 hex digits>.tmp, or NAME<suffix>.tmp as earlier
+/// versions named it.
+bool IsSnapshotTempName(const std::string& file_name, const std::string& suffix);
 
 /// Reads and verifies a snapshot. Throws Error(kNotFound) for a missing file and Error(kDataLoss)
 /// for a bad magic, an unsupported version, a truncated file, a checksum mismatch or contents that
