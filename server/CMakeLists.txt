@@ -5,6 +5,7 @@ add_library(ptsil_server_lib STATIC
   ingest_decoder.cc
   call_limits.cc
   listen.cc
+  memory_budget.cc
   metrics.cc
   registry.cc
   server.cc

@@ -12,6 +12,8 @@
 #include <grpcpp/server_context.h>
 #include <grpcpp/support/status.h>
 
+#include "memory_budget.h"
+
 namespace ptsil::server {
 
 /// The limits, each with its ptsil-server flag.
@@ -29,6 +31,10 @@ struct Limits {
                                          // running, overall
   int max_queued_calls_per_client = 32;  // --max-queued-calls-per-client
   double idle_timeout_s = 300;           // --idle-timeout: a connection without calls is closed
+  // --silhouette-page: ids per GetSilhouette answer (and half as many arcs), at most 400000.
+  std::uint32_t silhouette_page_ids = 400000;
+  // --memory-budget (bytes, 0 = none): resident datasets plus bytes of uploads in flight.
+  std::uint64_t memory_budget = DefaultMemoryBudget();
 };
 
 /// Who a call comes from for the per-client limits: its bearer token when it has one, else its

@@ -77,8 +77,7 @@ IngestHeaderInfo IngestDecoder::Header(const v1::IngestRequest& request) {
   info.expected_points = h.expected_points();
   has_header_ = true;
   expected_points_ = h.expected_points();
-  // Memory follows the bytes that arrive, never the header's claim.
-  points_.reserve(std::min<std::size_t>(expected_points_, 1 << 16));
+  // Memory follows the bytes that arrive, never the header's claim: nothing is reserved.
   ++message_index_;
   return info;
 }

@@ -51,6 +51,11 @@ limits (RESOURCE_EXHAUSTED names the flag; a client is its token, else its IP ad
   --max-queued-calls N           GetSilhouette calls waiting or running (default 256) ...
   --max-queued-calls-per-client N  ... and per client (default 32)
   --idle-timeout S               close connections without calls after S s (default 300)
+  --silhouette-page N            ids per GetSilhouette answer, [1, 400000] (default 400000,
+                                 with arcs below a default client's 4 MiB); larger answers page
+  --memory-budget BYTES          resident datasets plus bytes of uploads in flight (default 3/4
+                                 of physical memory; 0 = no budget): a chunk past it fails its
+                                 upload
   --help               print this help and exit
 )";
 
@@ -154,6 +159,10 @@ int main(int argc, char** argv) {
       options.limits.max_queued_calls = static_cast<int>(Number(arg, value(), 1, 1e6));
     } else if (arg == "--max-queued-calls-per-client") {
       options.limits.max_queued_calls_per_client = static_cast<int>(Number(arg, value(), 1, 1e6));
+    } else if (arg == "--silhouette-page") {
+      options.limits.silhouette_page_ids = static_cast<std::uint32_t>(Number(arg, value(), 1, 4e5));
+    } else if (arg == "--memory-budget") {
+      options.limits.memory_budget = static_cast<std::uint64_t>(Number(arg, value(), 0, 1e18));
     } else if (arg == "--idle-timeout") {
       options.limits.idle_timeout_s = Number(arg, value(), 0.1, 86400 * 24);
     } else {

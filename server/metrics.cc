@@ -139,7 +139,16 @@ struct Metrics::Impl : prometheus::Collectable {
       m.counter.value = static_cast<double>(n);
       rejections.metric.push_back(std::move(m));
     }
-    return {uploads, resident, rejections};
+    auto budget = Family("ptsil_memory_budget_bytes",
+                         "The memory budget (--memory-budget), 0 = none", MetricType::Gauge);
+    budget.metric.emplace_back();
+    budget.metric.back().gauge.value = static_cast<double>(service->memory().limit());
+    auto reserved =
+        Family("ptsil_upload_reserved_bytes",
+               "Bytes uploads in flight hold against the memory budget", MetricType::Gauge);
+    reserved.metric.emplace_back();
+    reserved.metric.back().gauge.value = static_cast<double>(service->memory().reserved());
+    return {uploads, resident, rejections, budget, reserved};
   }
 };
 

@@ -553,6 +553,12 @@ std::vector<std::shared_ptr<Dataset>> Registry::List() const {
   return out;
 }
 
+std::uint64_t Registry::ResidentBytes() const {
+  std::uint64_t sum = 0;
+  for (const auto& d : List()) sum += d->status().resident_bytes;
+  return sum;
+}
+
 void Registry::Delete(const std::string& name) {
   std::shared_ptr<Dataset> dataset = Get(name);
   {

@@ -131,6 +131,8 @@ class Registry {
   std::shared_ptr<Dataset> Get(const std::string& name) const;
   /// Every dataset, sorted by name.
   std::vector<std::shared_ptr<Dataset>> List() const;
+  /// The bytes every dataset holds in memory (DatasetStatus::resident_bytes summed).
+  std::uint64_t ResidentBytes() const;
   /// Removes a dataset from disk, then from memory, cancelling its preprocessing. Throws
   /// kNotFound, or StatusError (see FileError) if its snapshot cannot be removed: the dataset is
   /// then kept as it was. May wait for a snapshot write of the same dataset to end.

@@ -98,6 +98,11 @@ void Server::Start() {
                  options_.tls_cert.empty() ? (auth_ ? "TLS" : "TLS and tokens") : "tokens");
   }
   registry_->LoadStored();
+  if (options_.limits.memory_budget == 0) {
+    spdlog::info("memory budget none (--memory-budget 0)");
+  } else {
+    spdlog::info("memory budget {} bytes (--memory-budget)", options_.limits.memory_budget);
+  }
   if (options_.demo) registry_->AddDemo(options_.demo_points);
   impl_->compute = std::make_unique<WorkerPool>(ResolveThreads(options_.threads));
   impl_->service = std::make_unique<SilhouettesService>(

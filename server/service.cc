@@ -163,6 +163,7 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
     if (dataset_ && !committed_) registry_->AbortIngest(dataset_);
     service_->ForgetUpload(this);
     if (slot_) service_->upload_slots().Release(client_);
+    service_->memory().Release(reserved_);  // stored: the dataset's resident bytes count now
     delete this;
   }
 
@@ -180,6 +181,14 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
       spdlog::info("dataset {}: upload started", h.name);
       return;
     }
+    // The chunk's bytes count against the memory budget before they are kept.
+    const std::size_t bytes =
+        request_.has_chunk()
+            ? static_cast<std::size_t>(request_.chunk().xyz_size()) * sizeof(double)
+            : 0;
+    const grpc::Status room = service_->memory().Reserve(bytes);
+    if (!room.ok()) throw StatusError(room.error_code(), room.error_message());
+    reserved_ += bytes;
     service_->UploadProgress(this, decoder_.Chunk(request_));
   }
 
@@ -228,6 +237,7 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
   bool slot_ = false;   // holds an upload slot
   std::shared_ptr<Dataset> dataset_;
   IngestDecoder decoder_{registry_->max_points()};
+  std::size_t reserved_ = 0;  // bytes reserved in the memory budget
   bool committed_ = false;
 };
 
@@ -600,6 +610,11 @@ class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::Si
   v1::SilhouetteDelta response_;
 };
 
+// One page of a GetSilhouette answer: where its ids and arcs start and how many ids it may hold.
+struct Page {
+  std::uint32_t ids_offset = 0, arcs_offset = 0, ids = 0;
+};
+
 // A streaming call refused before it starts (authorization): finishes at once.
 template <typename Base>
 class RejectedReactor : public Base {
@@ -657,6 +672,7 @@ SilhouettesService::SilhouettesService(Registry* registry, WorkerPool* compute,
                "--max-streams", "--max-streams-per-client"),
       calls_(limits.max_queued_calls, limits.max_queued_calls_per_client,
              "GetSilhouette calls queued", "--max-queued-calls", "--max-queued-calls-per-client"),
+      memory_(limits.memory_budget, [registry] { return registry->ResidentBytes(); }),
       watchdog_([this] { Watchdog(); }) {}
 
 SilhouettesService::~SilhouettesService() {
@@ -671,6 +687,7 @@ SilhouettesService::~SilhouettesService() {
 std::map<std::string, std::uint64_t> SilhouettesService::LimitRejections() const {
   std::map<std::string, std::uint64_t> all;
   for (const Slots* slots : {&uploads_, &streams_, &calls_}) all.merge(slots->rejections());
+  all["--memory-budget"] = memory_.rejections();
   std::lock_guard<std::mutex> lock(uploads_mu_);
   for (const auto& [flag, n] : watchdog_cancels_) all[flag] += n;
   return all;
@@ -824,6 +841,11 @@ grpc::ServerUnaryReactor* SilhouettesService::GetSilhouette(grpc::CallbackServer
   std::shared_ptr<const SilhouetteEngine> engine;
   ViewSpec view;
   const grpc::Status status = Guard([&] {
+    if (request->page_ids() > limits_.silhouette_page_ids) {
+      Invalid("field 'page_ids' is " + std::to_string(request->page_ids()) +
+              ", above the server's page size of " + std::to_string(limits_.silhouette_page_ids) +
+              " (--silhouette-page)");
+    }
     engine = ReadyEngine(*registry_, request->dataset());
     view = ParseView("", request->has_eye(), request->eye(), request->method(),
                      request->has_threshold(), request->threshold(), request->arcs(),
@@ -842,25 +864,39 @@ grpc::ServerUnaryReactor* SilhouettesService::GetSilhouette(grpc::CallbackServer
   }
   const std::size_t max_bytes = max_message_bytes_;
   Slots* calls = &calls_;
-  const bool queued = compute_->Submit([reactor, response, engine, view, max_bytes, calls, client] {
-    const auto t0 = std::chrono::steady_clock::now();
-    reactor->Finish(Guard([&] {
-      const std::vector<PointId> s = view.method == SilhouetteMethod::kSgs
-                                         ? engine->Extract(view.eye, view.boundary)
-                                         : engine->Threshold(view.eye, view.threshold);
-      response->mutable_silhouette()->Add(s.begin(), s.end());
-      if (view.arcs) {
-        AppendArcs(engine->ConsensusArcs(s, view.eye, view.boundary), response->mutable_arcs());
-      }
-      response->set_server_ms(MillisecondsSince(t0));
-      if (response->ByteSizeLong() > max_bytes) {
-        throw Error(ErrorCode::kResourceExhausted,
-                    "the silhouette needs " + std::to_string(response->ByteSizeLong()) +
-                        " bytes, above the limit of " + std::to_string(max_bytes));
-      }
-    }));
-    calls->Release(client);
-  });
+  const Page page{request->ids_offset(), request->arcs_offset(),
+                  request->page_ids() ? request->page_ids() : limits_.silhouette_page_ids};
+  const bool queued =
+      compute_->Submit([reactor, response, engine, view, max_bytes, calls, client, page] {
+        const auto t0 = std::chrono::steady_clock::now();
+        reactor->Finish(Guard([&] {
+          const std::vector<PointId> s = view.method == SilhouetteMethod::kSgs
+                                             ? engine->Extract(view.eye, view.boundary)
+                                             : engine->Threshold(view.eye, view.threshold);
+          const std::size_t first = std::min<std::size_t>(page.ids_offset, s.size());
+          const std::size_t end = std::min<std::size_t>(s.size(), first + page.ids);
+          response->mutable_silhouette()->Add(s.begin() + first, s.begin() + end);
+          response->set_total_ids(static_cast<std::uint32_t>(s.size()));
+          bool more = end < s.size();
+          if (view.arcs) {
+            const std::vector<Arc> arcs = engine->ConsensusArcs(s, view.eye, view.boundary);
+            const std::size_t a0 = std::min<std::size_t>(page.arcs_offset, arcs.size());
+            const std::size_t a1 =
+                std::min<std::size_t>(arcs.size(), a0 + std::max(1u, page.ids / 2));
+            AppendArcs({arcs.begin() + a0, arcs.begin() + a1}, response->mutable_arcs());
+            response->set_total_arcs(static_cast<std::uint32_t>(arcs.size()));
+            more = more || a1 < arcs.size();
+          }
+          response->set_more(more);
+          response->set_server_ms(MillisecondsSince(t0));
+          if (response->ByteSizeLong() > max_bytes) {
+            throw Error(ErrorCode::kResourceExhausted,
+                        "the silhouette needs " + std::to_string(response->ByteSizeLong()) +
+                            " bytes, above the limit of " + std::to_string(max_bytes));
+          }
+        }));
+        calls->Release(client);
+      });
   if (!queued) {
     calls_.Release(client);
     reactor->Finish(grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down"));

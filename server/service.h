@@ -50,9 +50,12 @@ class SilhouettesService final : public v1::Silhouettes::CallbackService {
   void UploadProgress(const void* key, std::size_t bytes);
   void ForgetUpload(const void* key);
   Slots& upload_slots() { return uploads_; }
+  MemoryBudget& memory() { return memory_; }
+  const MemoryBudget& memory() const { return memory_; }
   int UploadsInFlight() const { return uploads_.used(); }
   /// Calls and uploads refused or cancelled by a limit so far, by the limit's flag (every flag
-  /// of the slot limits and the upload watchdog is present, 0 until it refuses).
+  /// of the slot limits, the memory budget and the upload watchdog is present, 0 until it
+  /// refuses).
   std::map<std::string, std::uint64_t> LimitRejections() const;
   Slots& stream_slots() { return streams_; }
 
@@ -88,7 +91,8 @@ class SilhouettesService final : public v1::Silhouettes::CallbackService {
   const TokenAuth* auth_;
   const Limits limits_;
   Slots uploads_, streams_, calls_;  // calls_: GetSilhouette calls waiting or running
-  WorkerPool disk_{1};               // calls that wait for the disk (deletes)
+  MemoryBudget memory_;
+  WorkerPool disk_{1};  // calls that wait for the disk (deletes)
 
   // The upload watchdog: cancels uploads idle or slower than the limits allow.
   void Watchdog();

@@ -382,7 +382,6 @@ ExportedDataset Client::Export(const std::string& name, bool include_umbrellas) 
 
 std::vector<PointId> Client::GetSilhouette(const std::string& dataset, const Eigen::Vector3d& eye,
                                            const ViewOptions& options, std::vector<Arc>* arcs) {
-  grpc::ClientContext context;
   v1::GetSilhouetteRequest request;
   request.set_dataset(dataset);
   *request.mutable_eye() = ToProto(eye);
@@ -390,10 +389,26 @@ std::vector<PointId> Client::GetSilhouette(const std::string& dataset, const Eig
   if (options.threshold) request.set_threshold(*options.threshold);
   request.set_arcs(arcs != nullptr);
   request.set_boundary(BoundaryToProto(options.boundary));
-  v1::GetSilhouetteResponse response;
-  Check(stub_->GetSilhouette(&context, request, &response));
-  if (arcs) *arcs = ArcsFromFlat(response.arcs());
-  return {response.silhouette().begin(), response.silhouette().end()};
+  // Page by page (see the proto): each answer continues where the previous one ended.
+  std::vector<PointId> ids;
+  std::vector<Arc> all_arcs;
+  for (;;) {
+    grpc::ClientContext page_context;
+    request.set_ids_offset(static_cast<std::uint32_t>(ids.size()));
+    request.set_arcs_offset(static_cast<std::uint32_t>(all_arcs.size()));
+    v1::GetSilhouetteResponse response;
+    Check(stub_->GetSilhouette(&page_context, request, &response));
+    ids.insert(ids.end(), response.silhouette().begin(), response.silhouette().end());
+    const std::vector<Arc> page_arcs = ArcsFromFlat(response.arcs());
+    all_arcs.insert(all_arcs.end(), page_arcs.begin(), page_arcs.end());
+    if (!response.more()) break;
+    if (response.silhouette().empty() && page_arcs.empty()) {
+      throw ClientError(grpc::StatusCode::INTERNAL,
+                        "GetSilhouette: an empty page that says more follows");
+    }
+  }
+  if (arcs) *arcs = std::move(all_arcs);
+  return ids;
 }
 
 std::unique_ptr<ViewStream> Client::OpenViewStream(const std::string& dataset,
