@@ -19,6 +19,7 @@
 
 #include "process_util.h"
 #include "service_test_util.h"
+#include "upload_util.h"
 
 namespace ptsil::testing {
 namespace {
@@ -204,20 +205,17 @@ TEST(MetricsTest, ScrapedValuesFollowTheCalls) {
   EXPECT_EQ(s("ptsil_rpcs_total", Rpc("StreamSilhouettes", "OK")), 1) << s.text();
 
   // An upload in flight, and a second one from the same client refused by its limit.
-  auto stub = v1::Silhouettes::NewStub(
-      grpc::CreateChannel(server.target(), grpc::InsecureChannelCredentials()));
-  grpc::ClientContext held_context;
-  v1::IngestResponse held_response;
-  auto held = stub->Ingest(&held_context, &held_response);
-  v1::IngestRequest header;
-  header.mutable_header()->set_name("held");
-  ASSERT_TRUE(held->Write(header));
+  HeaderOnlyUpload held(server.target(), "held");
+  ASSERT_TRUE(held.sent());
   ASSERT_TRUE(Eventually([&] { return scrape()("ptsil_uploads_in_flight") == 1; }))
       << scrape().text();
   {
+    auto stub = v1::Silhouettes::NewStub(
+        grpc::CreateChannel(server.target(), grpc::InsecureChannelCredentials()));
     grpc::ClientContext context;
     v1::IngestResponse response;
     auto second = stub->Ingest(&context, &response);
+    v1::IngestRequest header;
     header.mutable_header()->set_name("second");
     second->Write(header);
     second->WritesDone();
@@ -228,8 +226,7 @@ TEST(MetricsTest, ScrapedValuesFollowTheCalls) {
       << s.text();
   EXPECT_EQ(s("ptsil_rpcs_total", Rpc("Ingest", "RESOURCE_EXHAUSTED")), 1) << s.text();
   EXPECT_EQ(s("ptsil_open_streams", {{"method", std::string(kService) + "Ingest"}}), 1) << s.text();
-  held_context.TryCancel();
-  held->Finish();
+  held.Cancel();
   ASSERT_TRUE(Eventually([&] { return scrape()("ptsil_uploads_in_flight") == 0; }))
       << scrape().text();
 
