@@ -56,7 +56,7 @@ TEST(CrashTest, KillNineAtRandomPointsLosesNothingAcknowledged) {
   int next_name = 0, kills = 0, in_writes = 0;
   int phases[kPhases] = {};
   // How long an upload takes to be acknowledged and to be READY (ms from its start), measured.
-  double ack_ms = 20, ready_ms = 150;
+  double ack_ms = 20, ready_ms = 150, delete_ms = 5;
   double longest_start = 0;
   const auto t0 = std::chrono::steady_clock::now();
 
@@ -104,23 +104,28 @@ TEST(CrashTest, KillNineAtRandomPointsLosesNothingAcknowledged) {
       auto it = acked.begin();
       std::advance(it, rng() % acked.size());
       victim = *it;
-      delay_ms = std::uniform_real_distribution<double>(0, 4)(rng);
+      delay_ms = std::uniform_real_distribution<double>(0, 4 * delete_ms)(rng);
     } else {
       name = "d" + std::to_string(next_name);
       sent[name] = RandomCloud(rng);
       const double windows[3][2] = {
-          {0, ack_ms}, {ack_ms, ready_ms}, {ack_ms + 0.7 * (ready_ms - ack_ms), ready_ms * 1.1}};
+          {0, ack_ms}, {ack_ms, ready_ms}, {ack_ms + 0.7 * (ready_ms - ack_ms), ready_ms * 1.3}};
       const auto& w = windows[next_name++ % 3];
       delay_ms = std::uniform_real_distribution<double>(w[0], w[1])(rng);
     }
     std::atomic<bool> delete_acked{false};
     std::atomic<double> acked_at{0}, ready_at{0};
-    const auto op_start = std::chrono::steady_clock::now();
+    std::atomic<bool> connected{false};
+    auto op_start = std::chrono::steady_clock::now();
     std::thread op([&] {
       try {
         Client c(server.target());
+        c.ListDatasets();  // connected: the delay counts from the operation itself
+        op_start = std::chrono::steady_clock::now();
+        connected = true;
         if (do_delete) {
           c.DeleteDataset(victim);
+          acked_at = Seconds(op_start) * 1000;
           delete_acked = true;
           return;
         }
@@ -136,13 +141,16 @@ TEST(CrashTest, KillNineAtRandomPointsLosesNothingAcknowledged) {
       } catch (const std::exception&) {
         // The server died under it.
       }
+      connected = true;
     });
+    while (!connected) std::this_thread::sleep_for(std::chrono::microseconds(100));
     std::this_thread::sleep_for(std::chrono::duration<double, std::milli>(delay_ms));
     ASSERT_EQ(::kill(server.pid, SIGKILL), 0);
     WaitExit(server.pid);
     server.pid = -1;
     op.join();
     in_writes += TempFiles(data) > 0;
+    if (delete_acked) delete_ms = 0.7 * delete_ms + 0.3 * acked_at;
     if (ready_at > 0) {  // a whole run: the windows follow it
       ack_ms = 0.7 * ack_ms + 0.3 * acked_at;
       ready_ms = 0.7 * ready_ms + 0.3 * ready_at;
@@ -164,8 +172,8 @@ TEST(CrashTest, KillNineAtRandomPointsLosesNothingAcknowledged) {
               in_writes);
   std::printf(
       "[ crash    ] %d kills in %.1f s, %zu uploads, %zu deletes, slowest start %.2f s; "
-      "an upload took %.0f ms to its ack, %.0f ms to READY\n",
-      kills, Seconds(t0), sent.size(), deleted.size(), longest_start, ack_ms, ready_ms);
+      "an upload took %.0f ms to its ack, %.0f ms to READY, a delete %.1f ms\n",
+      kills, Seconds(t0), sent.size(), deleted.size(), longest_start, ack_ms, ready_ms, delete_ms);
   EXPECT_GE(kills, 50);
   for (int p : {kUploading, kPreprocessing, kReady, kDeleting}) {
     EXPECT_GE(phases[p], 3) << kPhaseNames[p];
