@@ -143,6 +143,7 @@ TEST(MetricsTest, ScrapedValuesFollowTheCalls) {
       << s0.text();
   EXPECT_EQ(s0("ptsil_delta_seconds_count"), 0) << s0.text();
   EXPECT_FALSE(s0.Get("ptsil_dataset_resident_bytes").has_value()) << "no datasets yet";
+  EXPECT_GT(s0("ptsil_memory_budget_bytes"), 0) << "the default budget: 3/4 of RAM";
 
   // One upload: one OK Ingest, and the dataset's resident bytes hold at least its points.
   Client client(server.target());
@@ -209,6 +210,7 @@ TEST(MetricsTest, ScrapedValuesFollowTheCalls) {
   ASSERT_TRUE(held.sent());
   ASSERT_TRUE(Eventually([&] { return scrape()("ptsil_uploads_in_flight") == 1; }))
       << scrape().text();
+  EXPECT_EQ(scrape()("ptsil_upload_reserved_bytes"), 0) << "a header reserves nothing";
   {
     auto stub = v1::Silhouettes::NewStub(
         grpc::CreateChannel(server.target(), grpc::InsecureChannelCredentials()));
