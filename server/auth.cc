@@ -135,13 +135,20 @@ grpc::Status TokenAuth::Check(const grpc::ServerContextBase& context, Role neede
                               const char* method) const {
   const auto& metadata = context.client_metadata();
   const auto it = metadata.find("authorization");
-  if (it == metadata.end()) {
+  if (it == metadata.end()) return CheckAuthorization(nullptr, needed, method);
+  const std::string value(it->second.data(), it->second.size());
+  return CheckAuthorization(&value, needed, method);
+}
+
+grpc::Status TokenAuth::CheckAuthorization(const std::string* authorization, Role needed,
+                                           const char* method) const {
+  if (!authorization) {
     return grpc::Status(grpc::StatusCode::UNAUTHENTICATED,
                         std::string(method) +
                             ": no 'authorization: Bearer TOKEN' metadata (ptsil-client "
                             "--token-file FILE or $PTSIL_TOKEN)");
   }
-  const std::string value(it->second.data(), it->second.size());
+  const std::string& value = *authorization;
   constexpr char kScheme[] = "bearer ";
   bool bearer = value.size() > sizeof kScheme - 1;
   for (std::size_t i = 0; bearer && i < sizeof kScheme - 1; ++i) {

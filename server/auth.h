@@ -40,6 +40,10 @@ class TokenAuth {
   /// `needed`; UNAUTHENTICATED if it is missing or unknown; PERMISSION_DENIED naming `method` and
   /// both roles otherwise.
   grpc::Status Check(const grpc::ServerContextBase& context, Role needed, const char* method) const;
+  /// The same verdict for an authorization value ("Bearer TOKEN") from another transport (the web
+  /// endpoint); null when the request carries none.
+  grpc::Status CheckAuthorization(const std::string* authorization, Role needed,
+                                  const char* method) const;
 
   /// How many tokens are in force.
   std::size_t size() const;

@@ -23,6 +23,10 @@ Serves silhouettes of point clouds over gRPC (service ptsil.v1.Silhouettes).
 options:
   --listen HOST:PORT   address to listen on (default 127.0.0.1:50051; port 0 = any free port;
                        IPv6 as [::1]:PORT)
+  --http-listen HOST:PORT  also serve the web viewer, GET /v1/datasets (JSON),
+                       /v1/datasets/NAME/points (binary) and the WebSocket
+                       /v1/datasets/NAME/silhouettes on this address (off by default;
+                       plaintext HTTP: a non-loopback address needs --insecure)
   --data-dir DIR       where datasets are persisted (default ./ptsil-data); one server per
                        directory (it holds DIR/ptsil.lock)
   --no-demo            do not generate the built-in dataset 'demo'
@@ -113,6 +117,8 @@ int main(int argc, char** argv) {
       return 0;
     } else if (arg == "--listen") {
       options.listen = Address(arg, value());
+    } else if (arg == "--http-listen") {
+      options.http_listen = Address(arg, value());
     } else if (arg == "--data-dir") {
       options.data_dir = value();
     } else if (arg == "--no-demo") {

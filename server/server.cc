@@ -16,6 +16,7 @@
 #include "ptsil/io.h"
 #include "ptsil/parallel.h"
 #include "service.h"
+#include "web_endpoint.h"
 #include "worker_pool.h"
 
 namespace ptsil::server {
@@ -63,6 +64,7 @@ struct Server::Impl {
   std::unique_ptr<WorkerPool> compute;
   std::unique_ptr<SilhouettesService> service;
   std::unique_ptr<grpc::Server> server;
+  std::unique_ptr<WebEndpoint> web;
   std::unique_ptr<Metrics> metrics;  // last: gone before what it reads
 };
 
@@ -139,6 +141,17 @@ void Server::Start() {
   }
   impl_->server->GetHealthCheckService()->SetServingStatus(kServiceName, true);
   running_ = true;
+  if (!options_.http_listen.empty()) {
+    WebOptions w;
+    w.listen = options_.http_listen;
+    w.max_frame_bytes = options_.max_receive_bytes;
+    w.max_send_bytes = options_.max_send_bytes;
+    w.idle_timeout_s = l.idle_timeout_s;
+    w.insecure = options_.insecure;
+    impl_->web = std::make_unique<WebEndpoint>(w, registry_.get(), impl_->compute.get(),
+                                               auth_.get(), &impl_->service->stream_slots());
+    impl_->web->Start();
+  }
   spdlog::info("listening on {} (port {}), {}, data in {}", options_.listen, port_,
                options_.tls_cert.empty()        ? "plaintext"
                : options_.tls_client_ca.empty() ? "TLS"
@@ -164,6 +177,8 @@ void Server::StartMetrics(grpc::ServerBuilder* builder) {
 
 int Server::metrics_port() const { return impl_->metrics ? impl_->metrics->port() : 0; }
 
+int Server::http_port() const { return impl_->web ? impl_->web->port() : 0; }
+
 bool Server::ReloadTokens() {
   if (!auth_) {
     spdlog::warn("SIGHUP: no --auth-tokens file to reload");
@@ -186,6 +201,7 @@ void Server::Shutdown(double grace_seconds) {
     spdlog::info("shutting down");
     impl_->server->GetHealthCheckService()->Shutdown();
     registry_->CancelPreprocessing();
+    if (impl_->web) impl_->web->Shutdown(grace_seconds);
     const auto deadline = std::chrono::system_clock::now() +
                           std::chrono::milliseconds(static_cast<long>(grace_seconds * 1000));
     impl_->server->Shutdown(deadline);

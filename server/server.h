@@ -21,6 +21,7 @@ namespace ptsil::server {
 
 struct ServerOptions {
   std::string listen = "127.0.0.1:50051";  // HOST:PORT; port 0 picks a free one (see port())
+  std::string http_listen;  // the web endpoint's HOST:PORT (viewer, JSON, WebSocket); empty = off
   std::string data_dir = "./ptsil-data";
   bool demo = true;                     // generate the built-in `demo` dataset
   std::size_t demo_points = 100000;     // its approximate size
@@ -53,15 +54,17 @@ class Server {
   Server& operator=(const Server&) = delete;
 
   /// Loads the stored datasets, queues the demo, and starts serving. Throws
-  /// Error(kInvalidArgument) for a malformed listen address, TLS files that cannot be read or a
-  /// TLS option without the others it needs, Error(kFailedPrecondition) for a non-loopback
-  /// address without TLS and tokens (unless `insecure`), or if the address
-  /// cannot be bound (also when another process listens on the port: SO_REUSEPORT is off).
+  /// Error(kInvalidArgument) for a malformed listen address (or http_listen), TLS files that cannot
+  /// be read or a TLS option without the others it needs, Error(kFailedPrecondition) for a
+  /// non-loopback address without TLS and tokens (unless `insecure`), or if the address cannot be
+  /// bound (also when another process listens on the port: SO_REUSEPORT is off).
   void Start();
   /// The bound TCP port (after Start).
   int port() const { return port_; }
   /// The bound metrics port (after Start), 0 without metrics_listen.
   int metrics_port() const;
+  /// The web endpoint's bound TCP port (after Start), 0 without http_listen.
+  int http_port() const;
   /// Graceful stop: reports NOT_SERVING, refuses uploads and cancels preprocessing, lets running
   /// calls end (up to `grace_seconds`, then cancels them), and joins every worker. Idempotent.
   void Shutdown(double grace_seconds = 5.0);

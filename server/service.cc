@@ -11,14 +11,13 @@
 
 #include "ingest_decoder.h"
 #include "ptsil/error.h"
-#include "ptsil/id_codec.h"
 #include "status.h"
+#include "view_session.h"
 
 namespace ptsil::server {
 namespace {
 
 constexpr double kDegree = kPi / 180.0;
-constexpr double kDefaultThreshold = 0.1;
 constexpr std::uint32_t kDefaultExportChunk = 16384;
 constexpr std::uint32_t kMaxExportChunk = 65536;
 
@@ -50,90 +49,6 @@ v1::DatasetState ToProto(DatasetState s) {
 
 [[noreturn]] void Invalid(const std::string& message) {
   throw Error(ErrorCode::kInvalidArgument, message);
-}
-
-// The engine of a READY dataset; NOT_FOUND or FAILED_PRECONDITION otherwise.
-std::shared_ptr<const SilhouetteEngine> ReadyEngine(const Registry& registry,
-                                                    const std::string& name) {
-  if (name.empty()) Invalid("field 'dataset' is empty: name the dataset to view");
-  const auto dataset = registry.Get(name);
-  const DatasetStatus s = dataset->status();
-  if (s.state == DatasetState::kFailed) {
-    throw Error(s.data_loss ? ErrorCode::kDataLoss : ErrorCode::kFailedPrecondition,
-                "dataset '" + name + "' is FAILED: " + s.failure_reason);
-  }
-  auto engine = dataset->engine();
-  if (!engine) {
-    throw Error(ErrorCode::kFailedPrecondition,
-                "dataset '" + name + "' is " + StateName(s.state) + " (" +
-                    std::to_string(static_cast<int>(s.progress * 100)) + "%), not READY");
-  }
-  return engine;
-}
-
-// A validated view: what a tracker or a one-off extraction needs.
-struct ViewSpec {
-  Eigen::Vector3d eye = Eigen::Vector3d::Zero();
-  SilhouetteMethod method = SilhouetteMethod::kSgs;
-  double threshold = kDefaultThreshold;
-  bool arcs = false;
-  BoundaryMode boundary = BoundaryMode::kNone;
-
-  bool SameConfig(const ViewSpec& o) const {
-    return method == o.method && threshold == o.threshold && arcs == o.arcs &&
-           boundary == o.boundary;
-  }
-};
-
-ViewSpec ParseView(const std::string& where, bool has_eye, const v1::Vec3& eye, int method,
-                   bool has_threshold, double threshold, bool arcs, int boundary) {
-  ViewSpec v;
-  if (!has_eye) Invalid(where + "field 'eye' is missing");
-  v.eye = Eigen::Vector3d(eye.x(), eye.y(), eye.z());
-  const char* axes[] = {"x", "y", "z"};
-  for (int i = 0; i < 3; ++i) {
-    if (!std::isfinite(v.eye[i])) Invalid(where + "field 'eye." + axes[i] + "' is not finite");
-  }
-  switch (method) {
-    case v1::METHOD_UNSPECIFIED:
-    case v1::METHOD_SGS:
-      v.method = SilhouetteMethod::kSgs;
-      break;
-    case v1::METHOD_THRESHOLD:
-      v.method = SilhouetteMethod::kThreshold;
-      break;
-    default:
-      Invalid(where + "field 'method' has unknown value " + std::to_string(method));
-  }
-  switch (boundary) {
-    case v1::BOUNDARY_NONE:
-      v.boundary = BoundaryMode::kNone;
-      break;
-    case v1::BOUNDARY_FRONT:
-      v.boundary = BoundaryMode::kFrontFacing;
-      break;
-    case v1::BOUNDARY_ALWAYS:
-      v.boundary = BoundaryMode::kAlwaysOn;
-      break;
-    default:
-      Invalid(where + "field 'boundary' has unknown value " + std::to_string(boundary));
-  }
-  if (has_threshold) {
-    if (!(threshold > 0 && threshold < 1)) {
-      Invalid(where + "field 'threshold' is " + std::to_string(threshold) + ", must be in (0, 1)");
-    }
-    v.threshold = threshold;
-  }
-  v.arcs = arcs;
-  return v;
-}
-
-void AppendArcs(const std::vector<Arc>& arcs, google::protobuf::RepeatedField<std::uint32_t>* out) {
-  out->Reserve(static_cast<int>(2 * arcs.size()));
-  for (const Arc& a : arcs) {
-    out->Add(a[0]);
-    out->Add(a[1]);
-  }
 }
 
 // Ingest: reads the header, then appends chunks as they come; the next read starts only after
@@ -405,209 +320,43 @@ class ExportReactor : public grpc::ServerWriteReactor<v1::ExportChunk> {
   v1::ExportChunk chunk_;
 };
 
-// StreamSilhouettes. Reads never stop (they are cheap): each view replaces the pending one (the
-// newest wins, so at most one view waits). A worker computes the delta against the set this
-// stream last sent, off the reactor thread; one write is in flight at a time, and the next
-// computation starts when it completes. Owned by a shared_ptr to itself, dropped in OnDone, so
-// worker jobs keep it alive.
+// StreamSilhouettes: the gRPC transport of a ViewSession. Reads never stop (they are cheap) until
+// the session fails; the session decides what to compute, write and when to finish.
 class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>,
-                          public std::enable_shared_from_this<ViewStreamReactor> {
+                          public ViewSink {
  public:
-  static ViewStreamReactor* Start(Registry* registry, WorkerPool* pool, std::size_t max_bytes,
-                                  std::function<void()> on_done) {
-    auto reactor = std::shared_ptr<ViewStreamReactor>(new ViewStreamReactor(registry, pool));
-    reactor->max_bytes_ = max_bytes;
-    reactor->on_done_ = std::move(on_done);
-    reactor->self_ = reactor;
-    reactor->StartRead(&reactor->request_);
-    return reactor.get();
+  ViewStreamReactor(const Registry* registry, WorkerPool* pool, std::size_t max_bytes,
+                    std::function<void()> on_done)
+      : session_(ViewSession::Create(registry, pool, max_bytes, this)),
+        on_done_(std::move(on_done)) {
+    StartRead(&request_);
   }
 
   void OnReadDone(bool ok) override {
-    std::unique_lock<std::mutex> lock(mu_);
     if (!ok) {
-      reads_done_ = true;
-      Advance(lock);
-      return;
+      session_->ReadsDone();
+    } else if (session_->Receive(request_)) {
+      StartRead(&request_);
     }
-    if (error_ || finished_) return;  // stop reading after an error
-    const grpc::Status status = Guard([this] { Accept(); });
-    if (!status.ok()) {
-      error_ = status;
-      pending_.reset();
-      Advance(lock);
-      return;
-    }
-    lock.unlock();
-    StartRead(&request_);
-    lock.lock();
-    Advance(lock);
   }
-
-  void OnWriteDone(bool ok) override {
-    std::unique_lock<std::mutex> lock(mu_);
-    write_in_flight_ = false;
-    if (!ok && !error_) error_ = grpc::Status(grpc::StatusCode::CANCELLED, "viewer gone");
-    Advance(lock);
-  }
-
+  void OnWriteDone(bool ok) override { session_->WriteDone(ok); }
   void OnCancel() override {
-    std::unique_lock<std::mutex> lock(mu_);
-    if (!error_) error_ = grpc::Status(grpc::StatusCode::CANCELLED, "stream cancelled");
-    pending_.reset();
-    Advance(lock);
+    session_->Cancel(grpc::Status(grpc::StatusCode::CANCELLED, "stream cancelled"));
   }
-
   void OnDone() override {
     if (on_done_) on_done_();
-    std::shared_ptr<ViewStreamReactor> keep;
-    std::lock_guard<std::mutex> lock(mu_);
-    keep = std::move(self_);
+    delete this;
+  }
+
+  void Write(const v1::SilhouetteDelta& delta) override { StartWrite(&delta); }
+  void Finish(const grpc::Status& status) override {
+    grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>::Finish(status);
   }
 
  private:
-  struct Pending {
-    std::uint64_t seq = 0;
-    ViewSpec view;
-    bool resync = false;
-    bool rice = false;  // ID_ENCODING_RICE: the id lists go in the *_rice bytes fields
-  };
-
-  ViewStreamReactor(Registry* registry, WorkerPool* pool) : registry_(registry), pool_(pool) {}
-
-  // Validates request_ (under mu_) and makes it the pending view.
-  void Accept() {
-    const v1::ViewRequest& r = request_;
-    const std::string where = "view seq " + std::to_string(r.seq()) + ": ";
-    if (!engine_) {
-      dataset_ = r.dataset();
-      engine_ = ReadyEngine(*registry_, dataset_);
-    } else if (!r.dataset().empty() && r.dataset() != dataset_) {
-      Invalid(where + "field 'dataset' is '" + r.dataset() + "', but this stream views '" +
-              dataset_ + "'");
-    }
-    Pending p;
-    p.seq = r.seq();
-    p.view = ParseView(where, r.has_eye(), r.eye(), r.method(), r.has_threshold(), r.threshold(),
-                       r.arcs(), r.boundary());
-    p.resync = r.resync();
-    if (r.ids() != v1::ID_ENCODING_PLAIN && r.ids() != v1::ID_ENCODING_RICE)
-      Invalid(where + "field 'ids' has unknown value " + std::to_string(r.ids()));
-    p.rice = r.ids() == v1::ID_ENCODING_RICE;
-    if (pending_) {
-      ++coalesced_;
-      p.resync = p.resync || pending_->resync;  // a skipped view's resync request still holds
-    }
-    pending_ = p;
-  }
-
-  // Starts the next step that the state allows: a computation, or Finish. Called under mu_.
-  void Advance(std::unique_lock<std::mutex>& lock) {
-    if (finished_ || computing_ || write_in_flight_) return;
-    if (!error_ && pending_) {
-      computing_ = true;
-      Pending p = *pending_;
-      pending_.reset();
-      const std::uint32_t coalesced = coalesced_;
-      coalesced_ = 0;
-      auto self = shared_from_this();
-      lock.unlock();
-      const bool queued = pool_->Submit([self, p, coalesced] { self->Compute(p, coalesced); });
-      lock.lock();
-      if (!queued) {
-        computing_ = false;
-        error_ = grpc::Status(grpc::StatusCode::UNAVAILABLE, "server is shutting down");
-      } else {
-        return;
-      }
-    }
-    if (error_ || reads_done_) {
-      finished_ = true;
-      const grpc::Status status = error_ ? *error_ : grpc::Status::OK;
-      lock.unlock();
-      Finish(status);
-      lock.lock();
-    }
-  }
-
-  // On a worker: only one runs at a time per stream (computing_), so the tracker needs no lock.
-  void Compute(const Pending& p, std::uint32_t coalesced) {
-    const auto t0 = std::chrono::steady_clock::now();
-    const grpc::Status status = Guard([&] {
-      bool resync = p.resync;
-      if (!tracker_ || !config_.SameConfig(p.view)) {
-        tracker_ = std::make_unique<SilhouetteTracker>(engine_, p.view.method, p.view.threshold,
-                                                       p.view.arcs, p.view.boundary);
-        config_ = p.view;
-        resync = true;
-      } else if (resync) {
-        tracker_->Reset();
-      }
-      const SilhouetteDelta delta = tracker_->Update(p.view.eye);
-      response_.Clear();
-      response_.set_seq(p.seq);
-      if (p.rice) {
-        response_.set_added_rice(EncodeSortedIds(delta.added.data(), delta.added.size()));
-        response_.set_removed_rice(EncodeSortedIds(delta.removed.data(), delta.removed.size()));
-        response_.set_arcs_added_rice(
-            EncodeSortedPairs(delta.arcs_added.data(), delta.arcs_added.size()));
-        response_.set_arcs_removed_rice(
-            EncodeSortedPairs(delta.arcs_removed.data(), delta.arcs_removed.size()));
-      } else {
-        response_.mutable_added()->Add(delta.added.begin(), delta.added.end());
-        response_.mutable_removed()->Add(delta.removed.begin(), delta.removed.end());
-        AppendArcs(delta.arcs_added, response_.mutable_arcs_added());
-        AppendArcs(delta.arcs_removed, response_.mutable_arcs_removed());
-      }
-      response_.set_size(tracker_->silhouette().size());
-      response_.set_arcs_size(tracker_->arcs().size());
-      response_.set_coalesced(coalesced);
-      response_.set_resync(resync);
-      response_.set_server_ms(MillisecondsSince(t0));
-      if (response_.ByteSizeLong() > max_bytes_) {
-        tracker_.reset();  // what was sent is unknown to the client: force a resync next time
-        throw Error(ErrorCode::kResourceExhausted,
-                    "view seq " + std::to_string(p.seq) + ": the delta needs " +
-                        std::to_string(response_.ByteSizeLong()) + " bytes, above the limit of " +
-                        std::to_string(max_bytes_));
-      }
-    });
-    std::unique_lock<std::mutex> lock(mu_);
-    computing_ = false;
-    if (!status.ok()) {
-      if (!error_) error_ = status;
-      Advance(lock);
-      return;
-    }
-    if (error_) {  // cancelled meanwhile: do not write
-      Advance(lock);
-      return;
-    }
-    write_in_flight_ = true;
-    lock.unlock();
-    StartWrite(&response_);
-  }
-
-  Registry* registry_;
-  WorkerPool* pool_;
-  std::size_t max_bytes_ = 0;
+  std::shared_ptr<ViewSession> session_;
   std::function<void()> on_done_;  // releases the stream's slot
-  std::mutex mu_;
-  std::shared_ptr<ViewStreamReactor> self_;
   v1::ViewRequest request_;
-  std::string dataset_;
-  std::shared_ptr<const SilhouetteEngine> engine_;
-  std::optional<Pending> pending_;
-  std::uint32_t coalesced_ = 0;
-  bool computing_ = false;
-  bool write_in_flight_ = false;
-  bool reads_done_ = false;
-  bool finished_ = false;
-  std::optional<grpc::Status> error_;
-  // Owned by whichever worker runs Compute.
-  std::unique_ptr<SilhouetteTracker> tracker_;
-  ViewSpec config_;
-  v1::SilhouetteDelta response_;
 };
 
 // One page of a GetSilhouette answer: where its ids and arcs start and how many ids it may hold.
@@ -825,8 +574,8 @@ SilhouettesService::StreamSilhouettes(grpc::CallbackServerContext* context) {
   if (!slot.ok()) {
     return new RejectedReactor<grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>>(slot);
   }
-  return ViewStreamReactor::Start(registry_, compute_, max_message_bytes_,
-                                  [this, client] { streams_.Release(client); });
+  return new ViewStreamReactor(registry_, compute_, max_message_bytes_,
+                               [this, client] { streams_.Release(client); });
 }
 
 grpc::ServerUnaryReactor* SilhouettesService::GetSilhouette(grpc::CallbackServerContext* context,

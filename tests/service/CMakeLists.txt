@@ -1,5 +1,7 @@
 # Service tests (label `service`): a real gRPC server in process on 127.0.0.1 with a free port;
 # the CLI tests run the real ptsil-client binary against it.
+find_package(Boost 1.74 REQUIRED)  # the web endpoint tests' HTTP and WebSocket clients (Beast)
+find_package(ZLIB REQUIRED)
 file(GLOB PTSIL_SERVICE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
 foreach(src ${PTSIL_SERVICE_TESTS})
   get_filename_component(name ${src} NAME_WE)
@@ -11,6 +13,9 @@ foreach(src ${PTSIL_SERVICE_TESTS})
     PTSIL_CLIENT_BINARY="$<TARGET_FILE:ptsil-client>"
     PTSIL_SERVER_BINARY="$<TARGET_FILE:ptsil-server>"
     PTSIL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  if(name STREQUAL "web_endpoint_test")
+    target_link_libraries(${target} PRIVATE Boost::headers ZLIB::ZLIB)
+  endif()
   add_dependencies(${target} ptsil-client ptsil-server)
   gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service TIMEOUT 300)
 endforeach()

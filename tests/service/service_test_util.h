@@ -157,7 +157,11 @@ class ServerWithTruthTest : public ::testing::Test {
   }
   void SetUp() override {
     dir_ = std::make_unique<TempDir>(Suite::DirName());
-    server_ = std::make_unique<TestServer>(TestOptions(dir_->path()));
+    server_ = std::make_unique<TestServer>(Options(dir_->path()));
+  }
+  /// The options SetUp starts the server with.
+  virtual server::ServerOptions Options(const std::string& data_dir) {
+    return TestOptions(data_dir);
   }
   std::unique_ptr<v1::Silhouettes::Stub> Stub() {
     return v1::Silhouettes::NewStub(

@@ -16,6 +16,7 @@
 #include "ptsil/cloud.h"
 #include "ptsil/connection.h"
 #include "ptsil/silhouette.h"
+#include "ptsil/status_code_name.h"
 #include "ptsil/umbrella.h"
 #include "ptsil/v1/ptsil.grpc.pb.h"
 
@@ -38,9 +39,6 @@ class ClientError : public std::runtime_error {
  private:
   int code_;
 };
-
-/// Name of a grpc::StatusCode value, e.g. "INVALID_ARGUMENT".
-const char* StatusCodeName(int code);
 
 /// Everything Export returns, in point-id order. Umbrellas are stored as in the core structure
 /// (first_umbrella / umbrella_count index owner / ring_begin / ring / open), so ForEachFace works.
