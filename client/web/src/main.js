@@ -1,3 +1,612 @@
-import { create, toBinary, fromBinary } from "@bufbuild/protobuf";
-import { ViewRequestSchema, SilhouetteDeltaSchema } from "ptsil-wire";
-console.log(toBinary(ViewRequestSchema, create(ViewRequestSchema, { seq: 1n })), fromBinary, SilhouetteDeltaSchema);
+// ptsil's browser viewer: picks a dataset, draws its points as splats (three.js), and streams
+// silhouettes over the server's WebSocket while the camera orbits. Wire messages are the
+// protobuf types generated from proto/ptsil/v1/ptsil.proto ("ptsil-wire", see build.mjs).
+//
+// Test hook: window.ptsilViewer (see the README's "Web viewer" section).
+
+import * as THREE from "three";
+import { OrbitControls } from "three/addons/controls/OrbitControls.js";
+import { create, fromBinary, fromJson, toBinary } from "@bufbuild/protobuf";
+import {
+  Boundary,
+  DatasetState,
+  ListDatasetsResponseSchema,
+  Method,
+  SilhouetteDeltaSchema,
+  ViewRequestSchema,
+} from "ptsil-wire";
+
+const $ = (id) => document.getElementById(id);
+const FLAG_BOUNDARY = 2;
+const FLAG_MULTI = 4;
+const FEATURE_WEIGHT = 0.5; // a point with a sharp-feature weight at least this is drawn as one
+
+// ---------------------------------------------------------------------------------------------
+// Server access: the token (if the server asks for one) goes in the Authorization header for
+// fetch and in the bearer.<base64url> subprotocol for the WebSocket, never in a URL.
+
+let token = sessionStorage.getItem("ptsil_token") || "";
+
+function base64url(text) {
+  const bytes = new TextEncoder().encode(text);
+  let s = "";
+  for (const b of bytes) s += String.fromCharCode(b);
+  return btoa(s).replace(/\+/g, "-").replace(/\//g, "_").replace(/=+$/, "");
+}
+
+async function api(path) {
+  const headers = token ? { Authorization: `Bearer ${token}` } : {};
+  const res = await fetch(path, { headers });
+  if (res.status === 401 || res.status === 403) $("tokenbox").style.display = "inline";
+  if (!res.ok) {
+    let message = `${res.status}`;
+    try {
+      const body = await res.json();
+      message = `${res.status} ${body.code}: ${body.message}`;
+    } catch (e) {
+      /* not JSON */
+    }
+    throw new Error(message);
+  }
+  return res;
+}
+
+async function listDatasets() {
+  const res = await api("/v1/datasets");
+  return fromJson(ListDatasetsResponseSchema, await res.json()).datasets;
+}
+
+// GET /v1/datasets/NAME/points, layout in the README: 16-byte header, then float32 xyz, float32
+// normals, float32 feature weights, uint8 flags.
+async function loadPoints(name) {
+  const res = await api(`/v1/datasets/${encodeURIComponent(name)}/points`);
+  const buf = await res.arrayBuffer();
+  const dv = new DataView(buf);
+  const magic = String.fromCharCode(dv.getUint8(0), dv.getUint8(1), dv.getUint8(2), dv.getUint8(3));
+  if (magic !== "PTSP" || dv.getUint32(4, true) !== 1) throw new Error("points: unknown layout");
+  const n = dv.getUint32(8, true);
+  if (buf.byteLength !== 16 + 29 * n) throw new Error(`points: ${buf.byteLength} bytes for ${n}`);
+  return {
+    n,
+    xyz: new Float32Array(buf, 16, 3 * n),
+    normal: new Float32Array(buf, 16 + 12 * n, 3 * n),
+    feature: new Float32Array(buf, 16 + 24 * n, n),
+    flags: new Uint8Array(buf, 16 + 28 * n, n),
+  };
+}
+
+// ---------------------------------------------------------------------------------------------
+// One silhouette stream over the WebSocket: at most one view in flight; the held set is updated
+// from each delta exactly as the proto says (clear on resync, remove, add).
+
+class SilhouetteStream {
+  constructor(dataset, options, onChange) {
+    this.options = options; // {method, threshold, arcs, boundary}
+    this.onChange = onChange;
+    this.ids = new Set();
+    this.arcs = new Map(); // "p,q" -> [p, q]
+    this.seq = 0;
+    this.inFlight = null; // {seq, eye, t}
+    this.lastSent = null;
+    this.answeredEye = null;
+    this.answeredSeq = -1;
+    this.size = 0;
+    this.coalesced = 0;
+    this.latencies = [];
+    this.closed = null; // {code, reason}
+    this.error = null;
+    const scheme = location.protocol === "https:" ? "wss:" : "ws:";
+    const url = `${scheme}//${location.host}/v1/datasets/${encodeURIComponent(dataset)}/silhouettes`;
+    const protocols = ["ptsil.v1"];
+    if (token) protocols.push(`bearer.${base64url(token)}`);
+    this.ws = new WebSocket(url, protocols);
+    this.ws.binaryType = "arraybuffer";
+    this.ws.onopen = () => onChange(this);
+    this.ws.onmessage = (e) => this.receive(e.data);
+    this.ws.onclose = (e) => {
+      this.closed = { code: e.code, reason: e.reason };
+      this.inFlight = null;
+      onChange(this);
+    };
+  }
+
+  get open() {
+    return this.ws.readyState === WebSocket.OPEN && !this.closed;
+  }
+
+  // Sends `eye` unless a view is in flight or the options and eye equal the last one sent.
+  maybeSend(eye, options) {
+    if (!this.open || this.inFlight) return false;
+    const same = this.lastSent && this.lastSent.eye.every((v, i) => v === eye[i]) &&
+        JSON.stringify(this.lastSent.options) === JSON.stringify(options);
+    if (same) return false;
+    this.seq += 1;
+    const view = create(ViewRequestSchema, {
+      seq: BigInt(this.seq),
+      eye: { x: eye[0], y: eye[1], z: eye[2] },
+      method: options.method,
+      arcs: options.arcs,
+      boundary: options.boundary,
+    });
+    if (options.method === Method.THRESHOLD) view.threshold = options.threshold;
+    this.inFlight = { seq: this.seq, eye: eye.slice(), t: performance.now() };
+    this.lastSent = { eye: eye.slice(), options: { ...options } };
+    this.ws.send(toBinary(ViewRequestSchema, view));
+    return true;
+  }
+
+  receive(data) {
+    const d = fromBinary(SilhouetteDeltaSchema, new Uint8Array(data));
+    if (d.resync) {
+      this.ids.clear();
+      this.arcs.clear();
+    }
+    for (const id of d.removed) this.ids.delete(id);
+    for (const id of d.added) this.ids.add(id);
+    for (let i = 0; i + 1 < d.arcsRemoved.length; i += 2) {
+      this.arcs.delete(`${d.arcsRemoved[i]},${d.arcsRemoved[i + 1]}`);
+    }
+    for (let i = 0; i + 1 < d.arcsAdded.length; i += 2) {
+      const p = d.arcsAdded[i], q = d.arcsAdded[i + 1];
+      this.arcs.set(`${p},${q}`, [p, q]);
+    }
+    if (this.ids.size !== Number(d.size)) {
+      this.error = `delta ${d.seq}: holds ${this.ids.size} ids, the server says ${d.size}`;
+    }
+    const now = performance.now();
+    if (this.inFlight && BigInt(this.inFlight.seq) === d.seq) {
+      this.latencies.push(now - this.inFlight.t);
+      if (this.latencies.length > 1000) this.latencies.shift();
+      this.answeredEye = this.inFlight.eye;
+      this.answeredSeq = this.inFlight.seq;
+      this.inFlight = null;
+    }
+    this.size = Number(d.size);
+    this.coalesced += d.coalesced;
+    this.onChange(this);
+  }
+
+  close() {
+    this.ws.onclose = null;
+    this.ws.onmessage = null;
+    this.ws.close(1000);
+  }
+}
+
+function percentile(values, f) {
+  if (values.length === 0) return NaN;
+  const s = values.slice().sort((a, b) => a - b);
+  return s[Math.min(s.length - 1, Math.max(0, Math.ceil(f * s.length) - 1))];
+}
+
+// ---------------------------------------------------------------------------------------------
+// Drawing: round splats sized in world units (about the point spacing), shaded by the unoriented
+// normal; silhouette points and arcs on top, in dark ink.
+
+const canvas = $("view");
+const renderer = new THREE.WebGLRenderer({ canvas, antialias: false, powerPreference: "high-performance" });
+renderer.setPixelRatio(window.devicePixelRatio || 1);
+renderer.setClearColor(0xf4f3ef, 1);
+renderer.autoClear = false;
+const scene = new THREE.Scene();
+const camera = new THREE.PerspectiveCamera(40, 1, 0.01, 100);
+camera.up.set(0, 0, 1);
+const controls = new OrbitControls(camera, canvas);
+controls.enableDamping = false; // the camera stops where the pointer leaves it
+controls.screenSpacePanning = true;
+
+// The colour `hex` as the shaders write it (they output it unconverted).
+function rawColor(hex) {
+  return new THREE.Color().setRGB(((hex >> 16) & 255) / 255, ((hex >> 8) & 255) / 255,
+                                  (hex & 255) / 255, THREE.LinearSRGBColorSpace);
+}
+
+function splatMaterial(color, sizeFactor, shaded, onTop) {
+  return new THREE.ShaderMaterial({
+    uniforms: {
+      color: { value: rawColor(color) },
+      size: { value: 1 },
+      scale: { value: 1 },
+      sizeFactor: { value: sizeFactor },
+    },
+    vertexShader: `
+      uniform float size; uniform float scale; uniform float sizeFactor;
+      varying float vShade;
+      void main() {
+        vec4 mv = modelViewMatrix * vec4(position, 1.0);
+        gl_Position = projectionMatrix * mv;
+        gl_PointSize = max(${onTop ? "2.5" : "1.0"}, sizeFactor * size * scale / -mv.z);
+        vec3 n = normalMatrix * normal;
+        float len = length(n);
+        vShade = ${shaded ? "len > 0.0 ? 0.55 + 0.45 * abs(dot(n / len, normalize(-mv.xyz))) : 0.8" : "1.0"};
+      }`,
+    fragmentShader: `
+      uniform vec3 color;
+      varying float vShade;
+      void main() {
+        vec2 c = gl_PointCoord * 2.0 - 1.0;
+        if (dot(c, c) > 1.0) discard;
+        gl_FragColor = vec4(color * vShade, 1.0);
+      }`,
+    depthTest: !onTop,
+    depthWrite: !onTop,
+  });
+}
+
+const layers = {}; // name -> THREE object (or objects per view)
+let cloud = null; // {name, n, xyz, ..., center, radius, geometry}
+const views = []; // per viewport: {method, stream, sil, arcs, caption}
+let compare = false;
+let statusText = "";
+let frames = 0, fps = 0, fpsT0 = performance.now();
+
+function subset(geometry, ids, material) {
+  const g = new THREE.BufferGeometry();
+  g.setAttribute("position", geometry.getAttribute("position"));
+  g.setAttribute("normal", geometry.getAttribute("normal"));
+  g.setIndex(new THREE.BufferAttribute(new Uint32Array(ids), 1));
+  return new THREE.Points(g, material);
+}
+
+function disposeCloud() {
+  for (const v of views) v.stream && v.stream.close();
+  views.length = 0;
+  for (const obj of Object.values(layers)) {
+    scene.remove(obj);
+    obj.geometry.dispose();
+  }
+  for (const k of Object.keys(layers)) delete layers[k];
+}
+
+function makeView(index, method) {
+  const sil = subset(cloud.geometry, [], splatMaterial(0x111111, 1.6, false, true));
+  sil.renderOrder = 2;
+  const lineGeometry = new THREE.BufferGeometry();
+  lineGeometry.setAttribute("position", cloud.geometry.getAttribute("position"));
+  lineGeometry.setIndex(new THREE.BufferAttribute(new Uint32Array(0), 1));
+  const arcs = new THREE.LineSegments(
+      lineGeometry, new THREE.LineBasicMaterial({ color: 0x000000, depthTest: false }));
+  arcs.renderOrder = 3;
+  scene.add(sil, arcs);
+  layers[`sil${index}`] = sil;
+  layers[`arcs${index}`] = arcs;
+  const view = { method, sil, arcs, stream: null, dirty: true };
+  view.stream = new SilhouetteStream(cloud.name, viewOptions(view), () => {
+    view.dirty = true;
+  });
+  views.push(view);
+  return view;
+}
+
+function viewOptions(view) {
+  return {
+    method: view.method,
+    threshold: Math.min(0.99, Math.max(0.01, parseFloat($("threshold").value) || 0.1)),
+    arcs: $("layer-arcs").checked,
+    boundary: parseInt($("boundary").value, 10) || Boundary.NONE,
+  };
+}
+
+// Rebuilds a view's index buffers from its stream's set after a delta.
+function refreshView(view) {
+  if (!view.dirty) return;
+  view.dirty = false;
+  const ids = Uint32Array.from(view.stream.ids);
+  view.sil.geometry.setIndex(new THREE.BufferAttribute(ids, 1));
+  const pairs = new Uint32Array(2 * view.stream.arcs.size);
+  let i = 0;
+  for (const [p, q] of view.stream.arcs.values()) {
+    pairs[i++] = p;
+    pairs[i++] = q;
+  }
+  view.arcs.geometry.setIndex(new THREE.BufferAttribute(pairs, 1));
+}
+
+async function openDataset(name) {
+  disposeCloud();
+  statusText = `loading ${name}...`;
+  const p = await loadPoints(name);
+  const geometry = new THREE.BufferGeometry();
+  geometry.setAttribute("position", new THREE.BufferAttribute(p.xyz, 3));
+  geometry.setAttribute("normal", new THREE.BufferAttribute(p.normal, 3));
+  geometry.computeBoundingSphere();
+  const sphere = geometry.boundingSphere;
+  cloud = { name, ...p, geometry, center: sphere.center.clone(), radius: sphere.radius || 1 };
+  // Splat size: about the mean spacing of n samples over the bounding sphere's surface.
+  cloud.spacing = Math.sqrt((4 * Math.PI * cloud.radius * cloud.radius) / Math.max(1, p.n)) * 0.9;
+  const boundary = [], features = [];
+  for (let i = 0; i < p.n; ++i) {
+    if (p.flags[i] & FLAG_BOUNDARY) boundary.push(i);
+    if ((p.flags[i] & FLAG_MULTI) || p.feature[i] >= FEATURE_WEIGHT) features.push(i);
+  }
+  layers.points = new THREE.Points(geometry, splatMaterial(0xb9bcc2, 1.25, true, false));
+  layers.boundary = subset(geometry, boundary, splatMaterial(0x1769d6, 1.5, true, false));
+  layers.features = subset(geometry, features, splatMaterial(0xe07800, 1.5, true, false));
+  layers.boundary.renderOrder = 1;
+  layers.features.renderOrder = 1;
+  scene.add(layers.points, layers.boundary, layers.features);
+  camera.near = cloud.radius / 200;
+  camera.far = cloud.radius * 200;
+  controls.target.copy(cloud.center);
+  const dir = new THREE.Vector3(1, -1.4, 0.8).normalize();
+  camera.position.copy(cloud.center).addScaledVector(dir, cloud.radius * 2.6);
+  camera.updateProjectionMatrix();
+  controls.update();
+  makeView(0, Method.SGS);
+  if (compare) makeView(1, Method.THRESHOLD);
+  applyLayers();
+  statusText = "";
+  const url = new URL(location.href);
+  url.searchParams.set("dataset", name);
+  history.replaceState(null, "", url);
+}
+
+function applyLayers() {
+  needsRender = true;
+  if (!cloud) return;
+  layers.points.visible = $("layer-points").checked;
+  layers.boundary.visible = $("layer-boundary").checked;
+  layers.features.visible = $("layer-features").checked;
+  for (const v of views) {
+    v.sil.visible = $("layer-silhouette").checked;
+    v.arcs.visible = $("layer-arcs").checked;
+  }
+}
+
+function setCompare(on) {
+  compare = on;
+  $("compare").checked = on;
+  if (!cloud) return;
+  if (on && views.length === 1) makeView(1, Method.THRESHOLD);
+  if (!on && views.length === 2) {
+    const v = views.pop();
+    v.stream.close();
+    scene.remove(v.sil, v.arcs);
+    delete layers.sil1;
+    delete layers.arcs1;
+  }
+  applyLayers();
+}
+
+function resize() {
+  needsRender = true;
+  const w = window.innerWidth, h = window.innerHeight;
+  renderer.setSize(w, h, false);
+  canvas.style.width = `${w}px`;
+  canvas.style.height = `${h}px`;
+}
+
+function viewport(index) {
+  const w = window.innerWidth, h = window.innerHeight;
+  const count = views.length || 1;
+  const vw = Math.floor(w / count);
+  return { x: index * vw, y: 0, w: vw, h };
+}
+
+function eye() {
+  return [camera.position.x, camera.position.y, camera.position.z];
+}
+
+// Renders only when something changed (the camera, a delta, a layer, the window); `fps` counts
+// the frames rendered over the last second.
+let needsRender = true;
+const requestRender = () => {
+  needsRender = true;
+};
+controls.addEventListener("change", requestRender);
+
+function frame() {
+  requestAnimationFrame(frame);
+  const now = performance.now();
+  if (now - fpsT0 >= 1000) {
+    fps = (frames * 1000) / (now - fpsT0);
+    frames = 0;
+    fpsT0 = now;
+    overlay();
+  }
+  if (cloud) {
+    const e = eye();
+    for (const v of views) {
+      v.stream.maybeSend(e, viewOptions(v));
+      if (v.dirty) needsRender = true;
+      refreshView(v);
+    }
+  }
+  if (!needsRender) return;
+  needsRender = false;
+  frames += 1;
+  renderer.setViewport(0, 0, window.innerWidth, window.innerHeight);
+  renderer.setScissorTest(false);
+  renderer.clear();
+  if (!cloud) {
+    overlay();
+    return;
+  }
+  const scale = (window.innerHeight * 0.5) / Math.tan((camera.fov * Math.PI) / 360);
+  for (const obj of Object.values(layers)) {
+    if (obj.material.uniforms) {
+      obj.material.uniforms.size.value = cloud.spacing;
+      obj.material.uniforms.scale.value = scale * renderer.getPixelRatio();
+    }
+  }
+  renderer.setScissorTest(true);
+  views.forEach((v, i) => {
+    const r = viewport(i);
+    camera.aspect = r.w / r.h;
+    camera.updateProjectionMatrix();
+    renderer.setViewport(r.x, r.y, r.w, r.h);
+    renderer.setScissor(r.x, r.y, r.w, r.h);
+    for (const other of views) {
+      other.sil.visible = other === v && $("layer-silhouette").checked;
+      other.arcs.visible = other === v && $("layer-arcs").checked;
+    }
+    renderer.render(scene, camera);
+    const caption = $(`caption${i}`);
+    caption.style.display = "block";
+    caption.style.left = `${r.x + 10}px`;
+    caption.textContent = v.method === Method.SGS
+        ? "SGS (paper §3)" : `normal thresholding, t = ${viewOptions(v).threshold}`;
+  });
+  if (views.length < 2) $("caption1").style.display = "none";
+  overlay();
+}
+
+function overlay() {
+  const lines = [`fps ${fps > 0 ? fps.toFixed(1) : "- (idle)"}`];
+  for (const v of views) {
+    const s = v.stream;
+    const name = v.method === Method.SGS ? "SGS" : "threshold";
+    lines.push(`${name.padEnd(9)} size ${String(s.size).padStart(6)}  arcs ${String(s.arcs.size).padStart(6)}  ` +
+               `latency p50 ${percentile(s.latencies, 0.5).toFixed(1)} p99 ` +
+               `${percentile(s.latencies, 0.99).toFixed(1)} ms  coalesced ${s.coalesced}`);
+    if (s.closed && s.closed.code !== 1000) {
+      lines.push(`${name} stream closed ${s.closed.code}: ${s.closed.reason}`);
+    }
+    if (s.error) lines.push(s.error);
+  }
+  if (statusText) lines.push(statusText);
+  $("overlay").textContent = lines.join("\n");
+}
+
+// ---------------------------------------------------------------------------------------------
+// The dataset picker: READY datasets open; one still preprocessing shows its progress until READY.
+
+let datasets = [];
+let waiting = null; // the name whose READY we wait for
+
+async function refreshDatasets() {
+  try {
+    datasets = await listDatasets();
+    $("status").textContent = "";
+  } catch (e) {
+    $("status").textContent = e.message;
+    return;
+  }
+  const select = $("dataset");
+  const current = select.value;
+  select.textContent = "";
+  for (const d of datasets) {
+    const o = document.createElement("option");
+    o.value = d.name;
+    const state = DatasetState[d.state].replace("DATASET_STATE_", "");
+    o.textContent = d.state === DatasetState.READY
+        ? `${d.name} (${d.stats ? Number(d.stats.points) : 0} points)`
+        : `${d.name} (${state} ${Math.round(100 * d.progress)}%)`;
+    select.appendChild(o);
+  }
+  if (current && datasets.some((d) => d.name === current)) select.value = current;
+  if (waiting) {
+    const d = datasets.find((x) => x.name === waiting);
+    $("progress").style.display = d && d.state !== DatasetState.READY ? "inline" : "none";
+    if (d) $("progress").value = d.progress;
+    if (d && d.state === DatasetState.READY) {
+      const name = waiting;
+      waiting = null;
+      await openDataset(name);
+    } else if (!d || d.state === DatasetState.FAILED) {
+      $("status").textContent = d ? `${waiting} FAILED: ${d.failureReason}` : `${waiting} is gone`;
+      waiting = null;
+    }
+  }
+}
+
+async function choose(name) {
+  $("dataset").value = name;
+  const d = datasets.find((x) => x.name === name);
+  if (!d) return;
+  if (d.state === DatasetState.READY) {
+    waiting = null;
+    $("progress").style.display = "none";
+    await openDataset(name);
+  } else {
+    disposeCloud();
+    cloud = null;
+    waiting = name;
+    $("progress").style.display = "inline";
+    $("progress").value = d.progress;
+    statusText = `${name} is ${DatasetState[d.state].replace("DATASET_STATE_", "")}`;
+  }
+}
+
+$("dataset").addEventListener("change", (e) => choose(e.target.value).catch(showError));
+for (const name of ["points", "silhouette", "arcs", "boundary", "features"]) {
+  $(`layer-${name}`).addEventListener("change", applyLayers);
+}
+$("compare").addEventListener("change", (e) => setCompare(e.target.checked));
+$("token-use").addEventListener("click", () => {
+  token = $("token").value.trim();
+  sessionStorage.setItem("ptsil_token", token);
+  start().catch(showError);
+});
+window.addEventListener("resize", resize);
+
+function showError(e) {
+  $("status").textContent = e.message || String(e);
+}
+
+async function start() {
+  await refreshDatasets();
+  const wanted = new URL(location.href).searchParams.get("dataset");
+  const pick = datasets.find((d) => d.name === wanted) ||
+               datasets.find((d) => d.name === "demo") || datasets[0];
+  if (pick) await choose(pick.name);
+}
+
+// ---------------------------------------------------------------------------------------------
+// The test hook.
+
+window.ptsilViewer = {
+  /// What the page holds: the dataset, the camera eye, and per stream the method, the eye and
+  /// seq of the last answered view, its sorted ids, arc count, whether a view is in flight, and
+  /// how it closed; plus fps and latency percentiles.
+  state() {
+    return {
+      dataset: cloud ? cloud.name : null,
+      points: cloud ? cloud.n : 0,
+      eye: eye(),
+      fps,
+      streams: views.map((v) => ({
+        method: v.method === Method.SGS ? "sgs" : "threshold",
+        open: v.stream.open,
+        inFlight: !!v.stream.inFlight,
+        answeredEye: v.stream.answeredEye,
+        answeredSeq: v.stream.answeredSeq,
+        ids: Array.from(v.stream.ids).sort((a, b) => a - b),
+        arcs: v.stream.arcs.size,
+        size: v.stream.size,
+        coalesced: v.stream.coalesced,
+        latencyP50: percentile(v.stream.latencies, 0.5),
+        latencyP99: percentile(v.stream.latencies, 0.99),
+        latencies: v.stream.latencies.length,
+        closed: v.stream.closed,
+        error: v.stream.error,
+      })),
+    };
+  },
+  /// True when every stream has answered the camera's current eye.
+  settled() {
+    const e = eye();
+    return cloud !== null && views.length > 0 && views.every((v) =>
+        v.stream.open && !v.stream.inFlight && v.stream.answeredEye &&
+        v.stream.answeredEye.every((x, i) => x === e[i]));
+  },
+  /// CSS-pixel positions of points `ids` in viewport `index` (0: SGS).
+  project(ids, index = 0) {
+    const r = viewport(index);
+    camera.aspect = r.w / r.h;
+    camera.updateProjectionMatrix();
+    const v = new THREE.Vector3();
+    return ids.map((id) => {
+      v.set(cloud.xyz[3 * id], cloud.xyz[3 * id + 1], cloud.xyz[3 * id + 2]).project(camera);
+      return [r.x + ((v.x + 1) / 2) * r.w, ((1 - v.y) / 2) * r.h];
+    });
+  },
+  setCompare,
+  choose,
+  refreshDatasets,
+};
+
+resize();
+requestAnimationFrame(frame);
+setInterval(() => refreshDatasets().catch(showError), 1000);
+start().catch(showError);

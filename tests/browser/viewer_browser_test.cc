@@ -1,0 +1,149 @@
+// The viewer in a real browser (label `browser`): a server on 127.0.0.1 with the 10^5-point demo
+// and the web endpoint, client/web/test/browser_test.mjs driving Debian's headless Chromium
+// through playwright-core, and this test checking what the page held against GetSilhouette.
+
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <optional>
+#include <sstream>
+
+#include "../service/process_util.h"
+#include "../service/service_test_util.h"
+
+namespace ptsil::testing {
+namespace {
+
+// Runs `argv` in `dir` with its output in `log`; its exit status, or -2 after `seconds`.
+int RunFor(const std::vector<std::string>& argv, const std::string& dir, const std::string& log,
+           double seconds) {
+  const pid_t pid = ::fork();
+  if (pid == 0) {
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    ::setpgid(0, 0);  // its own group: a timeout kills the browser with it
+    const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    ::dup2(fd, 1);
+    ::dup2(fd, 2);
+    if (::chdir(dir.c_str()) != 0) ::_exit(126);
+    std::vector<char*> args;
+    for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+    args.push_back(nullptr);
+    ::execv(args[0], args.data());
+    ::_exit(127);
+  }
+  const int status = WaitExitFor(pid, seconds);
+  if (status == -2) ::kill(-pid, SIGKILL);
+  return status;
+}
+
+struct PageView {
+  std::string method;
+  Eigen::Vector3d eye;
+  std::vector<PointId> ids;
+};
+
+TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
+  ASSERT_EQ(::access(PTSIL_CHROMIUM, X_OK), 0)
+      << PTSIL_CHROMIUM << " is missing: bash deploy/install-deps.sh installs Debian's chromium";
+  ASSERT_EQ(::access(PTSIL_NODE, X_OK), 0) << PTSIL_NODE << " is missing";
+  TempDir dir("browser");
+  server::ServerOptions options = TestOptions(dir.path() + "/data");
+  options.demo = true;  // the 10^5-point built-in dataset
+  options.http_listen = "127.0.0.1:0";
+  TestServer server(options);
+  Client& client = *server.client;
+  ASSERT_EQ(client.Watch("demo").state(), v1::DATASET_STATE_READY);
+  IngestReady(client, "torus", SmallTorus());  // deleted while the page views it
+
+  const std::string out = dir.path() + "/page.txt", log = dir.path() + "/browser.log";
+  const std::string shot = ::testing::TempDir() + "/ptsil-viewer-screenshot.png";
+  const int status = RunFor({PTSIL_NODE, "test/browser_test.mjs", "--url",
+                             "http://127.0.0.1:" + std::to_string(server.server->http_port()) + "/",
+                             "--out", out, "--client", PTSIL_CLIENT_BINARY, "--grpc", server.target,
+                             "--views", "33", "--delete", "torus", "--screenshot", shot},
+                            PTSIL_WEB_DIR, log, 200);
+  ASSERT_EQ(status, 0) << "browser_test.mjs failed; its output:\n" << Slurp(log);
+
+  std::vector<PageView> views;
+  std::map<std::string, std::string> closes, measures;
+  long hits = 0, sampled = 0;
+  double dark = 1;
+  bool done = false;
+  std::istringstream lines(Slurp(out));
+  for (std::string line; std::getline(lines, line);) {
+    std::istringstream in(line);
+    std::string kind;
+    in >> kind;
+    if (kind == "view") {
+      PageView v;
+      in >> v.method >> v.eye.x() >> v.eye.y() >> v.eye.z();
+      for (PointId id; in >> id;) v.ids.push_back(id);
+      views.push_back(std::move(v));
+    } else if (kind == "screenshot") {
+      in >> hits >> sampled >> dark;
+    } else if (kind == "close") {
+      std::string which, rest;
+      in >> which;
+      std::getline(in, rest);
+      closes[which] = rest.substr(rest.empty() ? 0 : 1);
+    } else if (kind == "measure") {
+      std::string key, value;
+      in >> key >> value;
+      measures[key] = value;
+    } else if (kind == "done") {
+      done = true;
+    }
+  }
+  ASSERT_TRUE(done) << Slurp(log);
+
+  // After every orbit step the page held exactly GetSilhouette at the eye it last sent.
+  int sgs = 0, threshold = 0;
+  for (std::size_t i = 0; i < views.size(); ++i) {
+    ViewOptions o;
+    if (views[i].method == "threshold") {
+      o.method = SilhouetteMethod::kThreshold;
+      ++threshold;
+    } else {
+      ++sgs;
+    }
+    const std::vector<PointId> truth = client.GetSilhouette("demo", views[i].eye, o);
+    ASSERT_FALSE(truth.empty());
+    EXPECT_EQ(views[i].ids, truth) << "view " << i << " (" << views[i].method << ")";
+  }
+  EXPECT_GE(sgs, 33);
+  EXPECT_GE(threshold, 10);
+  // Every step moved the camera.
+  std::optional<Eigen::Vector3d> previous;
+  for (std::size_t i = 0; i < views.size(); ++i) {
+    if (views[i].method != "sgs") continue;
+    if (previous) EXPECT_GT((views[i].eye - *previous).norm(), 1e-6) << "view " << i;
+    previous = views[i].eye;
+  }
+
+  // The silhouette is drawn: nearly every sampled silhouette point has dark ink within 2 px,
+  // while most of the picture is not dark.
+  ASSERT_GT(sampled, 100);
+  EXPECT_GE(static_cast<double>(hits) / sampled, 0.9) << hits << " of " << sampled;
+  EXPECT_LT(dark, 0.2);
+
+  // The WebSocket's documented closes.
+  EXPECT_EQ(closes["text"],
+            "1003 frame 1 is text: send binary frames, each a serialized ptsil.v1.ViewRequest");
+  EXPECT_EQ(closes["garbage"], "1007 frame 2 is not a serialized ptsil.v1.ViewRequest");
+  EXPECT_EQ(closes["unknown"], "4404 dataset 'nope' not found");
+  EXPECT_EQ(closes["deleted"], "4404 dataset 'torus' was deleted");
+
+  std::cout << "headless Chromium, demo (" << measures["points"] << " points): fps "
+            << measures["fps_median"] << " while orbiting, delta latency p50 "
+            << measures["latency_p50_ms"] << " ms, p99 " << measures["latency_p99_ms"]
+            << " ms over " << measures["deltas"] << " deltas; screenshot " << shot << "\n";
+}
+
+}  // namespace
+}  // namespace ptsil::testing
