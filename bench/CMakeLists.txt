@@ -19,6 +19,10 @@ foreach(src ${PTSIL_BENCH_SOURCES})
   if(name MATCHES "^service")
     target_link_libraries(${target} PRIVATE ptsil::proto ptsil::client ptsil::server)
   endif()
+  if(name STREQUAL "service-web-load")
+    find_package(Boost 1.74 REQUIRED)  # Beast's WebSocket client
+    target_link_libraries(${target} PRIVATE Boost::headers)
+  endif()
 endforeach()
 
 if(TARGET ptsil-bench-meshes)

@@ -4,7 +4,9 @@
 # waits until demo is READY, streams the orbit in deploy/views/orbit.txt with
 # `ptsil-client --stream-views ... --arcs`, exports the demo's umbrellas as a PLY, prints a
 # summary, renders pictures and exports lines of one view, stops the server and prints where the
-# outputs went. Idempotent: every run rebuilds incrementally and overwrites ./out/demo-*.
+# outputs went. The server also serves the web viewer (--http-listen 127.0.0.1:8080, or a free
+# port if 8080 is taken) and prints its URL; on a terminal it keeps serving until Enter.
+# Idempotent: every run rebuilds incrementally and overwrites ./out/demo-*.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${PTSIL_BUILD_DIR:-$root/build}"
@@ -24,8 +26,13 @@ ply="$out/demo.ply"
 rm -f "$log" "$stream" "$ply"
 
 source "$root/deploy/lib.sh"
-start_server "$out/demo-data" "$log"
+# The web viewer on 127.0.0.1:8080, or on a free port when 8080 is taken.
+http_port=8080
+if (exec 3<>/dev/tcp/127.0.0.1/8080) 2>/dev/null; then http_port=0; fi
+start_server "$out/demo-data" "$log" --http-listen "127.0.0.1:$http_port"
+viewer_url="$(sed -n 's/.*web viewer on \(http:[^ ]*\) .*/\1/p' "$log" | head -n 1)"
 echo "demo: ptsil-server listening on $PTSIL_SERVER (log: $log)"
+echo "demo: web viewer at ${viewer_url:-(not started, see $log)}"
 echo "demo: waiting for the demo dataset to be READY..."
 wait_ready demo
 "$client_bin" info demo
@@ -68,6 +75,11 @@ echo
 "$client_bin" render --dataset demo --view "$picture_view" --size 640x520 --out "$sgs_png"
 "$client_bin" export demo --lines "$lines_ply" --view "$picture_view"
 
+if [ -t 0 ] && [ -t 1 ] && [ "${CI:-}" != "true" ]; then
+  echo
+  echo "demo: open $viewer_url and orbit the demo; press Enter to stop the server"
+  read -r _ || true
+fi
 stop_server
 trap - EXIT
 echo
@@ -78,3 +90,4 @@ echo "  $lines_ply    boundary, sharp-feature and silhouette lines (PLY edges)"
 echo "  $stream   one JSON object per view (deltas, arcs, latency)"
 echo "  $ply             the demo cloud with normals, boundary, feature, umbrella triangles"
 echo "  $log      the server log"
+echo "  $viewer_url  the web viewer (served while the demo ran)"

@@ -705,6 +705,8 @@ void WebEndpoint::Impl::Accept() {
   acceptor->async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
     if (stopping) return;
     if (!ec) {
+      beast::error_code ignored;  // small frames go out at once, as gRPC's do (no Nagle delay)
+      socket.set_option(tcp::no_delay(true), ignored);
       std::make_shared<HttpSession>(this, std::move(socket))->Read();
     } else if (ec == net::error::no_descriptors) {  // out of files: let some close first
       std::this_thread::sleep_for(std::chrono::milliseconds(50));

@@ -265,6 +265,23 @@ TEST_F(WebEndpointTest, WebSocketDeltasEqualGetSilhouetteAndBruteForce) {
     EXPECT_EQ(client().GetSilhouette("torus", eyes[i], {}, &arcs), brute) << "view " << i;
     EXPECT_EQ(viewer.arcs(), arcs) << "view " << i;
   }
+  // Rice-coded id lists (ViewRequest.ids) through the same session: no resync, same sets.
+  for (std::size_t i = 0; i < 3; ++i) {
+    v1::ViewRequest r;
+    r.set_seq(150 + i);
+    r.mutable_eye()->set_x(eyes[i].x());
+    r.mutable_eye()->set_y(eyes[i].y());
+    r.mutable_eye()->set_z(eyes[i].z());
+    r.set_arcs(true);
+    r.set_ids(v1::ID_ENCODING_RICE);
+    viewer.Send(r);
+    const auto delta = viewer.Receive();
+    ASSERT_TRUE(delta);
+    EXPECT_FALSE(delta->resync());
+    EXPECT_EQ(delta->added_size(), 0);
+    EXPECT_FALSE(delta->added_rice().empty() && delta->removed_rice().empty());
+    EXPECT_EQ(viewer.ids(), truth().BruteForce(eyes[i])) << "view " << i;
+  }
   // Changing the method resyncs; thresholding equals the core baseline.
   for (std::size_t i = 0; i < 4; ++i) {
     viewer.SendView(eyes[i], 200 + i, false, v1::METHOD_THRESHOLD, 0.15);

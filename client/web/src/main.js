@@ -484,8 +484,11 @@ async function refreshDatasets() {
   }
   const select = $("dataset");
   const current = select.value;
-  select.textContent = "";
-  for (const d of datasets) {
+  const signature = datasets.map((d) => `${d.name}:${d.state}:${d.progress}`).join(",");
+  const changed = signature !== select.dataset.signature;
+  select.dataset.signature = signature;
+  if (changed) select.textContent = "";
+  for (const d of changed ? datasets : []) {
     const o = document.createElement("option");
     o.value = d.name;
     const state = DatasetState[d.state].replace("DATASET_STATE_", "");
