@@ -444,6 +444,7 @@ function frame() {
     const caption = $(`caption${i}`);
     caption.style.display = "block";
     caption.style.left = `${r.x + 10}px`;
+    caption.style.top = `${$("bar").offsetHeight + 6}px`;
     caption.textContent = v.method === Method.SGS
         ? "SGS (paper §3)" : `normal thresholding, t = ${viewOptions(v).threshold}`;
   });
