@@ -15,6 +15,7 @@
 #include "ptsil/v1/ptsil.pb.h"
 #include "registry.h"
 #include "service.h"
+#include "web_endpoint.h"
 
 namespace ptsil::server {
 namespace {
@@ -81,8 +82,10 @@ prometheus::MetricFamily Family(const std::string& name, const std::string& help
 
 }  // namespace
 
-// Metrics kept as calls happen (the registry) and read when scraped (Collect).
-struct Metrics::Impl : prometheus::Collectable {
+// Metrics kept as calls happen (the registry) and read when scraped (Collect). The families of
+// calls, streams and deltas have a `transport` label: "grpc" for the gRPC server, "websocket"
+// for the web endpoint (which it observes as its WebObserver).
+struct Metrics::Impl : prometheus::Collectable, WebObserver {
   const Registry* datasets;
   const SilhouettesService* service;
   std::shared_ptr<prometheus::Registry> live = std::make_shared<prometheus::Registry>();
@@ -95,23 +98,77 @@ struct Metrics::Impl : prometheus::Collectable {
                                                        .Name("ptsil_open_streams")
                                                        .Help("Streaming calls open now, by method")
                                                        .Register(*live);
-  prometheus::Histogram& delta_seconds =
+  prometheus::Family<prometheus::Histogram>& delta_family =
       prometheus::BuildHistogram()
           .Name("ptsil_delta_seconds")
-          .Help("Server time to compute one silhouette delta of a view stream (its server_ms)")
-          .Register(*live)
-          .Add({}, prometheus::Histogram::BucketBoundaries{0.0001, 0.00025, 0.0005, 0.001, 0.002,
-                                                           0.004, 0.008, 0.016, 0.032, 0.064, 0.128,
-                                                           0.256, 1.0});
-  prometheus::Counter& coalesced =
+          .Help(
+              "Server time to compute one silhouette delta of a view stream (its server_ms), "
+              "by transport")
+          .Register(*live);
+  prometheus::Family<prometheus::Counter>& coalesced_family =
       prometheus::BuildCounter()
           .Name("ptsil_coalesced_views_total")
-          .Help("Views of view streams skipped because a newer view arrived first")
-          .Register(*live)
-          .Add({});
+          .Help("Views of view streams skipped because a newer view arrived first, by transport")
+          .Register(*live);
+  prometheus::Family<prometheus::Counter>& http_requests =
+      prometheus::BuildCounter()
+          .Name("ptsil_http_requests_total")
+          .Help("Answers of the web endpoint (--http-listen), by path class and HTTP status")
+          .Register(*live);
+  prometheus::Family<prometheus::Counter>& frames =
+      prometheus::BuildCounter()
+          .Name("ptsil_websocket_frames_total")
+          .Help("WebSocket frames of view streams: received (views) and sent (deltas)")
+          .Register(*live);
+  prometheus::Family<prometheus::Counter>& closes =
+      prometheus::BuildCounter()
+          .Name("ptsil_websocket_closes_total")
+          .Help("WebSockets closed, by close code and by whom (server or viewer)")
+          .Register(*live);
+  struct Transport {
+    prometheus::Histogram* delta_seconds;
+    prometheus::Counter* coalesced;
+  };
+  Transport grpc_transport = AddTransport("grpc");
+  Transport web_transport = AddTransport("websocket");
+  prometheus::Gauge& web_streams =
+      streams.Add({{"method", kStreamSilhouettes + 1}, {"transport", "websocket"}});
+  prometheus::Counter& frames_received = frames.Add({{"direction", "received"}});
+  prometheus::Counter& frames_sent = frames.Add({{"direction", "sent"}});
   std::unique_ptr<prometheus::Exposer> exposer;
 
   Impl(const Registry* r, const SilhouettesService* s) : datasets(r), service(s) {}
+
+  Transport AddTransport(const std::string& name) {
+    return {&delta_family.Add({{"transport", name}},
+                              prometheus::Histogram::BucketBoundaries{
+                                  0.0001, 0.00025, 0.0005, 0.001, 0.002, 0.004, 0.008, 0.016, 0.032,
+                                  0.064, 0.128, 0.256, 1.0}),
+            &coalesced_family.Add({{"transport", name}})};
+  }
+
+  // WebObserver: the web endpoint's requests, view streams and frames.
+  void HttpRequest(const char* path, int status) override {
+    http_requests.Add({{"path", path}, {"code", std::to_string(status)}}).Increment();
+  }
+  void StreamOpened() override { web_streams.Increment(); }
+  void StreamClosed() override { web_streams.Decrement(); }
+  void StreamFinished(grpc::StatusCode code) override {
+    rpcs.Add({{"method", kStreamSilhouettes + 1},
+              {"code", CodeName(code)},
+              {"transport", "websocket"}})
+        .Increment();
+  }
+  void WebSocketClosed(int code, bool by_server) override {
+    closes.Add({{"code", std::to_string(code)}, {"by", by_server ? "server" : "viewer"}})
+        .Increment();
+  }
+  void FrameReceived() override { frames_received.Increment(); }
+  void DeltaSent(double server_ms, std::uint64_t coalesced) override {
+    frames_sent.Increment();
+    web_transport.delta_seconds->Observe(server_ms / 1000.0);
+    web_transport.coalesced->Increment(static_cast<double>(coalesced));
+  }
 
   std::vector<prometheus::MetricFamily> Collect() const override {
     using prometheus::MetricType;
@@ -161,7 +218,7 @@ class MetricsInterceptor : public ix::Interceptor {
     view_stream_ =
         info->method() != nullptr && std::strcmp(info->method(), kStreamSilhouettes) == 0;
     if (info->type() != ix::ServerRpcInfo::Type::UNARY) {
-      open_ = &metrics_->streams.Add({{"method", method_}});
+      open_ = &metrics_->streams.Add({{"method", method_}, {"transport", "grpc"}});
       open_->Increment();
     }
   }
@@ -174,13 +231,15 @@ class MetricsInterceptor : public ix::Interceptor {
         methods->QueryInterceptionHookPoint(ix::InterceptionHookPoints::PRE_SEND_MESSAGE)) {
       const auto* delta = static_cast<const v1::SilhouetteDelta*>(methods->GetSendMessage());
       if (delta != nullptr) {
-        metrics_->delta_seconds.Observe(delta->server_ms() / 1000.0);
-        metrics_->coalesced.Increment(delta->coalesced());
+        metrics_->grpc_transport.delta_seconds->Observe(delta->server_ms() / 1000.0);
+        metrics_->grpc_transport.coalesced->Increment(static_cast<double>(delta->coalesced()));
       }
     }
     if (methods->QueryInterceptionHookPoint(ix::InterceptionHookPoints::PRE_SEND_STATUS)) {
       const grpc::Status status = methods->GetSendStatus();
-      metrics_->rpcs.Add({{"method", method_}, {"code", CodeName(status.error_code())}})
+      metrics_->rpcs
+          .Add(
+              {{"method", method_}, {"code", CodeName(status.error_code())}, {"transport", "grpc"}})
           .Increment();
     }
     methods->Proceed();
@@ -233,6 +292,10 @@ Metrics::InterceptorFactories() {
   std::vector<std::unique_ptr<ix::ServerInterceptorFactoryInterface>> out;
   out.push_back(std::make_unique<MetricsInterceptorFactory>(impl_));
   return out;
+}
+
+std::shared_ptr<WebObserver> Metrics::web_observer() {
+  return std::shared_ptr<WebObserver>(impl_, impl_.get());
 }
 
 }  // namespace ptsil::server

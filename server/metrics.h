@@ -1,9 +1,10 @@
 #pragma once
 
 // Prometheus metrics (--metrics-listen HOST:PORT, text format at /metrics): RPCs by method and
-// status code, open streams by method, the time each silhouette delta took, coalesced views,
-// uploads in flight, resident bytes per dataset, and refusals by limit. prometheus-cpp stays
-// behind this header.
+// status code, open streams by method, the time each silhouette delta took, coalesced views (each
+// by transport: gRPC or the web endpoint's WebSockets), the web endpoint's HTTP answers, WebSocket
+// frames and close codes, uploads in flight, resident bytes per dataset, and refusals by limit.
+// prometheus-cpp stays behind this header.
 
 #include <memory>
 #include <string>
@@ -15,6 +16,7 @@ namespace ptsil::server {
 
 class Registry;
 class SilhouettesService;
+class WebObserver;
 
 class Metrics {
  public:
@@ -32,6 +34,8 @@ class Metrics {
   /// and, for view streams, each delta sent.
   std::vector<std::unique_ptr<grpc::experimental::ServerInterceptorFactoryInterface>>
   InterceptorFactories();
+  /// For WebOptions::observer: counts the web endpoint's requests, WebSockets and frames.
+  std::shared_ptr<WebObserver> web_observer();
 
   struct Impl;
 

@@ -148,6 +148,7 @@ void Server::Start() {
     w.max_send_bytes = options_.max_send_bytes;
     w.idle_timeout_s = l.idle_timeout_s;
     w.insecure = options_.insecure;
+    if (impl_->metrics) w.observer = impl_->metrics->web_observer();
     impl_->web = std::make_unique<WebEndpoint>(w, registry_.get(), impl_->compute.get(),
                                                auth_.get(), &impl_->service->stream_slots());
     impl_->web->Start();

@@ -326,9 +326,12 @@ using Impl = WebEndpoint::Impl;
 class WebSocketSession : public ViewSink, public std::enable_shared_from_this<WebSocketSession> {
  public:
   WebSocketSession(Impl* endpoint, tcp::socket socket)
-      : endpoint_(endpoint), ws_(std::move(socket)) {}
+      : endpoint_(endpoint), ws_(std::move(socket)), observer_(endpoint->options.observer.get()) {
+    if (observer_) observer_->StreamOpened();
+  }
 
   ~WebSocketSession() override {
+    if (observer_) observer_->StreamClosed();
     if (dataset_) dataset_->RemoveListener(listener_);
     if (slot_) endpoint_->streams->Release(client_);
     std::lock_guard<std::mutex> lock(endpoint_->mu);
@@ -395,6 +398,7 @@ class WebSocketSession : public ViewSink, public std::enable_shared_from_this<We
     ws_.read_message_max(endpoint_->options.max_frame_bytes);
     ws_.binary(true);
     ws_.async_accept(req, [self = shared_from_this(), status](beast::error_code ec) {
+      if (self->observer_) self->observer_->HttpRequest("silhouettes", ec ? 400 : 101);
       if (ec) {
         self->closed_ = true;
         self->session_->Cancel(grpc::Status(grpc::StatusCode::CANCELLED, "handshake failed"));
@@ -410,20 +414,26 @@ class WebSocketSession : public ViewSink, public std::enable_shared_from_this<We
 
   void Write(const v1::SilhouetteDelta& delta) override {
     std::string bytes = delta.SerializeAsString();  // on the worker, off the I/O threads
-    net::post(ws_.get_executor(), [self = shared_from_this(), bytes = std::move(bytes)]() mutable {
+    net::post(ws_.get_executor(), [self = shared_from_this(), bytes = std::move(bytes),
+                                   server_ms = delta.server_ms(),
+                                   coalesced = delta.coalesced()]() mutable {
       self->out_ = std::move(bytes);
       if (self->closed_) {
         self->session_->WriteDone(false);
         return;
       }
-      self->ws_.async_write(net::buffer(self->out_), [self](beast::error_code ec, std::size_t) {
-        if (ec) self->closed_ = true;
-        self->session_->WriteDone(!ec);
-      });
+      self->ws_.async_write(net::buffer(self->out_),
+                            [self, server_ms, coalesced](beast::error_code ec, std::size_t) {
+                              if (ec) self->closed_ = true;
+                              if (!ec && self->observer_)
+                                self->observer_->DeltaSent(server_ms, coalesced);
+                              self->session_->WriteDone(!ec);
+                            });
     });
   }
 
   void Finish(const grpc::Status& status) override {
+    if (observer_) observer_->StreamFinished(status.error_code());
     net::post(ws_.get_executor(), [self = shared_from_this(), status] {
       self->self_.reset();
       if (self->closed_) return;  // the viewer closed or vanished: nothing to tell it
@@ -438,6 +448,7 @@ class WebSocketSession : public ViewSink, public std::enable_shared_from_this<We
             CloseReason(status.error_message()));
       }
       self->closed_ = true;
+      if (self->observer_) self->observer_->WebSocketClosed(reason.code, true);
       self->ws_.async_close(reason, [self](beast::error_code) {});
     });
   }
@@ -453,12 +464,22 @@ class WebSocketSession : public ViewSink, public std::enable_shared_from_this<We
       // The viewer closed (or sent a frame above the limit, which Beast answered with 1009),
       // vanished or timed out: no one is left to answer.
       closed_ = true;
+      if (observer_) {
+        if (ec == websocket::error::closed) {
+          observer_->WebSocketClosed(ws_.reason().code, false);
+        } else if (ec == websocket::error::message_too_big) {
+          observer_->WebSocketClosed(kCloseTooBig, true);  // Beast has sent it
+        } else {
+          observer_->WebSocketClosed(1006, false);  // no close frame: gone or timed out
+        }
+      }
       session_->Cancel(grpc::Status(grpc::StatusCode::CANCELLED, ec == websocket::error::closed
                                                                      ? "viewer closed"
                                                                      : ec.message()));
       return;
     }
     ++frames_;
+    if (observer_) observer_->FrameReceived();
     const std::string where = "frame " + std::to_string(frames_);
     if (!ws_.got_binary()) {
       Reject(kCloseUnsupported,
@@ -484,6 +505,7 @@ class WebSocketSession : public ViewSink, public std::enable_shared_from_this<We
 
   Impl* endpoint_;
   websocket::stream<beast::tcp_stream> ws_;
+  WebObserver* observer_;  // the endpoint's options hold it
   std::shared_ptr<ViewSession> session_;
   beast::flat_buffer in_;
   std::string out_;
@@ -505,6 +527,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       : endpoint_(endpoint), stream_(std::move(socket)) {}
 
   void Read() {
+    path_class_ = "other";
     parser_.emplace();
     parser_->header_limit(kMaxRequestBytes);
     parser_->body_limit(kMaxRequestBytes);
@@ -562,6 +585,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       if (slash != std::string::npos) leaf = rest.substr(slash + 1);
     }
     if (api && leaf == "silhouettes" && !name.empty()) {
+      path_class_ = "silhouettes";
       if (!websocket::is_upgrade(req)) {
         auto res = ErrorResponse(req, http::status::upgrade_required,
                                  grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
@@ -571,9 +595,19 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
         return;
       }
       stream_.expires_never();
+      path_class_ = nullptr;  // the WebSocket counts its own answer (101)
       auto ws = std::make_shared<WebSocketSession>(endpoint_, stream_.release_socket());
       ws->Run(std::move(req), name);
       return;
+    }
+    const bool list = path == kDatasets || path == std::string(kDatasets) + "/";
+    const bool points = api && leaf == "points" && !name.empty();
+    if (list) {
+      path_class_ = "datasets";
+    } else if (points) {
+      path_class_ = "points";
+    } else if (!api && FindWebAsset(path)) {
+      path_class_ = "viewer";
     }
     if (req.method() != http::verb::get && req.method() != http::verb::head) {
       auto res = ErrorResponse(
@@ -603,7 +637,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       return;
     }
     std::optional<std::string> token;
-    if (path == kDatasets || path == std::string(kDatasets) + "/") {
+    if (list) {
       grpc::Status status = endpoint_->Authorize(req, "ListDatasets", &token);
       std::string json;
       if (status.ok()) {
@@ -630,7 +664,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       Send(std::move(res), req.keep_alive(), req.method() == http::verb::head);
       return;
     }
-    if (leaf == "points" && !name.empty()) {
+    if (points) {
       grpc::Status status = endpoint_->Authorize(req, "Export", &token);
       bool gzip = false;
       if (auto it = req.find(http::field::accept_encoding); it != req.end()) {
@@ -664,6 +698,9 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   }
 
   void Send(http::response<http::string_body> res, bool keep_alive, bool head = false) {
+    if (auto* observer = endpoint_->options.observer.get(); observer && path_class_) {
+      observer->HttpRequest(path_class_, static_cast<int>(res.result_int()));
+    }
     res.set(http::field::server, "ptsil-server");
     res.keep_alive(keep_alive);
     res.prepare_payload();  // Content-Length
@@ -697,6 +734,7 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
   beast::tcp_stream stream_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
+  const char* path_class_ = "other";  // of the request being answered, for the observer
 };
 
 }  // namespace

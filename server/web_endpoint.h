@@ -49,6 +49,29 @@ constexpr int kCloseTooBig = 1009;       // a frame above the receive limit
 ///                              (sharp feature), as ExportChunk.flags
 std::string PointsPayload(const SilhouetteEngine& engine);
 
+/// What the endpoint reports as it serves (Metrics implements it for --metrics-listen). Called
+/// from the I/O threads and the compute workers at once: implementations are thread-safe.
+class WebObserver {
+ public:
+  virtual ~WebObserver() = default;
+  /// An HTTP answer sent: `path` is the request's class ("viewer" for the page and its assets,
+  /// "datasets", "points", "silhouettes", "other"), `status` the HTTP status (101 for an accepted
+  /// WebSocket upgrade).
+  virtual void HttpRequest(const char* path, int status) = 0;
+  /// A WebSocket view stream began (the upgrade request arrived) or ended (its session is gone).
+  virtual void StreamOpened() = 0;
+  virtual void StreamClosed() = 0;
+  /// The view stream's end, as its ViewSession finished it.
+  virtual void StreamFinished(grpc::StatusCode code) = 0;
+  /// A WebSocket closed with `code`, sent by the server or the viewer (`by_server`); 1006 when
+  /// the connection ended without a close frame.
+  virtual void WebSocketClosed(int code, bool by_server) = 0;
+  /// A frame received from a viewer (any frame, also one then refused).
+  virtual void FrameReceived() = 0;
+  /// A delta sent to a viewer (its server_ms and coalesced views).
+  virtual void DeltaSent(double server_ms, std::uint64_t coalesced) = 0;
+};
+
 struct WebOptions {
   std::string listen;                     // HOST:PORT; port 0 picks a free one (see port())
   int threads = 2;                        // threads running the HTTP and WebSocket I/O
@@ -56,6 +79,7 @@ struct WebOptions {
   std::size_t max_send_bytes = 64 << 20;  // per delta, as the gRPC stream
   double idle_timeout_s = 300;            // a connection with no traffic is closed
   bool insecure = false;                  // allow a non-loopback address (plaintext HTTP)
+  std::shared_ptr<WebObserver> observer;  // told of requests, streams and frames; may be null
 };
 
 class WebEndpoint {

@@ -18,6 +18,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "process_util.h"
+#include "scrape_util.h"
 #include "service_test_util.h"
 #include "upload_util.h"
 
@@ -51,58 +52,6 @@ std::string HttpGet(int port, const std::string& path, std::string* status_line 
   return body == std::string::npos ? "" : reply.substr(body + 4);
 }
 
-// One scrape: every sample line as name, labels and value.
-class Scrape {
- public:
-  explicit Scrape(const std::string& text) : text_(text) {
-    static const std::regex sample(R"(^([a-zA-Z_:][a-zA-Z0-9_:]*)(\{(.*)\})? (\S+)$)");
-    static const std::regex label(R"re(([a-zA-Z_][a-zA-Z0-9_]*)="([^"]*)")re");
-    std::istringstream lines(text);
-    std::string line;
-    while (std::getline(lines, line)) {
-      std::smatch m;
-      if (line.empty() || line[0] == '#' || !std::regex_match(line, m, sample)) continue;
-      Sample s;
-      s.name = m[1];
-      s.value = std::stod(m[4]);
-      const std::string labels = m[3];
-      for (std::sregex_iterator it(labels.begin(), labels.end(), label), end; it != end; ++it) {
-        s.labels[(*it)[1]] = (*it)[2];
-      }
-      samples_.push_back(std::move(s));
-    }
-  }
-  /// The sum over the samples named `name` whose labels include `labels`; nullopt if none.
-  std::optional<double> Get(const std::string& name,
-                            const std::map<std::string, std::string>& labels = {}) const {
-    std::optional<double> sum;
-    for (const Sample& s : samples_) {
-      if (s.name != name) continue;
-      bool match = true;
-      for (const auto& [k, v] : labels) {
-        auto it = s.labels.find(k);
-        match = match && it != s.labels.end() && it->second == v;
-      }
-      if (match) sum = sum.value_or(0) + s.value;
-    }
-    return sum;
-  }
-  double operator()(const std::string& name,
-                    const std::map<std::string, std::string>& labels = {}) const {
-    return Get(name, labels).value_or(-1);
-  }
-  const std::string& text() const { return text_; }
-
- private:
-  struct Sample {
-    std::string name;
-    std::map<std::string, std::string> labels;
-    double value = 0;
-  };
-  std::string text_;
-  std::vector<Sample> samples_;
-};
-
 int MetricsPort(const std::string& log) {
   for (int i = 0; i < 3000; ++i) {
     const std::string text = Slurp(log);
@@ -113,19 +62,8 @@ int MetricsPort(const std::string& log) {
   return 0;
 }
 
-bool Eventually(const std::function<bool()>& condition, double seconds = 10) {
-  const auto t0 = std::chrono::steady_clock::now();
-  while (!condition()) {
-    if (std::chrono::steady_clock::now() - t0 > std::chrono::duration<double>(seconds)) {
-      return false;
-    }
-    ::usleep(20000);
-  }
-  return true;
-}
-
 std::map<std::string, std::string> Rpc(const std::string& method, const std::string& code) {
-  return {{"method", kService + method}, {"code", code}};
+  return {{"method", kService + method}, {"code", code}, {"transport", "grpc"}};
 }
 
 TEST(MetricsTest, ScrapedValuesFollowTheCalls) {
@@ -199,10 +137,14 @@ TEST(MetricsTest, ScrapedValuesFollowTheCalls) {
     return scrape()("ptsil_open_streams", {{"method", stream_method}}) == 0;
   })) << scrape().text();
   s = scrape();
-  EXPECT_EQ(s("ptsil_delta_seconds_count"), static_cast<double>(deltas)) << s.text();
-  EXPECT_GT(s("ptsil_delta_seconds_sum"), 0) << s.text();
-  EXPECT_EQ(s("ptsil_delta_seconds_bucket", {{"le", "+Inf"}}), static_cast<double>(deltas));
-  EXPECT_EQ(s("ptsil_coalesced_views_total"), static_cast<double>(coalesced)) << s.text();
+  const std::map<std::string, std::string> grpc = {{"transport", "grpc"}};
+  EXPECT_EQ(s("ptsil_delta_seconds_count", grpc), static_cast<double>(deltas)) << s.text();
+  EXPECT_GT(s("ptsil_delta_seconds_sum", grpc), 0) << s.text();
+  EXPECT_EQ(s("ptsil_delta_seconds_bucket", {{"le", "+Inf"}, {"transport", "grpc"}}),
+            static_cast<double>(deltas));
+  EXPECT_EQ(s("ptsil_coalesced_views_total", grpc), static_cast<double>(coalesced)) << s.text();
+  // None of it is the web endpoint's (tests/service/web_endpoint_test.cc counts those).
+  EXPECT_EQ(s("ptsil_delta_seconds_count", {{"transport", "websocket"}}), 0) << s.text();
   EXPECT_EQ(s("ptsil_rpcs_total", Rpc("StreamSilhouettes", "OK")), 1) << s.text();
 
   // An upload in flight, and a second one from the same client refused by its limit.

@@ -19,6 +19,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 
+#include "scrape_util.h"
 #include "service_test_util.h"
 #include "web_endpoint.h"
 
@@ -493,6 +494,126 @@ TEST_F(WebEndpointTest, WebSocketsCountAgainstTheStreamLimits) {
   again.SendView(eye, 1);
   ASSERT_TRUE(again.Receive());
   grpc_stream->Close();
+}
+
+// --metrics-listen counts the web endpoint too: HTTP answers by path class and status, the
+// WebSocket view streams open and how they ended, frames each way, one delta-time sample per
+// delta and the coalesced views the deltas report (transport "websocket"), close codes by side.
+TEST_F(WebEndpointTest, MetricsCountRequestsStreamsFramesAndCloses) {
+  auto options = WebOptions(dir_->path());
+  options.metrics_listen = "127.0.0.1:0";
+  Start(options);
+  const int metrics = server_->server->metrics_port();
+  ASSERT_GT(metrics, 0);
+  auto scrape = [&] { return Scrape(Get(metrics, "/metrics").body); };
+  const Scrape s0 = scrape();
+  EXPECT_EQ(s0("ptsil_open_streams", {{"transport", "websocket"}}), 0) << s0.text();
+  EXPECT_EQ(s0("ptsil_delta_seconds_count", {{"transport", "websocket"}}), 0) << s0.text();
+  EXPECT_EQ(s0("ptsil_websocket_frames_total"), 0) << s0.text();
+  EXPECT_FALSE(s0.Get("ptsil_http_requests_total").has_value()) << s0.text();
+
+  IngestReady(client(), "torus", *points_);
+  auto http = [](const std::string& path, int code) {
+    return std::map<std::string, std::string>{{"path", path}, {"code", std::to_string(code)}};
+  };
+  EXPECT_EQ(Get(port_, "/v1/datasets").status, 200);
+  EXPECT_EQ(Get(port_, "/v1/datasets/").status, 200);
+  EXPECT_EQ(Get(port_, "/v1/datasets/torus/points").status, 200);
+  EXPECT_EQ(Get(port_, "/v1/datasets/nope/points").status, 404);
+  EXPECT_EQ(Get(port_, "/v1/datasets/torus/silhouettes").status, 426);
+  EXPECT_EQ(Get(port_, "/nothing-here").status, 404);
+  EXPECT_EQ(Get(port_, "/v1/datasets", {}, http::verb::post).status, 405);
+  Scrape s = scrape();
+  EXPECT_EQ(s("ptsil_http_requests_total", http("datasets", 200)), 2) << s.text();
+  EXPECT_EQ(s("ptsil_http_requests_total", http("points", 200)), 1) << s.text();
+  EXPECT_EQ(s("ptsil_http_requests_total", http("points", 404)), 1) << s.text();
+  EXPECT_EQ(s("ptsil_http_requests_total", http("silhouettes", 426)), 1) << s.text();
+  EXPECT_EQ(s("ptsil_http_requests_total", http("other", 404)), 1) << s.text();
+  EXPECT_EQ(s("ptsil_http_requests_total", http("datasets", 405)), 1) << s.text();
+  EXPECT_EQ(s("ptsil_http_requests_total"), 7) << s.text();
+
+  // A view stream: 6 views answered in turn, then a burst of 10 the server may coalesce; every
+  // frame and delta counted, as the viewer counts them.
+  const std::map<std::string, std::string> web = {{"transport", "websocket"}};
+  const std::string method = "ptsil.v1.Silhouettes/StreamSilhouettes";
+  std::uint64_t sent = 0, deltas = 0, coalesced = 0;
+  {
+    WsViewer viewer(port_, "torus");
+    const auto eyes = OrbitEyes(16);
+    for (std::size_t i = 0; i < 6; ++i) {
+      viewer.SendView(eyes[i], i);
+      ++sent;
+      const auto d = viewer.Receive();
+      ASSERT_TRUE(d);
+      ++deltas;
+      coalesced += d->coalesced();
+    }
+    s = scrape();
+    EXPECT_EQ(s("ptsil_open_streams", {{"method", method}, {"transport", "websocket"}}), 1)
+        << s.text();
+    EXPECT_EQ(s.Get("ptsil_open_streams", {{"method", method}, {"transport", "grpc"}}).value_or(0),
+              0);
+    for (std::size_t i = 6; i < eyes.size(); ++i) {
+      viewer.SendView(eyes[i], i);
+      ++sent;
+    }
+    for (;;) {
+      const auto d = viewer.Receive();
+      ASSERT_TRUE(d);
+      ++deltas;
+      coalesced += d->coalesced();
+      if (d->seq() == eyes.size() - 1) break;
+    }
+    viewer.Close();
+  }
+  ASSERT_TRUE(Eventually([&] { return scrape()("ptsil_open_streams", web) == 0; }))
+      << scrape().text();
+  ASSERT_TRUE(Eventually([&] {
+    return scrape()("ptsil_websocket_frames_total", {{"direction", "sent"}}) ==
+           static_cast<double>(deltas);
+  })) << scrape().text();
+  s = scrape();
+  EXPECT_EQ(s("ptsil_websocket_frames_total", {{"direction", "received"}}),
+            static_cast<double>(sent))
+      << s.text();
+  EXPECT_EQ(s("ptsil_delta_seconds_count", web), static_cast<double>(deltas)) << s.text();
+  EXPECT_EQ(s("ptsil_delta_seconds_bucket", {{"le", "+Inf"}, {"transport", "websocket"}}),
+            static_cast<double>(deltas));
+  EXPECT_GT(s("ptsil_delta_seconds_sum", web), 0) << s.text();
+  EXPECT_EQ(s("ptsil_delta_seconds_count", {{"transport", "grpc"}}), 0) << s.text();
+  EXPECT_EQ(s("ptsil_coalesced_views_total", web), static_cast<double>(coalesced)) << s.text();
+  EXPECT_EQ(s("ptsil_http_requests_total", http("silhouettes", 101)), 1) << s.text();
+  EXPECT_EQ(s("ptsil_websocket_closes_total", {{"code", "1000"}, {"by", "viewer"}}), 1) << s.text();
+  EXPECT_EQ(s("ptsil_rpcs_total",
+              {{"method", method}, {"code", "CANCELLED"}, {"transport", "websocket"}}),
+            1)
+      << s.text();
+
+  // Closed by the server: an unknown dataset (4404) and a text frame (1003).
+  EXPECT_EQ(WsViewer(port_, "nope").WaitClose().code, 4404);
+  {
+    WsViewer viewer(port_, "torus");
+    viewer.WriteRaw("hello", false);
+    EXPECT_EQ(viewer.WaitClose().code, 1003);
+  }
+  ASSERT_TRUE(Eventually([&] { return scrape()("ptsil_open_streams", web) == 0; }))
+      << scrape().text();
+  s = scrape();
+  EXPECT_EQ(s("ptsil_websocket_closes_total", {{"code", "4404"}, {"by", "server"}}), 1) << s.text();
+  EXPECT_EQ(s("ptsil_websocket_closes_total", {{"code", "1003"}, {"by", "server"}}), 1) << s.text();
+  EXPECT_EQ(s("ptsil_websocket_closes_total"), 3) << s.text();
+  EXPECT_EQ(s("ptsil_rpcs_total",
+              {{"method", method}, {"code", "NOT_FOUND"}, {"transport", "websocket"}}),
+            1)
+      << s.text();
+  EXPECT_EQ(s("ptsil_rpcs_total",
+              {{"method", method}, {"code", "INVALID_ARGUMENT"}, {"transport", "websocket"}}),
+            1)
+      << s.text();
+  EXPECT_EQ(s("ptsil_http_requests_total", http("silhouettes", 101)), 3) << s.text();
+  EXPECT_EQ(s("ptsil_websocket_frames_total", {{"direction", "received"}}),
+            static_cast<double>(sent + 1))
+      << "the text frame counts as received";
 }
 
 }  // namespace
