@@ -621,27 +621,233 @@ class Builder {
     out.count = n;
   }
 
-  // Pass 4 (ours; §4.5's fill of isolated spurious boundaries, for every single partial umbrella):
-  // a partial umbrella is filled from the points whose umbrellas hold p when the sorted fan
-  // closes with no angular gap over kFillGap. On coarse or anisotropic sampling (mesh vertices)
+  // Pass 4 (ours; §4.5's fill of isolated spurious boundaries, carried further): open boundaries
+  // that the neighbours' own umbrellas close. On coarse or anisotropic sampling (mesh vertices)
   // the ω filter and triangle removal leave wedges open at p that its neighbours close on their
   // side, and such boundaries are reciprocated among neighbours as badly off as p, so pass 3
-  // keeps them; at a true boundary the points holding p lie on one side, leaving a gap near π
-  // (π/2 keeps the boundaries of uniform-random disks as they were). Multi-umbrellas are left
-  // as they are: merging them would span creases. Returns false when p keeps its umbrellas.
+  // keeps them. Two ways, tried in turn:
+  // - a single partial umbrella is filled from the points whose umbrellas hold p when their
+  //   sorted fan closes with no angular gap over kFillGap (at a true boundary the points holding
+  //   p lie on one side, leaving a gap near π; π/2 keeps the rims of uniform-random disks);
+  // - any umbrella's open end is bridged with faces the neighbours hold (BridgeFromFaces).
+  // Returns false when p keeps its umbrellas.
   static constexpr double kFillGap = kPi / 2;
   bool FillFromHolders(const Stage& s, PointId p, LocalUmbrellas& out) const {
-    if (s.u.umbrella_count[p] != 1) return false;
+    if (s.u.umbrella_count[p] == 0) return false;
     Load(s, p, out);
-    Onering& ring = out.rings[0];
-    if (ring.IsComplete()) return false;
-    PointId cands[kMaxRing];
-    const int count = RingAndHolders(p, ring, cands);
-    const Eigen::Vector3d normal = RingNormal(points_, p, ring);
-    const Onering filled = SortedFan(points_, p, cands, count, normal);
-    if (!filled.IsComplete() || MaxAngularGap(points_, p, filled, normal) > kFillGap) return false;
-    ring = filled;
-    return true;
+    if (!HasOpenBoundary(out)) return false;
+    if (out.count == 1) {
+      Onering& ring = out.rings[0];
+      PointId cands[kMaxRing];
+      const int count = RingAndHolders(p, ring, cands);
+      const Eigen::Vector3d normal = RingNormal(points_, p, ring);
+      const Onering filled = SortedFan(points_, p, cands, count, normal);
+      if (filled.IsComplete() && MaxAngularGap(points_, p, filled, normal) <= kFillGap) {
+        ring = filled;
+        return true;
+      }
+    }
+    return BridgeFromFaces(s, p, out);
+  }
+
+  // The adjacencies about p that the umbrellas holding p assert: a face (q, x, p) of an umbrella
+  // of q makes q and x consecutive in p's ring.
+  struct Adjacency {
+    int count = 0;
+    PointId a[2 * kMaxRing], b[2 * kMaxRing];
+  };
+  void FaceAdjacencies(const Stage& s, PointId p, Adjacency& adj) const {
+    adj.count = 0;
+    auto add = [&](PointId x, PointId y) {
+      if (adj.count < 2 * kMaxRing) {
+        adj.a[adj.count] = x;
+        adj.b[adj.count++] = y;
+      }
+    };
+    for (std::uint32_t r = reverse_begin_[p]; r < reverse_begin_[p + 1]; ++r) {
+      const PointId q = reverse_[r];
+      // reverse_ has one entry per umbrella of q, adjacent: visit q's umbrellas once.
+      if (r > reverse_begin_[p] && reverse_[r - 1] == q) continue;
+      const std::size_t u0 = s.u.first_umbrella[q];
+      for (std::size_t u = u0; u < u0 + s.u.umbrella_count[q]; ++u) {
+        const std::uint32_t b = s.u.ring_begin[u], m = s.u.ring_begin[u + 1] - b;
+        if (m < 2) continue;
+        for (std::uint32_t j = 0; j < m; ++j) {
+          if (s.u.ring[b + j] != p) continue;
+          const std::uint32_t prev = (j + m - 1) % m, next = (j + 1) % m;
+          if (!s.u.open[b + prev]) add(q, s.u.ring[b + prev]);
+          if (!s.u.open[b + j]) add(q, s.u.ring[b + next]);
+        }
+      }
+    }
+  }
+
+  // Bridges open ends of p's umbrellas with the faces p's neighbours hold (FaceAdjacencies): a
+  // chain of adjacencies from an open end of umbrella a, through points no umbrella of p holds,
+  // to an open end of a (its other end) or of another umbrella is a wedge of the surface that
+  // p's own construction left out (ω filter, triangle removal, a multi-umbrella stopping short
+  // of the crease) while the points on it triangulated it. The chain's faces extend umbrella a.
+  // Beyond a true boundary there are no samples, hence no faces to bridge with. Guards: the
+  // chain's new points lie in a's angular gap on a's plane; closing a single umbrella takes at
+  // least one new point (the open slot's own face was refused by p's tests) and a ring of two
+  // faces or more (one face does not fix the plane), and turns counter-clockwise through the gap
+  // by steps under π.
+  bool BridgeFromFaces(const Stage& s, PointId p, LocalUmbrellas& out) const {
+    Adjacency adj;
+    FaceAdjacencies(s, p, adj);
+    if (adj.count == 0) return false;
+    bool changed = false;
+    for (int round = 0; round < 2 * kMaxUmbrellas; ++round) {
+      bool bridged = false;
+      for (int a = 0; a < out.count && !bridged; ++a) {
+        Onering& r = out.rings[a];
+        if (r.IsComplete() || r.size < 2) continue;
+        for (int side = 0; side < 2 && !bridged; ++side) {
+          const PointId from = side == 0 ? r.ids[r.size - 1] : r.ids[0];
+          if (!IsOpenEndOf(out, a, from)) continue;
+          Bridge bridge;
+          if (!FindBridge(p, out, a, side, adj, bridge)) continue;
+          const int add = bridge.len + (bridge.umbrella != a);  // the target is new to a
+          if (r.size + add > kMaxRing) continue;
+          if (bridge.umbrella == a) {
+            // Closes the ring: the chain follows its last vertex.
+            std::copy(bridge.chain, bridge.chain + bridge.len, r.ids + r.size);
+            r.size += bridge.len;
+            std::fill(r.open, r.open + r.size, 0);
+          } else if (side == 0) {
+            // The chain and the target follow the last vertex; the open slot stays last.
+            std::copy(bridge.chain, bridge.chain + add, r.ids + r.size);
+            r.size += add;
+            std::fill(r.open, r.open + r.size, 0);
+            r.open[r.size - 1] = 1;
+          } else {
+            // The chain, reversed, and the target precede the first vertex.
+            std::copy_backward(r.ids, r.ids + r.size, r.ids + r.size + add);
+            std::copy_backward(r.open, r.open + r.size, r.open + r.size + add);
+            for (int i = 0; i < add; ++i) r.ids[add - 1 - i] = bridge.chain[i];
+            std::fill(r.open, r.open + add, 0);
+            r.size += add;
+          }
+          bridged = changed = true;
+        }
+      }
+      if (!bridged) break;
+    }
+    if (changed) Orient(out);
+    return changed;
+  }
+
+  static constexpr int kMaxBridge = 4;  // new points in one bridge
+  struct Bridge {
+    int len = -1;       // new points, chain[0 .. len)
+    int umbrella = -1;  // the umbrella whose open end chain[len] is
+    PointId chain[kMaxBridge + 1];
+  };
+  // The state of FindBridge's depth-first search.
+  struct BridgeSearch {
+    const LocalUmbrellas* l;
+    int a, side;
+    bool single;
+    PointId from;
+    const Adjacency* adj;
+    Eigen::Vector3d p, e1, e2;  // p and a's plane (e1, e2)
+    double last_angle, gap;     // a's gap: counter-clockwise from its last vertex, this wide
+    PointId path[kMaxBridge];
+    Bridge* best;
+  };
+  // Whether some umbrella of l has the face (p, x, y).
+  static bool HasFace(const LocalUmbrellas& l, PointId x, PointId y) {
+    for (int u = 0; u < l.count; ++u) {
+      const Onering& r = l.rings[u];
+      for (int j = 0; j < r.size; ++j) {
+        const PointId next = r.ids[(j + 1) % r.size];
+        if (!r.open[j] && ((r.ids[j] == x && next == y) || (r.ids[j] == y && next == x)))
+          return true;
+      }
+    }
+    return false;
+  }
+  double Angle(const BridgeSearch& b, PointId v) const {
+    const Eigen::Vector3d d = points_[v] - b.p;
+    return std::atan2(d.dot(b.e2), d.dot(b.e1));
+  }
+  static double CounterClockwise(double from, double to) {
+    double g = to - from;
+    while (g <= 0) g += 2 * kPi;
+    return g;
+  }
+  // The shortest chain from open end `from` of umbrella a (its last vertex when side is 0) to an
+  // open end: a's other end for a single umbrella (side 0 only), any open end of another
+  // umbrella otherwise. Writes the new points, then the target, to bridge.chain.
+  bool FindBridge(PointId p, const LocalUmbrellas& l, int a, int side, const Adjacency& adj,
+                  Bridge& bridge) const {
+    const Onering& r = l.rings[a];
+    BridgeSearch b;
+    b.l = &l;
+    b.a = a;
+    b.side = side;
+    b.single = l.count == 1;
+    if (b.single && (side != 0 || r.NumFaces() < 2)) return false;
+    b.from = side == 0 ? r.ids[r.size - 1] : r.ids[0];
+    b.adj = &adj;
+    b.p = points_[p];
+    const Eigen::Vector3d normal = RingNormal(points_, p, r);
+    const Eigen::Vector3d helper =
+        std::abs(normal.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+    b.e1 = normal.cross(helper).normalized();
+    b.e2 = normal.cross(b.e1);
+    b.last_angle = Angle(b, r.ids[r.size - 1]);
+    b.gap = CounterClockwise(b.last_angle, Angle(b, r.ids[0]));
+    b.best = &bridge;
+    bridge.len = -1;
+    Walk(b, p, b.from, 0, 0);
+    return bridge.len >= 0;
+  }
+  void Walk(BridgeSearch& b, PointId p, PointId v, double turned, int depth) const {
+    Bridge& best = *b.best;
+    if (best.len >= 0 && depth >= best.len) return;
+    const LocalUmbrellas& l = *b.l;
+    const Onering& r = l.rings[b.a];
+    for (int e = 0; e < b.adj->count; ++e) {
+      PointId w;
+      if (b.adj->a[e] == v) {
+        w = b.adj->b[e];
+      } else if (b.adj->b[e] == v) {
+        w = b.adj->a[e];
+      } else {
+        continue;
+      }
+      if (w == p || w == b.from || HasFace(l, v, w)) continue;
+      double step = 0;
+      if (b.single) {
+        step = CounterClockwise(Angle(b, v), Angle(b, w));
+        if (step >= kPi || turned + step > b.gap + 1e-9) continue;
+      }
+      // Is w an open end the chain may end at?
+      int target = -1;
+      if (b.single) {
+        if (w == r.ids[0] && depth > 0) target = b.a;
+      } else {
+        for (int u = 0; u < l.count && target < 0; ++u)
+          if (u != b.a && IsOpenEndOf(l, u, w) && r.Find(w) < 0) target = u;
+      }
+      if (target >= 0) {
+        if (best.len < 0 || depth < best.len) {
+          best.len = depth;
+          best.umbrella = target;
+          std::copy(b.path, b.path + depth, best.chain);
+          best.chain[depth] = w;
+        }
+        continue;
+      }
+      if (depth == kMaxBridge || std::find(b.path, b.path + depth, w) != b.path + depth) continue;
+      bool held = false;
+      for (int u = 0; u < l.count && !held; ++u) held = l.rings[u].Find(w) >= 0;
+      if (held) continue;
+      if (!b.single && !(CounterClockwise(b.last_angle, Angle(b, w)) < b.gap)) continue;
+      b.path[depth] = w;
+      Walk(b, p, w, turned + step, depth + 1);
+    }
   }
 
   // Orders a point's umbrellas by size (the main one first) and orients them consistently

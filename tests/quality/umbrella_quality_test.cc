@@ -275,7 +275,13 @@ using Record = std::map<std::string, double>;     // metric name -> recorded val
 // (at-least figures down, at-most figures up), guard against regressions only. A run may be
 // better, never worse; remove an entry once its run meets the thresholds. Measured on 2026-12-17
 // after boundary points were also found by their Voronoi cells meeting a boundary arc (not only
-// through an obtuse face behind it); do not raise.
+// through an obtuse face behind it); do not raise. One exception, measured on 2026-12-18: pass 4
+// bridging open ends with the faces the neighbours hold (umbrella.cc, BridgeFromFaces) closes
+// holes beside the creases of the uniform-random cube and CSG solid, and of the faces it adds
+// there some cross the crease between two samples off it (cube, n = 4000: 81 faces added, 32
+// crossing), so their spanning figures rose by 0.06 to 0.12 points while their smooth figures
+// improved; on the 23 meshes the same change took the points flagged on closed meshes from 4.9 to
+// 4.2 % (cloud A) and the extra boundary points from 117 to 93 % (A) and 20.4 to 16.5 % (B).
 const std::map<Key, Record>& RecordedUniform() {
   static const std::map<Key, Record> table = {
       {{"disk", 4000}, {{"missed_pct", 1.58}, {"extra_pct", 2.52}}},
@@ -285,13 +291,13 @@ const std::map<Key, Record>& RecordedUniform() {
       {{"hemisphere", 4000}, {{"missed_pct", 5.09}, {"extra_pct", 1.70}}},
       {{"hemisphere", 16000}, {{"missed_pct", 3.63}, {"extra_pct", 3.20}}},
       {{"cube", 4000},
-       {{"edge_pct", 75.33}, {"corner_pct", 12.50}, {"smooth_pct", 98.94}, {"spanning_pct", 4.71}}},
+       {{"edge_pct", 75.33}, {"corner_pct", 12.50}, {"smooth_pct", 98.97}, {"spanning_pct", 4.83}}},
       {{"cube", 16000},
-       {{"edge_pct", 74.01}, {"corner_pct", 25.00}, {"smooth_pct", 99.37}, {"spanning_pct", 2.44}}},
+       {{"edge_pct", 74.01}, {"corner_pct", 25.00}, {"smooth_pct", 99.42}, {"spanning_pct", 2.51}}},
       {{"csg", 4000},
-       {{"edge_pct", 68.14}, {"corner_pct", 8.33}, {"smooth_pct", 98.28}, {"spanning_pct", 6.82}}},
+       {{"edge_pct", 68.14}, {"corner_pct", 8.33}, {"smooth_pct", 98.35}, {"spanning_pct", 6.94}}},
       {{"csg", 16000},
-       {{"edge_pct", 73.58}, {"corner_pct", 8.33}, {"smooth_pct", 99.21}, {"spanning_pct", 3.36}}},
+       {{"edge_pct", 73.58}, {"corner_pct", 8.33}, {"smooth_pct", 99.31}, {"spanning_pct", 3.46}}},
       {{"two_sheets", 4000},
        {{"mixing_faces", 5.00}, {"ours_median_deg", 0.00}, {"ours_p90_deg", 0.00}}},
       {{"two_sheets", 16000},
