@@ -63,15 +63,22 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
 
   const std::string out = dir.path() + "/page.txt", log = dir.path() + "/browser.log";
   const std::string shot = ::testing::TempDir() + "/ptsil-viewer-screenshot.png";
-  const int status = RunFor({PTSIL_NODE, "test/browser_test.mjs", "--url",
-                             "http://127.0.0.1:" + std::to_string(server.server->http_port()) + "/",
-                             "--out", out, "--client", PTSIL_CLIENT_BINARY, "--grpc", server.target,
-                             "--views", "33", "--delete", "torus", "--screenshot", shot},
-                            PTSIL_WEB_DIR, log, 200);
+  std::vector<std::string> argv = {
+      PTSIL_NODE,     "test/browser_test.mjs",
+      "--url",        "http://127.0.0.1:" + std::to_string(server.server->http_port()) + "/",
+      "--out",        out,
+      "--client",     PTSIL_CLIENT_BINARY,
+      "--grpc",       server.target,
+      "--views",      "33",
+      "--delete",     "torus",
+      "--screenshot", shot};
+  if (const char* gl = std::getenv("PTSIL_BROWSER_GL")) argv.insert(argv.end(), {"--gl", gl});
+  const int status = RunFor(argv, PTSIL_WEB_DIR, log, 200);
   ASSERT_EQ(status, 0) << "browser_test.mjs failed; its output:\n" << Slurp(log);
 
   std::vector<PageView> views;
   std::map<std::string, std::string> closes, measures;
+  long idle_frames = -1, frames_before_idle = 0;
   long hits = 0, sampled = 0;
   double dark = 1;
   bool done = false;
@@ -85,6 +92,8 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
       in >> v.method >> v.eye.x() >> v.eye.y() >> v.eye.z();
       for (PointId id; in >> id;) v.ids.push_back(id);
       views.push_back(std::move(v));
+    } else if (kind == "idle") {
+      in >> idle_frames >> frames_before_idle;
     } else if (kind == "screenshot") {
       in >> hits >> sampled >> dark;
     } else if (kind == "close") {
@@ -94,7 +103,8 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
       closes[which] = rest.substr(rest.empty() ? 0 : 1);
     } else if (kind == "measure") {
       std::string key, value;
-      in >> key >> value;
+      in >> key;
+      std::getline(in >> std::ws, value);
       measures[key] = value;
     } else if (kind == "done") {
       done = true;
@@ -122,7 +132,9 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
   std::optional<Eigen::Vector3d> previous;
   for (std::size_t i = 0; i < views.size(); ++i) {
     if (views[i].method != "sgs") continue;
-    if (previous) EXPECT_GT((views[i].eye - *previous).norm(), 1e-6) << "view " << i;
+    if (previous) {
+      EXPECT_GT((views[i].eye - *previous).norm(), 1e-6) << "view " << i;
+    }
     previous = views[i].eye;
   }
 
@@ -132,6 +144,10 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
   EXPECT_GE(static_cast<double>(hits) / sampled, 0.9) << hits << " of " << sampled;
   EXPECT_LT(dark, 0.2);
 
+  // The page draws only when something changed: no frame for a second once settled.
+  EXPECT_GT(frames_before_idle, 33);
+  EXPECT_EQ(idle_frames, 0);
+
   // The WebSocket's documented closes.
   EXPECT_EQ(closes["text"],
             "1003 frame 1 is text: send binary frames, each a serialized ptsil.v1.ViewRequest");
@@ -139,10 +155,19 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
   EXPECT_EQ(closes["unknown"], "4404 dataset 'nope' not found");
   EXPECT_EQ(closes["deleted"], "4404 dataset 'torus' was deleted");
 
-  std::cout << "headless Chromium, demo (" << measures["points"] << " points): fps "
-            << measures["fps_median"] << " while orbiting, delta latency p50 "
+  std::cout << "headless Chromium (" << measures["gl"] << "), demo (" << measures["points"]
+            << " points):\n  dragged: fps " << measures["fps_median"]
+            << ", page's own time per frame p50 " << measures["drag_frame_ms_p50"] << " ms, p99 "
+            << measures["drag_frame_ms_p99"] << " ms, delta latency p50 "
             << measures["latency_p50_ms"] << " ms, p99 " << measures["latency_p99_ms"]
-            << " ms over " << measures["deltas"] << " deltas; screenshot " << shot << "\n";
+            << " ms over " << measures["deltas"] << " deltas\n"
+            << "  spinning: fps " << measures["spin_fps"] << " (" << measures["spin_frames"]
+            << " frames), page's own time per frame p50 " << measures["spin_frame_ms_p50"]
+            << " ms, p99 " << measures["spin_frame_ms_p99"] << " ms; per delta applied p50 "
+            << measures["delta_apply_ms_p50"] << " ms, p99 " << measures["delta_apply_ms_p99"]
+            << " ms\n  one frame: draw calls " << measures["draw_ms"] << " ms, then the GL "
+            << measures["gl_ms"] << " ms; without the splats " << measures["draw_ms_without_splats"]
+            << " + " << measures["gl_ms_without_splats"] << " ms; screenshot " << shot << "\n";
 }
 
 }  // namespace

@@ -76,15 +76,128 @@ async function loadPoints(name) {
 }
 
 // ---------------------------------------------------------------------------------------------
+// A set kept packed in the array the GPU draws from (an index buffer): `width` ids per item (1 for
+// a point, 2 for an arc), each item's slot in a map, so adding and removing are O(1) (a removed
+// item's slot takes the last item) and only the slots changed since the last upload are sent.
+
+class PackedSet {
+  constructor(width, capacity) {
+    this.width = width;
+    this.data = new Uint32Array(width * Math.max(64, capacity));
+    this.keys = new Float64Array(Math.max(64, capacity));
+    this.slot = new Map(); // key -> slot
+    this.count = 0;
+    this.lo = Infinity; // the slots changed since the last upload
+    this.hi = -1;
+  }
+
+  get size() {
+    return this.count;
+  }
+
+  add(key, a, b) {
+    if (this.slot.has(key)) return;
+    if (this.count === this.keys.length) this.grow();
+    const s = this.count++;
+    this.slot.set(key, s);
+    this.keys[s] = key;
+    this.data[s * this.width] = a;
+    if (this.width === 2) this.data[s * 2 + 1] = b;
+    this.touch(s);
+  }
+
+  delete(key) {
+    const s = this.slot.get(key);
+    if (s === undefined) return;
+    this.slot.delete(key);
+    const last = --this.count;
+    if (s === last) return;
+    const w = this.width;
+    this.data.copyWithin(s * w, last * w, last * w + w);
+    this.keys[s] = this.keys[last];
+    this.slot.set(this.keys[s], s);
+    this.touch(s);
+  }
+
+  clear() {
+    this.slot.clear();
+    this.count = 0;
+  }
+
+  touch(s) {
+    if (s < this.lo) this.lo = s;
+    if (s > this.hi) this.hi = s;
+  }
+
+  grow() {
+    const data = new Uint32Array(this.data.length * 2);
+    data.set(this.data);
+    const keys = new Float64Array(this.keys.length * 2);
+    keys.set(this.keys);
+    this.data = data;
+    this.keys = keys;
+  }
+
+  /// The ids, sorted (for the test hook).
+  sorted() {
+    return Array.from(this.data.subarray(0, this.count)).sort((a, b) => a - b);
+  }
+
+  /// Makes `geometry` draw the set: its index is this array, of which only the changed slots are
+  /// uploaded; a grown array replaces the index (the old buffer is freed with a dispose).
+  upload(geometry) {
+    let index = geometry.getIndex();
+    if (!index || index.array !== this.data) {
+      if (index) geometry.dispose();
+      index = new THREE.BufferAttribute(this.data, 1);
+      index.setUsage(THREE.DynamicDrawUsage);
+      geometry.setIndex(index);
+    } else if (this.hi >= this.lo && this.lo < this.count) {
+      const w = this.width;
+      index.clearUpdateRanges();
+      index.addUpdateRange(this.lo * w, (Math.min(this.hi, this.count - 1) - this.lo + 1) * w);
+      index.needsUpdate = true;
+    }
+    geometry.setDrawRange(0, this.count * this.width);
+    this.lo = Infinity;
+    this.hi = -1;
+  }
+}
+
+// A bounded list of recent samples (ms) and their percentiles.
+class Samples {
+  constructor(limit = 1000) {
+    this.limit = limit;
+    this.values = [];
+  }
+
+  push(v) {
+    this.values.push(v);
+    if (this.values.length > this.limit) this.values.shift();
+  }
+
+  get length() {
+    return this.values.length;
+  }
+
+  percentile(f) {
+    return percentile(this.values, f);
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
 // One silhouette stream over the WebSocket: at most one view in flight; the held set is updated
-// from each delta exactly as the proto says (clear on resync, remove, add).
+// from each delta exactly as the proto says (clear on resync, remove, add), in place in the
+// buffers the GPU draws.
 
 class SilhouetteStream {
-  constructor(dataset, options, onChange) {
+  constructor(dataset, points, options, onChange) {
     this.options = options; // {method, threshold, arcs, boundary}
     this.onChange = onChange;
-    this.ids = new Set();
-    this.arcs = new Map(); // "p,q" -> [p, q]
+    this.points = points;
+    this.ids = new PackedSet(1, Math.min(points, 1 << 16));
+    this.arcs = new PackedSet(2, Math.min(4 * points, 1 << 16)); // key p·points + q
+    this.applyMs = new Samples(); // the time to apply each delta to the held set
     this.seq = 0;
     this.inFlight = null; // {seq, eye, t}
     this.lastSent = null;
@@ -92,7 +205,7 @@ class SilhouetteStream {
     this.answeredSeq = -1;
     this.size = 0;
     this.coalesced = 0;
-    this.latencies = [];
+    this.latencies = new Samples();
     this.closed = null; // {code, reason}
     this.error = null;
     const scheme = location.protocol === "https:" ? "wss:" : "ws:";
@@ -118,7 +231,7 @@ class SilhouetteStream {
   maybeSend(eye, options) {
     if (!this.open || this.inFlight) return false;
     const same = this.lastSent && this.lastSent.eye.every((v, i) => v === eye[i]) &&
-        JSON.stringify(this.lastSent.options) === JSON.stringify(options);
+        this.lastSent.options === options;
     if (same) return false;
     this.seq += 1;
     const view = create(ViewRequestSchema, {
@@ -130,33 +243,35 @@ class SilhouetteStream {
     });
     if (options.method === Method.THRESHOLD) view.threshold = options.threshold;
     this.inFlight = { seq: this.seq, eye: eye.slice(), t: performance.now() };
-    this.lastSent = { eye: eye.slice(), options: { ...options } };
+    this.lastSent = { eye: eye.slice(), options };
     this.ws.send(toBinary(ViewRequestSchema, view));
     return true;
   }
 
   receive(data) {
+    const t0 = performance.now();
     const d = fromBinary(SilhouetteDeltaSchema, new Uint8Array(data));
     if (d.resync) {
       this.ids.clear();
       this.arcs.clear();
     }
     for (const id of d.removed) this.ids.delete(id);
-    for (const id of d.added) this.ids.add(id);
+    for (const id of d.added) this.ids.add(id, id);
+    const n = this.points;
     for (let i = 0; i + 1 < d.arcsRemoved.length; i += 2) {
-      this.arcs.delete(`${d.arcsRemoved[i]},${d.arcsRemoved[i + 1]}`);
+      this.arcs.delete(d.arcsRemoved[i] * n + d.arcsRemoved[i + 1]);
     }
     for (let i = 0; i + 1 < d.arcsAdded.length; i += 2) {
       const p = d.arcsAdded[i], q = d.arcsAdded[i + 1];
-      this.arcs.set(`${p},${q}`, [p, q]);
+      this.arcs.add(p * n + q, p, q);
     }
+    this.applyMs.push(performance.now() - t0);
     if (this.ids.size !== Number(d.size)) {
       this.error = `delta ${d.seq}: holds ${this.ids.size} ids, the server says ${d.size}`;
     }
     const now = performance.now();
     if (this.inFlight && BigInt(this.inFlight.seq) === d.seq) {
       this.latencies.push(now - this.inFlight.t);
-      if (this.latencies.length > 1000) this.latencies.shift();
       this.answeredEye = this.inFlight.eye;
       this.answeredSeq = this.inFlight.seq;
       this.inFlight = null;
@@ -201,7 +316,7 @@ function rawColor(hex) {
                                   (hex & 255) / 255, THREE.LinearSRGBColorSpace);
 }
 
-function splatMaterial(color, sizeFactor, shaded, onTop) {
+function splatMaterial(color, sizeFactor, shaded, ink) {
   return new THREE.ShaderMaterial({
     uniforms: {
       color: { value: rawColor(color) },
@@ -215,7 +330,7 @@ function splatMaterial(color, sizeFactor, shaded, onTop) {
       void main() {
         vec4 mv = modelViewMatrix * vec4(position, 1.0);
         gl_Position = projectionMatrix * mv;
-        gl_PointSize = max(${onTop ? "2.5" : "1.0"}, sizeFactor * size * scale / -mv.z);
+        gl_PointSize = max(${ink ? "2.5" : "1.0"}, sizeFactor * size * scale / -mv.z);
         vec3 n = normalMatrix * normal;
         float len = length(n);
         vShade = ${shaded ? "len > 0.0 ? 0.55 + 0.45 * abs(dot(n / len, normalize(-mv.xyz))) : 0.8" : "1.0"};
@@ -228,8 +343,8 @@ function splatMaterial(color, sizeFactor, shaded, onTop) {
         if (dot(c, c) > 1.0) discard;
         gl_FragColor = vec4(color * vShade, 1.0);
       }`,
-    depthTest: !onTop,
-    depthWrite: !onTop,
+    depthTest: !ink,
+    depthWrite: !ink,
   });
 }
 
@@ -239,6 +354,8 @@ const views = []; // per viewport: {method, stream, sil, arcs, caption}
 let compare = false;
 let statusText = "";
 let frames = 0, fps = 0, fpsT0 = performance.now();
+let drawn = 0; // frames drawn since the page loaded
+const frameMs = new Samples(); // the page's own time per rendered frame: uploads and draw calls
 
 function subset(geometry, ids, material) {
   const g = new THREE.BufferGeometry();
@@ -256,6 +373,7 @@ function disposeCloud() {
     obj.geometry.dispose();
   }
   for (const k of Object.keys(layers)) delete layers[k];
+  layoutCaptions();
 }
 
 function makeView(index, method) {
@@ -263,43 +381,47 @@ function makeView(index, method) {
   sil.renderOrder = 2;
   const lineGeometry = new THREE.BufferGeometry();
   lineGeometry.setAttribute("position", cloud.geometry.getAttribute("position"));
-  lineGeometry.setIndex(new THREE.BufferAttribute(new Uint32Array(0), 1));
   const arcs = new THREE.LineSegments(
       lineGeometry, new THREE.LineBasicMaterial({ color: 0x000000, depthTest: false }));
   arcs.renderOrder = 3;
   scene.add(sil, arcs);
   layers[`sil${index}`] = sil;
   layers[`arcs${index}`] = arcs;
-  const view = { method, sil, arcs, stream: null, dirty: true };
-  view.stream = new SilhouetteStream(cloud.name, viewOptions(view), () => {
+  const view = { method, sil, arcs, stream: null, dirty: true, options: null };
+  view.options = viewOptions(view);
+  view.stream = new SilhouetteStream(cloud.name, cloud.n, view.options, () => {
     view.dirty = true;
+    overlayDue = true;
   });
   views.push(view);
+  layoutCaptions();
   return view;
 }
 
+// A view's stream options from the controls; a new object only when they changed, so a frame
+// compares them by identity.
 function viewOptions(view) {
-  return {
+  const o = {
     method: view.method,
     threshold: Math.min(0.99, Math.max(0.01, parseFloat($("threshold").value) || 0.1)),
     arcs: $("layer-arcs").checked,
     boundary: parseInt($("boundary").value, 10) || Boundary.NONE,
   };
+  const old = view.options;
+  const same = old && Object.keys(o).every((k) => o[k] === old[k]);
+  return same ? old : o;
 }
 
-// Rebuilds a view's index buffers from its stream's set after a delta.
+function refreshOptions() {
+  for (const v of views) v.options = viewOptions(v);
+}
+
+// Uploads the slots of a view's index buffers that its stream's deltas changed.
 function refreshView(view) {
   if (!view.dirty) return;
   view.dirty = false;
-  const ids = Uint32Array.from(view.stream.ids);
-  view.sil.geometry.setIndex(new THREE.BufferAttribute(ids, 1));
-  const pairs = new Uint32Array(2 * view.stream.arcs.size);
-  let i = 0;
-  for (const [p, q] of view.stream.arcs.values()) {
-    pairs[i++] = p;
-    pairs[i++] = q;
-  }
-  view.arcs.geometry.setIndex(new THREE.BufferAttribute(pairs, 1));
+  view.stream.ids.upload(view.sil.geometry);
+  view.stream.arcs.upload(view.arcs.geometry);
 }
 
 async function openDataset(name) {
@@ -362,9 +484,12 @@ function setCompare(on) {
     const v = views.pop();
     v.stream.close();
     scene.remove(v.sil, v.arcs);
+    v.sil.geometry.dispose();
+    v.arcs.geometry.dispose();
     delete layers.sil1;
     delete layers.arcs1;
   }
+  layoutCaptions();
   applyLayers();
 }
 
@@ -374,6 +499,23 @@ function resize() {
   renderer.setSize(w, h, false);
   canvas.style.width = `${w}px`;
   canvas.style.height = `${h}px`;
+  layoutCaptions();
+}
+
+// The captions above each viewport; laid out when the views, the window or the threshold
+// change, never per frame (reading the bar's height forces a layout).
+function layoutCaptions() {
+  const top = `${$("bar").offsetHeight + 6}px`;
+  for (let i = 0; i < 2; ++i) {
+    const caption = $(`caption${i}`);
+    const v = views[i];
+    caption.style.display = v ? "block" : "none";
+    if (!v) continue;
+    caption.style.left = `${viewport(i).x + 10}px`;
+    caption.style.top = top;
+    caption.textContent = v.method === Method.SGS
+        ? "SGS (paper §3)" : `normal thresholding, t = ${v.options.threshold}`;
+  }
 }
 
 function viewport(index) {
@@ -390,11 +532,15 @@ function eye() {
 // Renders only when something changed (the camera, a delta, a layer, the window); `fps` counts
 // the frames rendered over the last second.
 let needsRender = true;
+let spin = null; // the test hook's orbit, stepped each frame
 const requestRender = () => {
   needsRender = true;
 };
 controls.addEventListener("change", requestRender);
 
+// One frame: send the view if the camera moved, upload what deltas changed, and draw only if
+// something changed. Its own CPU time (uploads and draw calls, not the GPU's work) goes to
+// frameMs.
 function frame() {
   requestAnimationFrame(frame);
   const now = performance.now();
@@ -402,33 +548,49 @@ function frame() {
     fps = (frames * 1000) / (now - fpsT0);
     frames = 0;
     fpsT0 = now;
-    overlay();
+    overlayDue = true;
   }
-  if (cloud) {
-    const e = eye();
-    for (const v of views) {
-      v.stream.maybeSend(e, viewOptions(v));
-      if (v.dirty) needsRender = true;
-      refreshView(v);
+  if (spin) spin.step(now);
+  if (!cloud) {
+    if (needsRender) {
+      needsRender = false;
+      renderer.setViewport(0, 0, window.innerWidth, window.innerHeight);
+      renderer.setScissorTest(false);
+      renderer.clear();
     }
+    if (overlayDue) overlay();
+    return;
   }
-  if (!needsRender) return;
-  needsRender = false;
-  frames += 1;
+  const t0 = performance.now();
+  const e = eye();
+  for (const v of views) {
+    v.stream.maybeSend(e, v.options);
+    if (v.dirty) needsRender = true;
+    refreshView(v);
+  }
+  if (needsRender) {
+    needsRender = false;
+    frames += 1;
+    drawn += 1;
+    draw();
+    frameMs.push(performance.now() - t0);
+  }
+  if (overlayDue) overlay();
+}
+
+function draw() {
   renderer.setViewport(0, 0, window.innerWidth, window.innerHeight);
   renderer.setScissorTest(false);
   renderer.clear();
-  if (!cloud) {
-    overlay();
-    return;
-  }
   const scale = (window.innerHeight * 0.5) / Math.tan((camera.fov * Math.PI) / 360);
   for (const obj of Object.values(layers)) {
-    if (obj.material.uniforms) {
-      obj.material.uniforms.size.value = cloud.spacing;
-      obj.material.uniforms.scale.value = scale * renderer.getPixelRatio();
+    const u = obj.material.uniforms;
+    if (u) {
+      u.size.value = cloud.spacing;
+      u.scale.value = scale * renderer.getPixelRatio();
     }
   }
+  const silhouettes = $("layer-silhouette").checked, arcs = $("layer-arcs").checked;
   renderer.setScissorTest(true);
   views.forEach((v, i) => {
     const r = viewport(i);
@@ -437,36 +599,41 @@ function frame() {
     renderer.setViewport(r.x, r.y, r.w, r.h);
     renderer.setScissor(r.x, r.y, r.w, r.h);
     for (const other of views) {
-      other.sil.visible = other === v && $("layer-silhouette").checked;
-      other.arcs.visible = other === v && $("layer-arcs").checked;
+      other.sil.visible = other === v && silhouettes;
+      other.arcs.visible = other === v && arcs;
     }
     renderer.render(scene, camera);
-    const caption = $(`caption${i}`);
-    caption.style.display = "block";
-    caption.style.left = `${r.x + 10}px`;
-    caption.style.top = `${$("bar").offsetHeight + 6}px`;
-    caption.textContent = v.method === Method.SGS
-        ? "SGS (paper §3)" : `normal thresholding, t = ${viewOptions(v).threshold}`;
   });
-  if (views.length < 2) $("caption1").style.display = "none";
-  overlay();
 }
 
+// The overlay's text, at most every 250 ms (and when a stream changes state): its layout is the
+// page's, not the canvas's, and need not follow each frame.
+let overlayDue = true;
+let overlayText = "";
+setInterval(() => {
+  overlayDue = true;
+}, 250);
+
 function overlay() {
+  overlayDue = false;
   const lines = [`fps ${fps > 0 ? fps.toFixed(1) : "- (idle)"}`];
   for (const v of views) {
     const s = v.stream;
     const name = v.method === Method.SGS ? "SGS" : "threshold";
     lines.push(`${name.padEnd(9)} size ${String(s.size).padStart(6)}  arcs ${String(s.arcs.size).padStart(6)}  ` +
-               `latency p50 ${percentile(s.latencies, 0.5).toFixed(1)} p99 ` +
-               `${percentile(s.latencies, 0.99).toFixed(1)} ms  coalesced ${s.coalesced}`);
+               `latency p50 ${s.latencies.percentile(0.5).toFixed(1)} p99 ` +
+               `${s.latencies.percentile(0.99).toFixed(1)} ms  coalesced ${s.coalesced}`);
     if (s.closed && s.closed.code !== 1000) {
       lines.push(`${name} stream closed ${s.closed.code}: ${s.closed.reason}`);
     }
     if (s.error) lines.push(s.error);
   }
   if (statusText) lines.push(statusText);
-  $("overlay").textContent = lines.join("\n");
+  const text = lines.join("\n");
+  if (text !== overlayText) {
+    overlayText = text;
+    $("overlay").textContent = text;
+  }
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -537,6 +704,12 @@ for (const name of ["points", "silhouette", "arcs", "boundary", "features"]) {
   $(`layer-${name}`).addEventListener("change", applyLayers);
 }
 $("compare").addEventListener("change", (e) => setCompare(e.target.checked));
+for (const id of ["layer-arcs", "threshold", "boundary"]) {
+  $(id).addEventListener("change", () => {
+    refreshOptions();
+    layoutCaptions();
+  });
+}
 $("token-use").addEventListener("click", () => {
   token = $("token").value.trim();
   sessionStorage.setItem("ptsil_token", token);
@@ -569,23 +742,85 @@ window.ptsilViewer = {
       points: cloud ? cloud.n : 0,
       eye: eye(),
       fps,
+      drawn,
+      frameMsP50: frameMs.percentile(0.5),
+      frameMsP99: frameMs.percentile(0.99),
       streams: views.map((v) => ({
         method: v.method === Method.SGS ? "sgs" : "threshold",
         open: v.stream.open,
         inFlight: !!v.stream.inFlight,
         answeredEye: v.stream.answeredEye,
         answeredSeq: v.stream.answeredSeq,
-        ids: Array.from(v.stream.ids).sort((a, b) => a - b),
+        ids: v.stream.ids.sorted(),
         arcs: v.stream.arcs.size,
         size: v.stream.size,
         coalesced: v.stream.coalesced,
-        latencyP50: percentile(v.stream.latencies, 0.5),
-        latencyP99: percentile(v.stream.latencies, 0.99),
+        latencyP50: v.stream.latencies.percentile(0.5),
+        latencyP99: v.stream.latencies.percentile(0.99),
         latencies: v.stream.latencies.length,
+        applyMsP50: v.stream.applyMs.percentile(0.5),
+        applyMsP99: v.stream.applyMs.percentile(0.99),
         closed: v.stream.closed,
         error: v.stream.error,
       })),
     };
+  },
+  /// Orbits the camera about the vertical through the target by `degrees` per frame for
+  /// `seconds`, as fast as the page draws; resolves to {frames, seconds, fps} and the page's
+  /// own time per frame (frameMsP50, frameMsP99) over those frames.
+  spin(seconds, degrees = 0.5) {
+    return new Promise((resolve) => {
+      frameMs.values.length = 0;
+      const t0 = performance.now();
+      let count = 0;
+      spin = {
+        step(now) {
+          if (now - t0 >= seconds * 1000) {
+            spin = null;
+            const own = new Samples();
+            own.values = frameMs.values.slice();
+            resolve({ frames: count, seconds: (now - t0) / 1000, fps: (count * 1000) / (now - t0),
+                      frameMsP50: own.percentile(0.5), frameMsP99: own.percentile(0.99) });
+            return;
+          }
+          const a = (degrees * Math.PI) / 180, t = controls.target, p = camera.position;
+          const x = p.x - t.x, y = p.y - t.y;
+          p.x = t.x + x * Math.cos(a) - y * Math.sin(a);
+          p.y = t.y + x * Math.sin(a) + y * Math.cos(a);
+          camera.lookAt(t);
+          controls.update();
+          needsRender = true;
+          count += 1;
+        },
+      };
+    });
+  },
+  /// Where a frame's time goes: draws `count` frames back to back, each followed by a one-pixel
+  /// readPixels (which waits until the GL has drawn the frame: gl.finish() does not, in
+  /// Chromium), and returns the median ms of the draw calls (the page's CPU) and of the wait (the
+  /// GL's rasterisation), with the splats on and off.
+  profile(count = 20) {
+    const gl = renderer.getContext();
+    const pixel = new Uint8Array(4);
+    const run = () => {
+      const submit = [], wait = [];
+      for (let i = 0; i < count; ++i) {
+        const t0 = performance.now();
+        draw();
+        const t1 = performance.now();
+        gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
+        submit.push(t1 - t0);
+        wait.push(performance.now() - t1);
+      }
+      return { drawMs: percentile(submit, 0.5), glMs: percentile(wait, 0.5) };
+    };
+    const withSplats = run();
+    const shown = layers.points.visible;
+    layers.points.visible = false;
+    const withoutSplats = run();
+    layers.points.visible = shown;
+    needsRender = true;
+    return { withSplats, withoutSplats };
   },
   /// True when every stream has answered the camera's current eye.
   settled() {
@@ -604,6 +839,15 @@ window.ptsilViewer = {
       v.set(cloud.xyz[3 * id], cloud.xyz[3 * id + 1], cloud.xyz[3 * id + 2]).project(camera);
       return [r.x + ((v.x + 1) / 2) * r.w, ((1 - v.y) / 2) * r.h];
     });
+  },
+  /// The WebGL context: its version and renderer (e.g. ANGLE on SwiftShader).
+  gl() {
+    const gl = renderer.getContext();
+    const info = gl.getExtension("WEBGL_debug_renderer_info");
+    return {
+      version: gl.getParameter(gl.VERSION),
+      renderer: gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER),
+    };
   },
   setCompare,
   choose,

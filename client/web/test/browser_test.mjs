@@ -3,10 +3,13 @@
 // (tests/browser/viewer_browser_test.cc) to check against GetSilhouette:
 //   view METHOD ex ey ez id id ...      after each scripted orbit step, once the page settled
 //   screenshot HITS SAMPLED DARK_FRACTION
+//   idle FRAMES DRAWN                   frames drawn in a second without input, and before it
 //   close CASE CODE REASON              the WebSocket's error cases
-//   measure KEY VALUE                   fps while orbiting, the page's delta latency p50/p99
+//   measure KEY VALUE                   fps while orbiting, the page's own time per frame and
+//                                       per delta, where a frame's time goes, delta latency
 // node browser_test.mjs --url URL --out FILE --client BIN --grpc HOST:PORT [--views 32]
 //   [--screenshot FILE.png] [--delete DATASET] [--measure-seconds 5]
+//   [--gl "FLAG ..."]              Chromium's GL flags (default: ANGLE on SwiftShader)
 import { execFileSync } from "node:child_process";
 import { mkdtempSync, readFileSync, rmSync, writeFileSync, appendFileSync } from "node:fs";
 import { tmpdir } from "node:os";
@@ -27,6 +30,10 @@ const viewCount = parseInt(option("--views", "32"), 10);
 const screenshot = option("--screenshot", join(tmpdir(), "ptsil-viewer.png"));
 const deleted = option("--delete", "");
 const measureSeconds = parseFloat(option("--measure-seconds", "5"));
+// WebGL without a GPU: ANGLE on SwiftShader, the GPU process and its compositor kept (no
+// --disable-gpu, which composites in software and reads every WebGL frame back).
+const glFlags = option("--gl", "--use-gl=angle --use-angle=swiftshader --enable-unsafe-swiftshader " +
+                              "--ignore-gpu-blocklist --enable-gpu-rasterization").split(" ").filter((f) => f);
 writeFileSync(out, "");
 const emit = (line) => appendFileSync(out, line + "\n");
 
@@ -36,10 +43,9 @@ const context = await chromium.launchPersistentContext(profile, {
   headless: true,
   viewport: { width: 900, height: 600 },
   args: [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+    "--headless", "--no-sandbox", "--disable-quic", "--no-first-run",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
-    // WebGL without a GPU: SwiftShader through ANGLE.
-    "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+    ...glFlags,
   ],
 });
 const deadline = setTimeout(() => {
@@ -118,6 +124,12 @@ try {
   for (let y = 0; y < png.height; ++y) for (let x = 0; x < png.width; ++x) darkCount += dark(x, y);
   emit(`screenshot ${hits} ${inside} ${(darkCount / (png.width * png.height)).toFixed(5)}`);
 
+  // Nothing changes, nothing is drawn: no frame in a second without input or deltas.
+  const idle0 = (await page.evaluate(() => window.ptsilViewer.state())).drawn;
+  await page.waitForTimeout(1000);
+  const idle1 = (await page.evaluate(() => window.ptsilViewer.state())).drawn;
+  emit(`idle ${idle1 - idle0} ${idle0}`);
+
   // Measured: a continuous orbit, the pointer dragged 3 px per event, as fast as the page takes
   // the events, for measureSeconds; fps is the page's own count of frames rendered per second.
   const before = await page.evaluate(() => window.ptsilViewer.state().streams[0].latencies);
@@ -143,6 +155,27 @@ try {
   emit(`measure latency_p99_ms ${m.streams[0].latencyP99.toFixed(2)}`);
   emit(`measure deltas ${m.streams[0].latencies - before}`);
   emit(`measure points ${m.points}`);
+  emit(`measure drag_frame_ms_p50 ${m.frameMsP50.toFixed(2)}`);
+  emit(`measure drag_frame_ms_p99 ${m.frameMsP99.toFixed(2)}`);
+
+  // Measured: the page orbiting on its own (0.5° per frame, as fast as it draws, views sent and
+  // deltas applied as when dragged), its own CPU time per frame and per delta, and where a
+  // frame's time goes: the draw calls against the GL's work, with and without the 10^5 splats.
+  const spun = await page.evaluate((s) => window.ptsilViewer.spin(s), measureSeconds);
+  await settled();
+  const after = await page.evaluate(() => window.ptsilViewer.state());
+  emit(`measure spin_fps ${spun.fps.toFixed(1)}`);
+  emit(`measure spin_frames ${spun.frames}`);
+  emit(`measure spin_frame_ms_p50 ${spun.frameMsP50.toFixed(2)}`);
+  emit(`measure spin_frame_ms_p99 ${spun.frameMsP99.toFixed(2)}`);
+  emit(`measure delta_apply_ms_p50 ${after.streams[0].applyMsP50.toFixed(3)}`);
+  emit(`measure delta_apply_ms_p99 ${after.streams[0].applyMsP99.toFixed(3)}`);
+  const prof = await page.evaluate(() => window.ptsilViewer.profile(20));
+  emit(`measure draw_ms ${prof.withSplats.drawMs.toFixed(2)}`);
+  emit(`measure gl_ms ${prof.withSplats.glMs.toFixed(2)}`);
+  emit(`measure draw_ms_without_splats ${prof.withoutSplats.drawMs.toFixed(2)}`);
+  emit(`measure gl_ms_without_splats ${prof.withoutSplats.glMs.toFixed(2)}`);
+  emit(`measure gl ${JSON.stringify(await page.evaluate(() => window.ptsilViewer.gl()))}`);
 
   // The WebSocket's error cases, from the page's own WebSocket API.
   const closeOf = (path, send, afterFirst) => page.evaluate(([path, send, afterFirst]) =>
