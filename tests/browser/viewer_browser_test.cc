@@ -1,6 +1,7 @@
 // The viewer in a real browser (label `browser`): a server on 127.0.0.1 with the 10^5-point demo
 // and the web endpoint, client/web/test/browser_test.mjs driving Debian's headless Chromium
-// through playwright-core, and this test checking what the page held against GetSilhouette.
+// through playwright-core, and this test checking what the page held against GetSilhouette and
+// what it drew against the geometry.
 
 #include <signal.h>
 #include <sys/prctl.h>
@@ -79,7 +80,7 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
   std::vector<PageView> views;
   std::map<std::string, std::string> closes, measures;
   long idle_frames = -1, frames_before_idle = 0;
-  long hits = 0, sampled = 0;
+  long hits = 0, sampled = 0, clean = -1, tested = 0, visible = 0, hidden = 0, grazing = 0;
   double dark = 1;
   bool done = false;
   std::istringstream lines(Slurp(out));
@@ -92,10 +93,13 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
       in >> v.method >> v.eye.x() >> v.eye.y() >> v.eye.z();
       for (PointId id; in >> id;) v.ids.push_back(id);
       views.push_back(std::move(v));
-    } else if (kind == "idle") {
-      in >> idle_frames >> frames_before_idle;
     } else if (kind == "screenshot") {
       in >> hits >> sampled >> dark;
+    } else if (kind == "idle") {
+      in >> idle_frames >> frames_before_idle;
+    } else if (kind == "occluded") {
+      in >> clean >> tested >> visible >> hidden >> grazing;
+
     } else if (kind == "close") {
       std::string which, rest;
       in >> which;
@@ -138,11 +142,17 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
     previous = views[i].eye;
   }
 
-  // The silhouette is drawn: nearly every sampled silhouette point has dark ink within 2 px,
-  // while most of the picture is not dark.
-  ASSERT_GT(sampled, 100);
+  // The silhouette is drawn where the surface does not hide it: nearly every silhouette point
+  // the geometry says is visible has dark ink within 2 px, while most of the picture is not
+  // dark; and none of those it hides (behind the surface by more than 10 spacings) leaves ink
+  // at its pixel.
+  ASSERT_GT(sampled, 100) << visible << " visible, " << hidden << " hidden, " << grazing
+                          << " grazing";
   EXPECT_GE(static_cast<double>(hits) / sampled, 0.9) << hits << " of " << sampled;
   EXPECT_LT(dark, 0.2);
+  ASSERT_GE(tested, 20) << "hidden silhouette points to test: " << hidden << " hidden, " << tested
+                        << " away from visible ink";
+  EXPECT_EQ(clean, tested) << "hidden silhouette points drawn through the surface";
 
   // The page draws only when something changed: no frame for a second once settled.
   EXPECT_GT(frames_before_idle, 33);
@@ -167,7 +177,9 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
             << measures["delta_apply_ms_p50"] << " ms, p99 " << measures["delta_apply_ms_p99"]
             << " ms\n  one frame: draw calls " << measures["draw_ms"] << " ms, then the GL "
             << measures["gl_ms"] << " ms; without the splats " << measures["draw_ms_without_splats"]
-            << " + " << measures["gl_ms_without_splats"] << " ms; screenshot " << shot << "\n";
+            << " + " << measures["gl_ms_without_splats"] << " ms\n  silhouette points: " << visible
+            << " visible, " << hidden << " hidden, " << grazing << " grazing; screenshot " << shot
+            << "\n";
 }
 
 }  // namespace

@@ -296,7 +296,10 @@ function percentile(values, f) {
 
 // ---------------------------------------------------------------------------------------------
 // Drawing: round splats sized in world units (about the point spacing), shaded by the unoriented
-// normal; silhouette points and arcs on top, in dark ink.
+// normal, writing depth; then silhouette points and arcs in dark ink, depth-tested against the
+// splats after a lift of a few spacings toward the eye (`lift`), so the parts of the silhouette
+// behind the surface stay hidden while those on the rim, where the splats beside them lie a
+// little nearer, are drawn. (polygonOffset does not apply to points and lines, hence the lift.)
 
 const canvas = $("view");
 const renderer = new THREE.WebGLRenderer({ canvas, antialias: false, powerPreference: "high-performance" });
@@ -316,6 +319,9 @@ function rawColor(hex) {
                                   (hex & 255) / 255, THREE.LinearSRGBColorSpace);
 }
 
+// The lift of the ink layers toward the eye, in point spacings.
+const LIFT_SPACINGS = 3;
+
 function splatMaterial(color, sizeFactor, shaded, ink) {
   return new THREE.ShaderMaterial({
     uniforms: {
@@ -323,12 +329,14 @@ function splatMaterial(color, sizeFactor, shaded, ink) {
       size: { value: 1 },
       scale: { value: 1 },
       sizeFactor: { value: sizeFactor },
+      lift: { value: 0 },
     },
     vertexShader: `
-      uniform float size; uniform float scale; uniform float sizeFactor;
+      uniform float size; uniform float scale; uniform float sizeFactor; uniform float lift;
       varying float vShade;
       void main() {
         vec4 mv = modelViewMatrix * vec4(position, 1.0);
+        mv.xyz += normalize(-mv.xyz) * lift;
         gl_Position = projectionMatrix * mv;
         gl_PointSize = max(${ink ? "2.5" : "1.0"}, sizeFactor * size * scale / -mv.z);
         vec3 n = normalMatrix * normal;
@@ -343,8 +351,23 @@ function splatMaterial(color, sizeFactor, shaded, ink) {
         if (dot(c, c) > 1.0) discard;
         gl_FragColor = vec4(color * vShade, 1.0);
       }`,
-    depthTest: !ink,
     depthWrite: !ink,
+  });
+}
+
+// Consensus arcs: line segments in ink, lifted like the silhouette points.
+function arcMaterial() {
+  return new THREE.ShaderMaterial({
+    uniforms: { lift: { value: 0 } },
+    vertexShader: `
+      uniform float lift;
+      void main() {
+        vec4 mv = modelViewMatrix * vec4(position, 1.0);
+        mv.xyz += normalize(-mv.xyz) * lift;
+        gl_Position = projectionMatrix * mv;
+      }`,
+    fragmentShader: `void main() { gl_FragColor = vec4(0.0, 0.0, 0.0, 1.0); }`,
+    depthWrite: false,
   });
 }
 
@@ -381,8 +404,7 @@ function makeView(index, method) {
   sil.renderOrder = 2;
   const lineGeometry = new THREE.BufferGeometry();
   lineGeometry.setAttribute("position", cloud.geometry.getAttribute("position"));
-  const arcs = new THREE.LineSegments(
-      lineGeometry, new THREE.LineBasicMaterial({ color: 0x000000, depthTest: false }));
+  const arcs = new THREE.LineSegments(lineGeometry, arcMaterial());
   arcs.renderOrder = 3;
   scene.add(sil, arcs);
   layers[`sil${index}`] = sil;
@@ -585,10 +607,11 @@ function draw() {
   const scale = (window.innerHeight * 0.5) / Math.tan((camera.fov * Math.PI) / 360);
   for (const obj of Object.values(layers)) {
     const u = obj.material.uniforms;
-    if (u) {
+    if (u.size) {
       u.size.value = cloud.spacing;
       u.scale.value = scale * renderer.getPixelRatio();
     }
+    if (obj.renderOrder >= 2) u.lift.value = LIFT_SPACINGS * cloud.spacing;
   }
   const silhouettes = $("layer-silhouette").checked, arcs = $("layer-arcs").checked;
   renderer.setScissorTest(true);

@@ -2,7 +2,8 @@
 // a running ptsil-server, and writes what the page held to --out for the C++ test
 // (tests/browser/viewer_browser_test.cc) to check against GetSilhouette:
 //   view METHOD ex ey ez id id ...      after each scripted orbit step, once the page settled
-//   screenshot HITS SAMPLED DARK_FRACTION
+//   screenshot HITS SAMPLED DARK_FRACTION   visible silhouette points with ink within 2 px
+//   occluded CLEAN TESTED VISIBLE HIDDEN GRAZING   hidden ones with no ink at their pixel
 //   idle FRAMES DRAWN                   frames drawn in a second without input, and before it
 //   close CASE CODE REASON              the WebSocket's error cases
 //   measure KEY VALUE                   fps while orbiting, the page's own time per frame and
@@ -10,6 +11,7 @@
 // node browser_test.mjs --url URL --out FILE --client BIN --grpc HOST:PORT [--views 32]
 //   [--screenshot FILE.png] [--delete DATASET] [--measure-seconds 5]
 //   [--gl "FLAG ..."]              Chromium's GL flags (default: ANGLE on SwiftShader)
+// PTSIL_DEBUG=1 prints each hidden silhouette point found with ink at its pixel.
 import { execFileSync } from "node:child_process";
 import { mkdtempSync, readFileSync, rmSync, writeFileSync, appendFileSync } from "node:fs";
 import { tmpdir } from "node:os";
@@ -36,6 +38,50 @@ const glFlags = option("--gl", "--use-gl=angle --use-angle=swiftshader --enable-
                               "--ignore-gpu-blocklist --enable-gpu-rasterization").split(" ").filter((f) => f);
 writeFileSync(out, "");
 const emit = (line) => appendFileSync(out, line + "\n");
+
+// GET /v1/datasets/NAME/points (layout in the README): the xyz and normal of every point.
+async function fetchPoints(href) {
+  const buf = await (await fetch(href)).arrayBuffer();
+  const n = new DataView(buf).getUint32(8, true);
+  return { n, xyz: new Float32Array(buf, 16, 3 * n), normal: new Float32Array(buf, 16 + 12 * n, 3 * n) };
+}
+
+// The median distance to the nearest other point over 200 points spread over the ids.
+function medianSpacing(cloud) {
+  const { n, xyz } = cloud;
+  const d = [];
+  for (let s = 0; s < 200; ++s) {
+    const i = Math.floor((s * n) / 200);
+    let best = Infinity;
+    for (let j = 0; j < n; ++j) {
+      if (j === i) continue;
+      const dx = xyz[3 * j] - xyz[3 * i], dy = xyz[3 * j + 1] - xyz[3 * i + 1];
+      const dz = xyz[3 * j + 2] - xyz[3 * i + 2];
+      best = Math.min(best, dx * dx + dy * dy + dz * dz);
+    }
+    d.push(Math.sqrt(best));
+  }
+  return d.sort((a, b) => a - b)[100];
+}
+
+// "hidden", "visible" or "grazing" (see above): point `id` seen from `eye`.
+function occlusion(cloud, eye, id, spacing) {
+  const { n, xyz, normal } = cloud;
+  const dx = xyz[3 * id] - eye[0], dy = xyz[3 * id + 1] - eye[1], dz = xyz[3 * id + 2] - eye[2];
+  const len = Math.hypot(dx, dy, dz), ux = dx / len, uy = dy / len, uz = dz / len;
+  const before = len - 10 * spacing;
+  let near = 0, close = 0;
+  for (let j = 0; j < n; ++j) {
+    const qx = xyz[3 * j] - eye[0], qy = xyz[3 * j + 1] - eye[1], qz = xyz[3 * j + 2] - eye[2];
+    const t = qx * ux + qy * uy + qz * uz;
+    if (t <= 0 || t >= before) continue;
+    const r2 = qx * qx + qy * qy + qz * qz - t * t;
+    const across = Math.abs(normal[3 * j] * ux + normal[3 * j + 1] * uy + normal[3 * j + 2] * uz);
+    if (r2 < spacing * spacing && across >= 0.3) ++near;
+    if (r2 < 2.25 * spacing * spacing) ++close;
+  }
+  return near >= 3 ? "hidden" : close === 0 ? "visible" : "grazing";
+}
 
 const profile = mkdtempSync(join(tmpdir(), "ptsil-chromium-"));
 const context = await chromium.launchPersistentContext(profile, {
@@ -95,8 +141,7 @@ try {
   await page.waitForTimeout(100);
   const state = await page.evaluate(() => window.ptsilViewer.state());
   const ids = state.streams[0].ids;
-  const sample = ids.filter((_, k) => k % Math.max(1, Math.floor(ids.length / 400)) === 0);
-  const projected = await page.evaluate((s) => window.ptsilViewer.project(s), sample);
+  const projected = await page.evaluate((s) => window.ptsilViewer.project(s), ids);
   await page.screenshot({ path: screenshot });
   await page.evaluate(() => {
     for (const id of ["bar", "overlay", "caption0", "caption1"]) {
@@ -109,20 +154,53 @@ try {
     const o = 4 * (y * png.width + x);
     return png.data[o] < 90 && png.data[o + 1] < 90 && png.data[o + 2] < 90;
   };
-  let hits = 0, inside = 0;
-  for (const [px, py] of projected) {
+  const inkWithin = (px, py, r) => {
     const x = Math.round(px), y = Math.round(py);
-    if (x < 3 || y < 3 || x >= png.width - 3 || y >= png.height - 3) continue;
-    ++inside;
-    let found = false;
-    for (let oy = -2; oy <= 2 && !found; ++oy) {
-      for (let ox = -2; ox <= 2 && !found; ++ox) found = dark(x + ox, y + oy);
+    for (let oy = -r; oy <= r; ++oy) {
+      for (let ox = -r; ox <= r; ++ox) if (dark(x + ox, y + oy)) return true;
     }
-    hits += found;
-  }
+    return false;
+  };
+  const onPicture = ([px, py]) => px >= 3 && py >= 3 && px < png.width - 3 && py < png.height - 3;
+
+  // Which silhouette points the surface hides, from the geometry alone (the points and normals as
+  // the server serves them, the eye the page answered): a point is hidden when the segment from
+  // the eye to it crosses the surface more than 10 spacings before it, i.e. at least 3 points of
+  // the cloud lie within one spacing of the segment there with their normals at least 0.3 along
+  // it (not a face seen edge-on beside the ray); visible when no point lies within 1.5 spacings
+  // there; the others (grazing rims) are left out.
+  const cloud = await fetchPoints(new URL("v1/datasets/demo/points", url).href);
+  const spacing = medianSpacing(cloud);
+  const eyeAt = state.streams[0].answeredEye;
+  const kind = ids.map((id) => occlusion(cloud, eyeAt, id, spacing));
+  let hits = 0, inside = 0;
+  ids.forEach((id, k) => {
+    if (kind[k] !== "visible" || !onPicture(projected[k])) return;
+    ++inside;
+    hits += inkWithin(projected[k][0], projected[k][1], 2);
+  });
+  // A hidden point leaves no ink at its pixel (nor the 8 around it), where no silhouette point
+  // that is not hidden lies within 6 px (its ink may be there, rightly).
+  const shown = projected.filter((_, k) => kind[k] !== "hidden");
+  let clean = 0, tested = 0;
+  ids.forEach((id, k) => {
+    if (kind[k] !== "hidden" || !onPicture(projected[k])) return;
+    const [px, py] = projected[k];
+    if (shown.some(([qx, qy]) => (qx - px) ** 2 + (qy - py) ** 2 < 36)) return;
+    ++tested;
+    const ok = !inkWithin(px, py, 1);
+    clean += ok;
+    if (!ok && process.env.PTSIL_DEBUG) {
+      const o = 4 * (Math.round(py) * png.width + Math.round(px));
+      const dmin = Math.min(...shown.map(([qx, qy]) => Math.hypot(qx - px, qy - py)));
+      console.log(`ink at hidden ${id}: ${px.toFixed(1)} ${py.toFixed(1)} rgb ${png.data[o]} ${png.data[o + 1]} ${png.data[o + 2]} nearest shown ${dmin.toFixed(1)} px`);
+    }
+  });
   let darkCount = 0;
   for (let y = 0; y < png.height; ++y) for (let x = 0; x < png.width; ++x) darkCount += dark(x, y);
   emit(`screenshot ${hits} ${inside} ${(darkCount / (png.width * png.height)).toFixed(5)}`);
+  const count = (what) => kind.filter((k) => k === what).length;
+  emit(`occluded ${clean} ${tested} ${count("visible")} ${count("hidden")} ${count("grazing")}`);
 
   // Nothing changes, nothing is drawn: no frame in a second without input or deltas.
   const idle0 = (await page.evaluate(() => window.ptsilViewer.state())).drawn;
