@@ -16,7 +16,7 @@ std::uint64_t DefaultMemoryBudget() {
 MemoryBudget::MemoryBudget(std::uint64_t limit, std::function<std::uint64_t()> resident)
     : limit_(limit), resident_(std::move(resident)) {}
 
-grpc::Status MemoryBudget::Reserve(std::uint64_t bytes) {
+grpc::Status MemoryBudget::Reserve(std::uint64_t bytes, const std::string& what) {
   if (limit_ == 0) return grpc::Status::OK;
   // The datasets' share is read outside the lock (it takes theirs); a race can only let two
   // chunks through that together pass the budget by less than a chunk each.
@@ -28,7 +28,7 @@ grpc::Status MemoryBudget::Reserve(std::uint64_t bytes) {
                         "the server's memory budget of " + std::to_string(limit_) +
                             " bytes (--memory-budget) is used: datasets hold " +
                             std::to_string(resident) + ", uploads in flight " +
-                            std::to_string(reserved_) + ", this chunk needs " +
+                            std::to_string(reserved_) + ", " + what + " needs " +
                             std::to_string(bytes));
   }
   reserved_ += bytes;

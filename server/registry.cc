@@ -17,6 +17,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "memory_budget.h"
 #include "ptsil/error.h"
 #include "ptsil/knn.h"
 #include "ptsil/snapshot.h"
@@ -160,6 +161,7 @@ void Dataset::SetReady(std::shared_ptr<const SilhouetteEngine> engine, const Umb
     status_.bounds = ComputeBounds(engine->points());
     status_.preprocess_seconds = seconds;
     status_.resident_bytes = ResidentBytes(*engine);
+    status_.preprocess_bytes = 0;
     status_.progress = 1;
     status_.state = DatasetState::kReady;
     engine_ = std::move(engine);
@@ -173,6 +175,7 @@ void Dataset::SetFailed(const std::string& reason) {
     status_.state = DatasetState::kFailed;
     status_.failure_reason = reason;
     status_.resident_bytes = 0;
+    status_.preprocess_bytes = 0;
     engine_.reset();
   }
   Notify();
@@ -409,6 +412,7 @@ void Registry::CommitIngest(const std::shared_ptr<Dataset>& dataset, Points poin
     s.points = n;
     s.bounds = bounds;
     s.resident_bytes = n * sizeof(Eigen::Vector3d);
+    s.preprocess_bytes = PreprocessReserve(n);  // checked by the upload (see MemoryBudget)
   });
   auto held = std::make_shared<Points>(std::move(points));
   auto job = [this, dataset, held, done] {
@@ -457,6 +461,16 @@ struct ReturnFreedMemory {
 
 void Registry::Preprocess(const std::shared_ptr<Dataset>& dataset, Points points, bool persist) {
   const ReturnFreedMemory trim_at_exit;
+  // Preprocessing's transient memory counts against the budget while it runs (an upload
+  // reserved it already; stored datasets and the demo take it here), and is given back after.
+  struct Reservation {
+    const std::shared_ptr<Dataset>& dataset;
+    ~Reservation() {
+      dataset->Update([](DatasetStatus& s) { s.preprocess_bytes = 0; }, false);
+    }
+  } reservation{dataset};
+  const std::size_t reserve = PreprocessReserve(points.size());
+  dataset->Update([reserve](DatasetStatus& s) { s.preprocess_bytes = reserve; }, false);
   if (dataset->cancelled()) {
     if (Registered(dataset)) dataset->Update([](DatasetStatus& s) { s.suspended = true; });
     return;
@@ -555,7 +569,10 @@ std::vector<std::shared_ptr<Dataset>> Registry::List() const {
 
 std::uint64_t Registry::ResidentBytes() const {
   std::uint64_t sum = 0;
-  for (const auto& d : List()) sum += d->status().resident_bytes;
+  for (const auto& d : List()) {
+    const DatasetStatus s = d->status();
+    sum += s.resident_bytes + s.preprocess_bytes;
+  }
   return sum;
 }
 

@@ -39,6 +39,7 @@ struct DatasetStatus {
   UmbrellaStats stats;  // filled when READY
   double preprocess_seconds = 0;
   std::size_t resident_bytes = 0;
+  std::size_t preprocess_bytes = 0;  // transient memory held for preprocessing (PreprocessReserve)
   Bounds bounds;
 };
 
@@ -131,7 +132,8 @@ class Registry {
   std::shared_ptr<Dataset> Get(const std::string& name) const;
   /// Every dataset, sorted by name.
   std::vector<std::shared_ptr<Dataset>> List() const;
-  /// The bytes every dataset holds in memory (DatasetStatus::resident_bytes summed).
+  /// The bytes every dataset holds in memory (DatasetStatus::resident_bytes summed) plus what
+  /// preprocessing reserves for its transient memory while it runs (preprocess_bytes).
   std::uint64_t ResidentBytes() const;
   /// Removes a dataset from disk, then from memory, cancelling its preprocessing. Throws
   /// kNotFound, or StatusError (see FileError) if its snapshot cannot be removed: the dataset is

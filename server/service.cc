@@ -119,6 +119,18 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
       return;
     }
     const std::size_t n = points.size();
+    // Preprocessing needs transient memory beyond the points (kNN graph, umbrella passes, the
+    // index build): reserved now, before the upload is acknowledged, and held by the dataset
+    // until its preprocessing ends. Too little room fails the upload rather than queueing it.
+    const std::uint64_t transient = PreprocessReserve(n);
+    const grpc::Status room = service_->memory().Reserve(
+        transient, "preprocessing its " + std::to_string(n) + " points (" +
+                       std::to_string(kPreprocessBytesPerPoint) + " bytes per point)");
+    if (!room.ok()) {
+      Fail(room);
+      return;
+    }
+    reserved_ += transient;
     committed_ = true;
     service_->ForgetUpload(this);  // complete: storing it may take long, that is not idling
     const std::uint64_t bytes = n * 3 * sizeof(double);
