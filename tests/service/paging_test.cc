@@ -1,15 +1,52 @@
 // GetSilhouette answers in pages, through the real ptsil-server binary on 127.0.0.1 with a small
 // page size (--silhouette-page 1000): a plain gRPC stub with the default 4 MiB receive limit
 // follows `more` from page to page, and the joined pages are exactly the silhouette and arcs a
-// local engine computes; the ptsil client does the same in one call.
+// local engine computes; the ptsil client does the same in one call, and so does the ptsil-client
+// binary. At the default page size, an answer of over 1.4·10^6 ids (over 4 MiB whole) arrives in
+// pages a default client accepts, joined by the library, equal to the points' brute force.
+
+#include <fstream>
+#include <sstream>
 
 #include <grpcpp/grpcpp.h>
+
+#include "ptsil/threshold.h"
 
 #include "process_util.h"
 #include "service_test_util.h"
 
 namespace ptsil::testing {
 namespace {
+
+v1::Vec3 ToVec3(const Eigen::Vector3d& e) {
+  v1::Vec3 v;
+  v.set_x(e.x());
+  v.set_y(e.y());
+  v.set_z(e.z());
+  return v;
+}
+
+// The silhouette arcs (black edges) of a `ptsil-client export --lines FILE.ply`, sorted.
+std::vector<Arc> SilhouetteEdges(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::size_t vertices = 0;
+  while (std::getline(in, line) && line != "end_header") {
+    std::istringstream words(line);
+    std::string a, b;
+    words >> a >> b;
+    if (a == "element" && b == "vertex") words >> vertices;
+  }
+  for (std::size_t i = 0; i < vertices; ++i) std::getline(in, line);
+  std::vector<Arc> arcs;
+  PointId p = 0, q = 0;
+  int r = 0, g = 0, b = 0;
+  while (in >> p >> q >> r >> g >> b) {
+    if (r == 0 && g == 0 && b == 0) arcs.push_back({std::min(p, q), std::max(p, q)});
+  }
+  std::sort(arcs.begin(), arcs.end());
+  return arcs;
+}
 
 TEST(PagingTest, PagesJoinIntoTheWholeSilhouetteAndArcs) {
   TempDir dir("paging");
@@ -31,13 +68,7 @@ TEST(PagingTest, PagesJoinIntoTheWholeSilhouetteAndArcs) {
       grpc::CreateChannel(server.target(), grpc::InsecureChannelCredentials()));
   v1::GetSilhouetteRequest request;
   request.set_dataset("sphere");
-  *request.mutable_eye() = [&] {
-    v1::Vec3 v;
-    v.set_x(eye.x());
-    v.set_y(eye.y());
-    v.set_z(eye.z());
-    return v;
-  }();
+  *request.mutable_eye() = ToVec3(eye);
   request.set_method(v1::METHOD_THRESHOLD);
   request.set_threshold(0.9);
   request.set_arcs(true);
@@ -99,6 +130,84 @@ TEST(PagingTest, PagesJoinIntoTheWholeSilhouetteAndArcs) {
   std::vector<Arc> lib_arcs;
   EXPECT_EQ(client.GetSilhouette("sphere", eye, options, &lib_arcs), ids);
   EXPECT_EQ(lib_arcs, arcs);
+
+  // So does the CLI: `export --lines --view` writes the SGS consensus arcs, here on a server that
+  // pages them 50 at a time, equal to those of the brute-force silhouette.
+  const std::vector<PointId> sgs = truth->BruteForce(eye);
+  const std::vector<Arc> sgs_arcs = truth->ConsensusArcs(sgs, eye, BoundaryMode::kNone);
+  ASSERT_GT(sgs_arcs.size(), 200u) << "several pages of arcs";
+  ServerProcess small_pages(dir.path() + "/data2", dir.path() + "/server2.log",
+                            {"--silhouette-page", "100"});
+  ASSERT_GT(small_pages.port, 0) << Slurp(small_pages.log);
+  Client client2(small_pages.target());
+  IngestReady(client2, "sphere", points);
+  const std::string lines = dir.path() + "/lines.ply";
+  const CliRun run = RunClientBinary(
+      small_pages.target(), "export sphere --lines " + lines + " --view \"2.5 1 0.5\"", dir.path());
+  ASSERT_EQ(run.status, 0) << run.err;
+  EXPECT_NE(run.out.find("(" + std::to_string(sgs_arcs.size()) + " silhouette"), std::string::npos)
+      << run.out;
+  EXPECT_EQ(SilhouetteEdges(lines), sgs_arcs);
+}
+
+// The default page size on an answer a default client could not take whole: the normal
+// thresholding band of a 1.5·10^6-point sphere holds over 1.4·10^6 ids, over 4 MiB of varints.
+// A plain stub (default 4 MiB receive limit) gets it in pages under that limit; the pages join
+// into exactly the points whose exported normals pass IsThresholdSilhouette; the library joins
+// them too.
+TEST(PagingTest, DefaultPagesKeepALargeAnswerUnderTheDefaultClientLimit) {
+  TempDir dir("paging-large");
+  ServerProcess server(dir.path() + "/data", dir.path() + "/server.log");
+  ASSERT_GT(server.port, 0) << Slurp(server.log);
+  const Points points = FibonacciSphere(1500000);
+  Client client(server.target());
+  IngestReady(client, "big", points);
+  const Eigen::Vector3d eye(30, 10, 5);
+  const double t = 0.99;
+
+  // The truth, point by point, from the exported normals.
+  const ExportedDataset exported = client.Export("big", false);
+  ASSERT_EQ(exported.points.size(), points.size());
+  std::vector<PointId> truth;
+  for (PointId i = 0; i < points.size(); ++i) {
+    if (exported.umbrellas.umbrella_count[i] > 0 &&
+        IsThresholdSilhouette(points[i], exported.umbrellas.normals[i], eye, t)) {
+      truth.push_back(i);
+    }
+  }
+  ASSERT_GT(truth.size(), 1400000u);
+
+  auto stub = v1::Silhouettes::NewStub(
+      grpc::CreateChannel(server.target(), grpc::InsecureChannelCredentials()));
+  v1::GetSilhouetteRequest request;
+  request.set_dataset("big");
+  *request.mutable_eye() = ToVec3(eye);
+  request.set_method(v1::METHOD_THRESHOLD);
+  request.set_threshold(t);
+  std::vector<PointId> got;
+  std::size_t pages = 0, whole_bytes = 0;
+  for (bool more = true; more; ++pages) {
+    ASSERT_LT(pages, 10u);
+    request.set_ids_offset(static_cast<std::uint32_t>(got.size()));
+    grpc::ClientContext context;
+    v1::GetSilhouetteResponse page;
+    const grpc::Status status = stub->GetSilhouette(&context, request, &page);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+    EXPECT_LE(page.silhouette_size(), 400000);
+    EXPECT_LT(page.ByteSizeLong(), 4u << 20);
+    EXPECT_EQ(page.total_ids(), truth.size());
+    whole_bytes += page.ByteSizeLong();
+    got.insert(got.end(), page.silhouette().begin(), page.silhouette().end());
+    more = page.more();
+  }
+  EXPECT_EQ(pages, (truth.size() + 399999) / 400000);
+  EXPECT_GT(whole_bytes, std::size_t{4} << 20) << "one answer would pass the default limit";
+  EXPECT_EQ(got, truth);
+
+  ViewOptions options;
+  options.method = SilhouetteMethod::kThreshold;
+  options.threshold = t;
+  EXPECT_EQ(client.GetSilhouette("big", eye, options), truth);
 }
 
 }  // namespace
