@@ -25,6 +25,7 @@ add_library(ptsil_server_lib STATIC
   auth.cc
   ingest_decoder.cc
   call_limits.cc
+  connection_cap.cc
   listen.cc
   memory_budget.cc
   metrics.cc

@@ -31,6 +31,10 @@ struct Limits {
                                          // running, overall
   int max_queued_calls_per_client = 32;  // --max-queued-calls-per-client
   double idle_timeout_s = 300;           // --idle-timeout: a connection without calls is closed
+  int max_connections = 0;               // --max-connections: open gRPC connections, overall;
+                                         // 0 = DefaultMaxConnections() (7/8 of the open-file limit)
+  int max_connections_per_client = 0;    // --max-connections-per-client (by IP address); 0 = half
+                                         // of max_connections
   // --silhouette-page: ids per GetSilhouette answer (and half as many arcs), at most 400000.
   std::uint32_t silhouette_page_ids = 400000;
   // --memory-budget (bytes, 0 = none): resident datasets plus bytes of uploads in flight.

@@ -55,6 +55,10 @@ limits (RESOURCE_EXHAUSTED names the flag; a client is its token, else its IP ad
   --max-queued-calls N           GetSilhouette calls waiting or running (default 256) ...
   --max-queued-calls-per-client N  ... and per client (default 32)
   --idle-timeout S               close connections without calls after S s (default 300)
+  --max-connections N            open gRPC connections (default 7/8 of the open-file limit,
+                                 which is raised to its maximum at start) ...
+  --max-connections-per-client N ... and per client IP address (default half of
+                                 --max-connections); a connection past either is closed at once
   --silhouette-page N            ids per GetSilhouette answer, [1, 400000] (default 400000,
                                  with arcs below a default client's 4 MiB); larger answers page
   --memory-budget BYTES          resident datasets plus bytes of uploads in flight (default 3/4
@@ -169,6 +173,11 @@ int main(int argc, char** argv) {
       options.limits.silhouette_page_ids = static_cast<std::uint32_t>(Number(arg, value(), 1, 4e5));
     } else if (arg == "--memory-budget") {
       options.limits.memory_budget = static_cast<std::uint64_t>(Number(arg, value(), 0, 1e18));
+    } else if (arg == "--max-connections") {
+      options.limits.max_connections = static_cast<int>(Number(arg, value(), 1, 1 << 30));
+    } else if (arg == "--max-connections-per-client") {
+      options.limits.max_connections_per_client =
+          static_cast<int>(Number(arg, value(), 1, 1 << 30));
     } else if (arg == "--idle-timeout") {
       options.limits.idle_timeout_s = Number(arg, value(), 0.1, 86400 * 24);
     } else {

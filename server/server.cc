@@ -10,6 +10,7 @@
 #include <grpcpp/impl/server_builder_plugin.h>
 #include <spdlog/spdlog.h>
 
+#include "connection_cap.h"
 #include "listen.h"
 #include "metrics.h"
 #include "ptsil/error.h"
@@ -130,6 +131,17 @@ void Server::Start() {
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 2);
+  // Connections: at most max_connections open (below the open-file limit) and half of them
+  // from one address, unless set; those past a cap are shut down as they are accepted.
+  const int connections = l.max_connections ? l.max_connections : DefaultMaxConnections();
+  const int per_client =
+      l.max_connections_per_client ? l.max_connections_per_client : std::max(1, connections / 2);
+  builder.SetOption(
+      ConnectionCap::Option(std::make_shared<ConnectionCap>(connections, per_client)));
+  spdlog::info(
+      "connections capped at {} (--max-connections), {} per client address "
+      "(--max-connections-per-client)",
+      connections, per_client);
   builder.SetMaxReceiveMessageSize(static_cast<int>(options_.max_receive_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(options_.max_send_bytes));
   builder.RegisterService(impl_->service.get());

@@ -1,0 +1,175 @@
+// --max-connections and --max-connections-per-client through the real ptsil-server binary on
+// 127.0.0.1. Idle TCP connections come from other loopback addresses (127.0.0.2, ...), which the
+// server sees as other clients than the well-behaved one on 127.0.0.1. Past a cap, a connection is
+// closed as soon as it is accepted; closing held connections makes room again; a client whose
+// connection fits is served within 2 s while the idle ones stay open.
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <thread>
+
+#include <grpcpp/grpcpp.h>
+
+#include "process_util.h"
+#include "service_test_util.h"
+
+namespace ptsil::testing {
+namespace {
+
+// A TCP connection from `source` (a loopback address) to 127.0.0.1:port that sends nothing.
+int ConnectFrom(const std::string& source, int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_CLOEXEC, 0);
+  EXPECT_GE(fd, 0);
+  sockaddr_in from{};
+  from.sin_family = AF_INET;
+  ::inet_pton(AF_INET, source.c_str(), &from.sin_addr);
+  EXPECT_EQ(::bind(fd, reinterpret_cast<sockaddr*>(&from), sizeof from), 0) << errno;
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(static_cast<std::uint16_t>(port));
+  ::inet_pton(AF_INET, "127.0.0.1", &to.sin_addr);
+  EXPECT_EQ(::connect(fd, reinterpret_cast<sockaddr*>(&to), sizeof to), 0) << errno;
+  return fd;
+}
+
+// Whether the server closed `fd` (end-of-file or a reset; it never sends on these).
+bool Closed(int fd) {
+  char c;
+  const ssize_t r = ::recv(fd, &c, 1, MSG_DONTWAIT | MSG_PEEK);
+  return r == 0 || (r < 0 && errno != EAGAIN && errno != EWOULDBLOCK);
+}
+
+// Idle connections from one address: opened, then counted once the server has decided on each.
+class IdleConnections {
+ public:
+  IdleConnections(const std::string& source, int port, int count) {
+    for (int i = 0; i < count; ++i) fds_.push_back(ConnectFrom(source, port));
+  }
+  ~IdleConnections() { CloseFirst(static_cast<int>(fds_.size())); }
+  /// How many are still open once `expected_closed` of them were closed (waiting up to 5 s for
+  /// that), after a further 0.5 s in which no other may close.
+  int Open(int expected_closed) const {
+    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+    while (CountClosed() < expected_closed && std::chrono::steady_clock::now() < deadline) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    return static_cast<int>(fds_.size()) - CountClosed();
+  }
+  /// Closes the first n still-open connections on this side.
+  void CloseFirst(int n) {
+    for (auto it = fds_.begin(); it != fds_.end() && n > 0;) {
+      if (!Closed(*it)) --n;
+      ::close(*it);
+      it = fds_.erase(it);
+    }
+  }
+
+ private:
+  int CountClosed() const {
+    int closed = 0;
+    for (const int fd : fds_) closed += Closed(fd);
+    return closed;
+  }
+  std::vector<int> fds_;
+};
+
+// A stub on a connection of its own (no subchannel shared with other channels).
+std::unique_ptr<v1::Silhouettes::Stub> OwnConnection(const std::string& target) {
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  return v1::Silhouettes::NewStub(
+      grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args));
+}
+
+// One GetSilhouette on a new connection within 2 s: its status, and the ids into *ids.
+grpc::Status Served(const std::string& target, const Eigen::Vector3d& eye,
+                    std::vector<PointId>* ids) {
+  auto stub = OwnConnection(target);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  v1::GetSilhouetteRequest request;
+  request.set_dataset("torus");
+  request.mutable_eye()->set_x(eye.x());
+  request.mutable_eye()->set_y(eye.y());
+  request.mutable_eye()->set_z(eye.z());
+  v1::GetSilhouetteResponse response;
+  const grpc::Status status = stub->GetSilhouette(&context, request, &response);
+  ids->assign(response.silhouette().begin(), response.silhouette().end());
+  return status;
+}
+
+TEST(ConnectionCapTest, ConnectionsPastTheCapsAreClosedAndAnotherClientIsServed) {
+  TempDir dir("connections");
+  ServerProcess server(dir.path() + "/data", dir.path() + "/server.log",
+                       {"--max-connections", "64", "--max-connections-per-client", "24"});
+  ASSERT_GT(server.port, 0) << Slurp(server.log);
+  EXPECT_NE(Slurp(server.log).find("connections capped at 64 (--max-connections), 24 per client"),
+            std::string::npos)
+      << Slurp(server.log);
+  const Points points = SmallTorus();
+  {
+    Client client(server.target());
+    IngestReady(client, "torus", points);
+  }
+  const auto truth = LocalEngine(points);
+  const Eigen::Vector3d eye(3, 1, 1);
+  std::vector<PointId> ids;
+
+  // 100 idle connections from one address: 24 are held, the other 76 are closed at once.
+  IdleConnections flood("127.0.0.2", server.port, 100);
+  EXPECT_EQ(flood.Open(76), 24);
+  // Another client is served on a new connection, within 2 s.
+  const auto t0 = std::chrono::steady_clock::now();
+  const grpc::Status served = Served(server.target(), eye, &ids);
+  EXPECT_TRUE(served.ok()) << served.error_message();
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 2.0);
+  EXPECT_EQ(ids, truth->BruteForce(eye));
+  EXPECT_EQ(flood.Open(76), 24) << "the idle ones stay open meanwhile";
+
+  // Closing held connections makes room for as many: 10 closed, of 12 new ones 10 are held.
+  flood.CloseFirst(10);
+  IdleConnections more("127.0.0.2", server.port, 12);
+  EXPECT_EQ(more.Open(2), 10);
+
+  // The overall cap: 24 more from 127.0.0.3 fit, then of 24 from 127.0.0.4 only those up to 64
+  // (24 + 24 held, the client's connection, if still open, and these).
+  IdleConnections third("127.0.0.3", server.port, 24);
+  EXPECT_EQ(third.Open(0), 24);
+  IdleConnections fourth("127.0.0.4", server.port, 24);
+  const int fourth_open = fourth.Open(24 - 16);
+  EXPECT_GE(fourth_open, 15);
+  EXPECT_LE(fourth_open, 16);
+  // Full: a new connection is refused (UNAVAILABLE), even from 127.0.0.1, and the log says why.
+  EXPECT_EQ(Served(server.target(), eye, &ids).error_code(), grpc::StatusCode::UNAVAILABLE);
+  EXPECT_NE(Slurp(server.log).find("refused: 64 connections open (--max-connections 64)"),
+            std::string::npos)
+      << Slurp(server.log);
+  // Room again once some close.
+  fourth.CloseFirst(fourth_open);
+  const grpc::Status again = Served(server.target(), eye, &ids);
+  EXPECT_TRUE(again.ok()) << again.error_message();
+  EXPECT_EQ(ids, truth->BruteForce(eye));
+}
+
+TEST(ConnectionCapTest, FlagsAreChecked) {
+  TempDir dir("connections-flags");
+  for (const char* flag : {"--max-connections", "--max-connections-per-client"}) {
+    const std::string log = dir.path() + "/bad.log";
+    EXPECT_EQ(WaitExitFor(Spawn({flag, "0", "--data-dir", dir.path() + "/a"}, log), 20), 2);
+    EXPECT_NE(Slurp(log).find(flag), std::string::npos) << Slurp(log);
+  }
+  // The default: 7/8 of the open-file limit, which the server raised to its hard maximum.
+  ServerProcess server(dir.path() + "/b", dir.path() + "/server.log");
+  ASSERT_GT(server.port, 0) << Slurp(server.log);
+  EXPECT_NE(Slurp(server.log).find("connections capped at "), std::string::npos)
+      << Slurp(server.log);
+}
+
+}  // namespace
+}  // namespace ptsil::testing
