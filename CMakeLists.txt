@@ -31,6 +31,13 @@ if(PTSIL_SANITIZE OR PTSIL_FUZZ)
   target_compile_options(ptsil_build_flags INTERFACE -fsanitize=address,undefined
     -fno-sanitize-recover=all -fno-omit-frame-pointer)
   target_link_options(ptsil_build_flags INTERFACE -fsanitize=address,undefined)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    # GCC 12's sanitizer instrumentation makes libstdc++'s own std::regex warn
+    # (-Wmaybe-uninitialized in std::function's move inside _State, GCC bug 105616; a bare
+    # `std::regex re(s);` does it, and valgrind finds no uninitialised read there). Builds
+    # without sanitizers keep the warning.
+    target_compile_options(ptsil_build_flags INTERFACE -Wno-maybe-uninitialized)
+  endif()
 endif()
 if(PTSIL_FUZZ)
   target_compile_options(ptsil_build_flags INTERFACE -fsanitize=fuzzer-no-link)
