@@ -1,19 +1,22 @@
 // The viewer in a real browser (label `browser`): a server on 127.0.0.1 with the 10^5-point demo
 // and the web endpoint, client/web/test/browser_test.mjs driving Debian's headless Chromium
-// through playwright-core, and this test checking what the page held against GetSilhouette and
-// what it drew against the geometry.
+// through playwright-core, and this test checking what the page held against GetSilhouette, what
+// it drew against the geometry, and its progress bar against a dataset held in PREPROCESSING.
 
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
+#include <chrono>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
 #include <map>
 #include <optional>
 #include <sstream>
+#include <thread>
 
 #include "../service/process_util.h"
 #include "../service/service_test_util.h"
@@ -49,7 +52,7 @@ struct PageView {
   std::vector<PointId> ids;
 };
 
-TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
+TEST(ViewerBrowserTest, OrbitScreenshotProgressAndWebSocketErrorsInHeadlessChromium) {
   ASSERT_EQ(::access(PTSIL_CHROMIUM, X_OK), 0)
       << PTSIL_CHROMIUM << " is missing: bash deploy/install-deps.sh installs Debian's chromium";
   ASSERT_EQ(::access(PTSIL_NODE, X_OK), 0) << PTSIL_NODE << " is missing";
@@ -57,10 +60,27 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
   server::ServerOptions options = TestOptions(dir.path() + "/data");
   options.demo = true;  // the 10^5-point built-in dataset
   options.http_listen = "127.0.0.1:0";
+  // "slow" stays PREPROCESSING until the page has shown its progress bar and created the gate
+  // file (at most 120 s), then preprocesses as any upload.
+  const std::string gate = dir.path() + "/gate";
+  std::atomic<bool> held{false};
+  options.before_preprocess = [&](const std::string& name) {
+    if (name != "slow") return;
+    held = true;
+    const auto t0 = std::chrono::steady_clock::now();
+    while (::access(gate.c_str(), F_OK) != 0 &&
+           std::chrono::steady_clock::now() - t0 < std::chrono::seconds(120)) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  };
   TestServer server(options);
   Client& client = *server.client;
   ASSERT_EQ(client.Watch("demo").state(), v1::DATASET_STATE_READY);
-  IngestReady(client, "torus", SmallTorus());  // deleted while the page views it
+  IngestReady(client, "torus", SmallTorus());          // deleted while the page views it
+  const Points slow_points = FibonacciSphere(300000);  // about a second of preprocessing
+  client.Ingest("slow", slow_points);
+  while (!held) std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  ASSERT_EQ(client.GetDataset("slow").state(), v1::DATASET_STATE_PREPROCESSING);
 
   const std::string out = dir.path() + "/page.txt", log = dir.path() + "/browser.log";
   const std::string shot = ::testing::TempDir() + "/ptsil-viewer-screenshot.png";
@@ -72,9 +92,12 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
       "--grpc",       server.target,
       "--views",      "33",
       "--delete",     "torus",
-      "--screenshot", shot};
+      "--screenshot", shot,
+      "--slow",       "slow",
+      "--gate",       gate};
   if (const char* gl = std::getenv("PTSIL_BROWSER_GL")) argv.insert(argv.end(), {"--gl", gl});
-  const int status = RunFor(argv, PTSIL_WEB_DIR, log, 200);
+  const int status = RunFor(argv, PTSIL_WEB_DIR, log, 240);
+  std::ofstream(gate).flush();  // "slow" is released however the page fared
   ASSERT_EQ(status, 0) << "browser_test.mjs failed; its output:\n" << Slurp(log);
 
   std::vector<PageView> views;
@@ -82,6 +105,13 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
   long idle_frames = -1, frames_before_idle = 0;
   long hits = 0, sampled = 0, clean = -1, tested = 0, visible = 0, hidden = 0, grazing = 0;
   double dark = 1;
+  struct Bar {
+    std::string state;
+    double value;
+    bool shown;
+  };
+  std::vector<Bar> bars;
+  std::optional<PageView> opened;  // its `method` holds the dataset's name
   bool done = false;
   std::istringstream lines(Slurp(out));
   for (std::string line; std::getline(lines, line);) {
@@ -99,7 +129,17 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
       in >> idle_frames >> frames_before_idle;
     } else if (kind == "occluded") {
       in >> clean >> tested >> visible >> hidden >> grazing;
-
+    } else if (kind == "progress") {
+      Bar b;
+      int shown = 0;
+      in >> b.state >> b.value >> shown;
+      b.shown = shown != 0;
+      bars.push_back(b);
+    } else if (kind == "opened") {
+      PageView v;
+      in >> v.method >> v.eye.x() >> v.eye.y() >> v.eye.z();
+      for (PointId id; in >> id;) v.ids.push_back(id);
+      opened = std::move(v);
     } else if (kind == "close") {
       std::string which, rest;
       in >> which;
@@ -158,6 +198,24 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
   EXPECT_GT(frames_before_idle, 33);
   EXPECT_EQ(idle_frames, 0);
 
+  // The progress bar: shown while "slow" was PREPROCESSING, its value never going back, and the
+  // dataset opened once READY with the page holding GetSilhouette at its eye.
+  ASSERT_GE(bars.size(), 2u);
+  EXPECT_EQ(bars.front().state, "PREPROCESSING");
+  EXPECT_TRUE(bars.front().shown);
+  EXPECT_LT(bars.front().value, 1);
+  for (std::size_t i = 1; i < bars.size(); ++i) {
+    EXPECT_GE(bars[i].value, bars[i - 1].value) << "step " << i;
+  }
+  EXPECT_EQ(bars.back().state, "opened");
+  EXPECT_FALSE(bars.back().shown) << "the bar is hidden once the dataset is READY";
+  ASSERT_TRUE(opened.has_value());
+  EXPECT_EQ(opened->method, "slow") << "the page opened another dataset";
+  EXPECT_EQ(opened->ids, client.GetSilhouette("slow", opened->eye));
+  std::ostringstream bar_values;
+  for (const Bar& b : bars)
+    bar_values << " " << b.state << " " << b.value << (b.shown ? "" : " hidden") << ";";
+
   // The WebSocket's documented closes.
   EXPECT_EQ(closes["text"],
             "1003 frame 1 is text: send binary frames, each a serialized ptsil.v1.ViewRequest");
@@ -178,8 +236,8 @@ TEST(ViewerBrowserTest, OrbitScreenshotAndWebSocketErrorsInHeadlessChromium) {
             << " ms\n  one frame: draw calls " << measures["draw_ms"] << " ms, then the GL "
             << measures["gl_ms"] << " ms; without the splats " << measures["draw_ms_without_splats"]
             << " + " << measures["gl_ms_without_splats"] << " ms\n  silhouette points: " << visible
-            << " visible, " << hidden << " hidden, " << grazing << " grazing; screenshot " << shot
-            << "\n";
+            << " visible, " << hidden << " hidden, " << grazing
+            << " grazing\n  progress bar:" << bar_values.str() << "\n  screenshot " << shot << "\n";
 }
 
 }  // namespace

@@ -8,8 +8,12 @@
 //   close CASE CODE REASON              the WebSocket's error cases
 //   measure KEY VALUE                   fps while orbiting, the page's own time per frame and
 //                                       per delta, where a frame's time goes, delta latency
+//   progress STATE VALUE SHOWN          the picker's bar for --slow, each change, then
+//   opened DATASET ex ey ez id id ...   the set the page held once it opened it
 // node browser_test.mjs --url URL --out FILE --client BIN --grpc HOST:PORT [--views 32]
 //   [--screenshot FILE.png] [--delete DATASET] [--measure-seconds 5]
+//   [--slow DATASET --gate FILE]   pick DATASET while PREPROCESSING (held by the server until FILE
+//                                  exists), then create FILE and follow the bar until it opens
 //   [--gl "FLAG ..."]              Chromium's GL flags (default: ANGLE on SwiftShader)
 // PTSIL_DEBUG=1 prints each hidden silhouette point found with ink at its pixel.
 import { execFileSync } from "node:child_process";
@@ -32,6 +36,8 @@ const viewCount = parseInt(option("--views", "32"), 10);
 const screenshot = option("--screenshot", join(tmpdir(), "ptsil-viewer.png"));
 const deleted = option("--delete", "");
 const measureSeconds = parseFloat(option("--measure-seconds", "5"));
+const slow = option("--slow", "");
+const gate = option("--gate", "");
 // WebGL without a GPU: ANGLE on SwiftShader, the GPU process and its compositor kept (no
 // --disable-gpu, which composites in software and reads every WebGL frame back).
 const glFlags = option("--gl", "--use-gl=angle --use-angle=swiftshader --enable-unsafe-swiftshader " +
@@ -97,7 +103,7 @@ const context = await chromium.launchPersistentContext(profile, {
 const deadline = setTimeout(() => {
   console.error("browser_test: over the time limit");
   process.exit(3);
-}, 170000);
+}, 220000);
 
 try {
   const page = context.pages()[0] || (await context.newPage());
@@ -287,6 +293,36 @@ try {
     execFileSync(clientBin, ["--server", grpc, "delete", deleted], { stdio: "inherit" });
     const gone = await closing;
     emit(`close deleted ${gone.code} ${gone.reason}`);
+  }
+
+  // The picker's progress bar: a dataset still PREPROCESSING (the server holds it until the gate
+  // file exists) is picked; its bar shows, then, once released, follows it until it opens.
+  if (slow) {
+    await page.waitForFunction((name) => Array.from(document.querySelectorAll("#dataset option"))
+        .some((o) => o.value === name), slow, { timeout: 20000 });
+    await page.selectOption("#dataset", slow);
+    const bar = () => page.evaluate((name) => {
+      const p = document.getElementById("progress");
+      const o = Array.from(document.querySelectorAll("#dataset option")).find((x) => x.value === name);
+      return { shown: getComputedStyle(p).display !== "none", value: p.value,
+               text: o ? o.textContent : "", opened: window.ptsilViewer.state().dataset === name };
+    }, slow);
+    let b = await bar();
+    emit(`progress ${b.text.includes("PREPROCESSING") ? "PREPROCESSING" : "other"} ${b.value} ${b.shown ? 1 : 0}`);
+    writeFileSync(gate, "");
+    let last = `${b.value} ${b.shown}`;
+    const t0 = Date.now();
+    while (!b.opened && Date.now() - t0 < 60000) {
+      await page.waitForTimeout(20);
+      b = await bar();
+      if (`${b.value} ${b.shown}` !== last || b.opened) {
+        last = `${b.value} ${b.shown}`;
+        emit(`progress ${b.opened ? "opened" : b.text.includes("PREPROCESSING") ? "PREPROCESSING" : "other"} ${b.value} ${b.shown ? 1 : 0}`);
+      }
+    }
+    await settled();
+    const o = await page.evaluate(() => window.ptsilViewer.state());
+    emit(`opened ${o.dataset} ${o.streams[0].answeredEye.join(" ")} ${o.streams[0].ids.join(" ")}`);
   }
   emit("done");
 } finally {
