@@ -400,10 +400,16 @@ function disposeCloud() {
 }
 
 function makeView(index, method) {
-  const sil = subset(cloud.geometry, [], splatMaterial(0x111111, 1.6, false, true));
+  // No index until the stream's set is uploaded (PackedSet.upload gives it one).
+  const silGeometry = new THREE.BufferGeometry();
+  silGeometry.setAttribute("position", cloud.geometry.getAttribute("position"));
+  silGeometry.setAttribute("normal", cloud.geometry.getAttribute("normal"));
+  silGeometry.setDrawRange(0, 0);
+  const sil = new THREE.Points(silGeometry, splatMaterial(0x111111, 1.6, false, true));
   sil.renderOrder = 2;
   const lineGeometry = new THREE.BufferGeometry();
   lineGeometry.setAttribute("position", cloud.geometry.getAttribute("position"));
+  lineGeometry.setDrawRange(0, 0);
   const arcs = new THREE.LineSegments(lineGeometry, arcMaterial());
   arcs.renderOrder = 3;
   scene.add(sil, arcs);
