@@ -61,13 +61,15 @@ class IdleConnections {
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
     return static_cast<int>(fds_.size()) - CountClosed();
   }
-  /// Closes the first n still-open connections on this side.
+  /// Closes the first n still-open connections on this side, then gives the server 0.3 s to
+  /// read their ends and close its side.
   void CloseFirst(int n) {
     for (auto it = fds_.begin(); it != fds_.end() && n > 0;) {
       if (!Closed(*it)) --n;
       ::close(*it);
       it = fds_.erase(it);
     }
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
   }
 
  private:
