@@ -26,6 +26,7 @@ add_library(ptsil_server_lib STATIC
   ingest_decoder.cc
   call_limits.cc
   connection_cap.cc
+  dataset_info.cc
   listen.cc
   memory_budget.cc
   metrics.cc
@@ -33,6 +34,7 @@ add_library(ptsil_server_lib STATIC
   server.cc
   service.cc
   status.cc
+  store.cc
   view_session.cc
   web_endpoint.cc
   worker_pool.cc

@@ -29,6 +29,10 @@ options:
                        plaintext HTTP: a non-loopback address needs --insecure)
   --data-dir DIR       where datasets are persisted (default ./ptsil-data); one server per
                        directory (it holds DIR/ptsil.lock)
+  --store DIR          instead of --data-dir: a snapshot store shared by replicas (a shared
+                       volume): an ingest's replica preprocesses and stores it, the others load
+                       it from DIR on its first request; deletes leave DIR/NAME.deleted; a
+                       replica ingesting NAME holds DIR/NAME.lock
   --no-demo            do not generate the built-in dataset 'demo'
   --threads N          worker threads for preprocessing and streams (default 0 = all cores)
   --log-level LEVEL    trace, debug, info, warn, error, critical or off (default info)
@@ -110,6 +114,7 @@ void RaiseOpenFileLimit() {
 int main(int argc, char** argv) {
   ptsil::server::ServerOptions options;
   std::string log_level = "info";
+  bool data_dir_given = false;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     auto value = [&]() -> std::string {
@@ -125,6 +130,10 @@ int main(int argc, char** argv) {
       options.http_listen = Address(arg, value());
     } else if (arg == "--data-dir") {
       options.data_dir = value();
+      data_dir_given = true;
+    } else if (arg == "--store") {
+      options.store = value();
+      if (options.store.empty()) UsageError("--store needs a directory");
     } else if (arg == "--no-demo") {
       options.demo = false;
     } else if (arg == "--threads") {
@@ -183,6 +192,11 @@ int main(int argc, char** argv) {
     } else {
       UsageError("unknown option '" + arg + "'");
     }
+  }
+  if (!options.store.empty() && data_dir_given) {
+    UsageError(
+        "--store and --data-dir exclude each other: with --store every snapshot lives "
+        "in the store");
   }
   if (options.tls_cert.empty() != options.tls_key.empty()) {
     UsageError("--tls-cert and --tls-key go together");

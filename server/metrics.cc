@@ -180,7 +180,7 @@ struct Metrics::Impl : prometheus::Collectable, WebObserver {
     auto resident = Family("ptsil_dataset_resident_bytes",
                            "Memory a dataset holds: points, and umbrellas and index when READY",
                            MetricType::Gauge);
-    for (const auto& d : datasets->List()) {
+    for (const auto& d : datasets->Held()) {
       prometheus::ClientMetric m;
       m.label.push_back({"dataset", d->name()});
       m.gauge.value = static_cast<double>(d->status().resident_bytes);

@@ -17,6 +17,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "dataset_info.h"
 #include "memory_budget.h"
 #include "ptsil/error.h"
 #include "ptsil/knn.h"
@@ -164,6 +165,7 @@ void Dataset::SetReady(std::shared_ptr<const SilhouetteEngine> engine, const Umb
     status_.preprocess_bytes = 0;
     status_.progress = 1;
     status_.state = DatasetState::kReady;
+    status_.loading = false;
     engine_ = std::move(engine);
   }
   Notify();
@@ -173,6 +175,7 @@ void Dataset::SetFailed(const std::string& reason) {
   {
     std::lock_guard<std::mutex> lock(mu_);
     status_.state = DatasetState::kFailed;
+    status_.loading = false;
     status_.failure_reason = reason;
     status_.resident_bytes = 0;
     status_.preprocess_bytes = 0;
@@ -190,7 +193,12 @@ void Dataset::Notify() {
   for (const auto& f : listeners) f();
 }
 
-Registry::Registry(RegistryOptions options) : options_(std::move(options)), pool_(1), io_pool_(1) {
+Registry::Registry(RegistryOptions options)
+    : options_(std::move(options)), pool_(1), io_pool_(1), load_pool_(1) {
+  if (!options_.store.empty()) {  // the replicas share the store; data_dir is not used
+    store_ = std::make_unique<Store>(options_.store);
+    return;
+  }
   std::error_code ec;
   const bool created = fs::create_directories(options_.data_dir, ec);
   if (ec) {
@@ -234,19 +242,21 @@ void Registry::ValidateName(const std::string& name) {
 }
 
 std::string Registry::SnapshotPath(const std::string& name) const {
+  if (store_) return store_->SnapshotPath(name);
   return (fs::path(options_.data_dir) / (name + kSnapshotSuffix)).string();
 }
 
 // WriteSnapshot's codes reach clients as they are (a full disk RESOURCE_EXHAUSTED, a read-only
 // directory FAILED_PRECONDITION, ...), except a missing directory: the data dir is gone, which
 // is UNAVAILABLE, not NOT_FOUND (that would name the dataset).
-void Registry::Store(const std::string& path, const Snapshot& snapshot) const {
+void Registry::WriteStored(const std::string& path, const Snapshot& snapshot) const {
   try {
     WriteSnapshot(path, snapshot);
   } catch (const Error& e) {
     if (e.code() != ErrorCode::kNotFound) throw;
     throw StatusError(grpc::StatusCode::UNAVAILABLE,
-                      "the data directory " + options_.data_dir + " is gone: " + e.what());
+                      std::string(store_ ? "the store " : "the data directory ") +
+                          (store_ ? store_->dir() : options_.data_dir) + " is gone: " + e.what());
   }
 }
 
@@ -263,6 +273,12 @@ void Registry::Schedule(const std::shared_ptr<Dataset>& dataset, std::function<v
 }
 
 void Registry::LoadStored() {
+  if (store_) {
+    store_->RemoveAbandonedTemporaries();
+    spdlog::info("store {}: {} dataset(s), each loaded on its first request", store_->dir(),
+                 store_->Names().size());
+    return;
+  }
   std::error_code ec;
   std::vector<std::string> names;
   for (const auto& entry : fs::directory_iterator(options_.data_dir, ec)) {
@@ -336,6 +352,19 @@ void Registry::LoadOne(const std::shared_ptr<Dataset>& dataset) {
     st.bounds = ComputeBounds(s.points);
   });
   if (!s.has_umbrellas) {
+    if (store_) {  // its ingest ended with its replica: preprocess it here, owning the name
+      auto name_lock = store_->TryLock(dataset->name());
+      std::lock_guard<std::mutex> lock(mu_);
+      if (!name_lock) {
+        auto it = datasets_.find(dataset->name());
+        if (it != datasets_.end() && it->second == dataset) datasets_.erase(it);
+        dataset->Update([](DatasetStatus& st) { st.deleted = true; }, false);
+        throw Error(ErrorCode::kUnavailable,
+                    "dataset '" + dataset->name() + "' is being preprocessed by another replica");
+      }
+      name_locks_[dataset->name()] = std::move(name_lock);
+    }
+    dataset->Update([](DatasetStatus& st) { st.loading = false; }, false);
     spdlog::info("dataset {}: stored before preprocessing ended; preprocessing again",
                  dataset->name());
     Preprocess(dataset, std::move(s.points), /*persist=*/true);
@@ -349,6 +378,105 @@ void Registry::LoadOne(const std::shared_ptr<Dataset>& dataset) {
   dataset->SetReady(std::move(engine), stats, s.preprocess_seconds);
   spdlog::info("dataset {}: loaded from {} in {:.2f} s ({} points)", dataset->name(), path,
                SecondsSince(t0), stats.points);
+}
+
+std::shared_ptr<Dataset> Registry::HeldFresh(const std::string& name) const {
+  std::shared_ptr<Dataset> dataset;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = datasets_.find(name);
+    if (it == datasets_.end()) return nullptr;
+    dataset = it->second;
+    if (!store_ || dataset->builtin() || name_locks_.count(name)) return dataset;
+  }
+  const std::optional<FileId> id =
+      store_->Tombstoned(name) ? std::nullopt : store_->SnapshotId(name);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = datasets_.find(name);
+    if (it == datasets_.end() || it->second != dataset) return nullptr;
+    if (name_locks_.count(name) || (id && dataset->store_id_ == id)) return dataset;
+    datasets_.erase(it);
+  }
+  spdlog::info("dataset {}: {} in the store; dropped from memory", name,
+               id ? "replaced" : "deleted");
+  dataset->Cancel();
+  dataset->Update([](DatasetStatus& s) { s.deleted = true; });
+  return nullptr;
+}
+
+std::shared_ptr<Dataset> Registry::LoadFromStore(const std::string& name) {
+  const std::optional<FileId> id =
+      store_->Tombstoned(name) ? std::nullopt : store_->SnapshotId(name);
+  if (!id) throw Error(ErrorCode::kNotFound, "dataset '" + name + "' not found");
+  // A snapshot another replica is still writing (points only until preprocessed) is not ours.
+  if (!store_->TryLock(name)) {
+    throw StatusError(
+        grpc::StatusCode::UNAVAILABLE,
+        "dataset '" + name + "' is being ingested or preprocessed by another replica; retry");
+  }
+  // READY as the store says (GetDataset, WatchDataset and ListDatasets tell the truth about the
+  // dataset), though its engine is not here yet: the calls that need it are UNAVAILABLE.
+  auto dataset = StoredOnly(name);
+  dataset->Update([](DatasetStatus& s) { s.loading = true; }, false);
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    if (shut_down_) throw StatusError(grpc::StatusCode::UNAVAILABLE, "server is shutting down");
+    auto it = datasets_.find(name);
+    if (it != datasets_.end()) return it->second;  // another call got here first
+    dataset->store_id_ = id;
+    datasets_[name] = dataset;
+  }
+  spdlog::info("dataset {}: loading from the store", name);
+  if (!load_pool_.Submit([this, dataset] {
+        try {
+          LoadOne(dataset);
+        } catch (const std::exception& e) {
+          spdlog::error("dataset {}: {}", dataset->name(), e.what());
+          dataset->SetFailed(e.what());
+        }
+      })) {
+    dataset->SetFailed("server is shutting down");
+  }
+  return dataset;
+}
+
+std::shared_ptr<Dataset> Registry::StoredOnly(const std::string& name) const {
+  auto dataset = std::make_shared<Dataset>(name, UmbrellaOptions{}, false);
+  const std::optional<std::string> text = store_->ReadInfo(name);
+  const std::optional<DatasetStatus> info = text ? DecodeDatasetInfo(*text) : std::nullopt;
+  dataset->Update(
+      [&](DatasetStatus& s) {
+        if (info) {
+          s = *info;
+        } else {  // its replica has stored the points, not yet the umbrellas
+          s.state = DatasetState::kPreprocessing;
+        }
+      },
+      false);
+  return dataset;
+}
+
+void Registry::SetStoreId(const std::shared_ptr<Dataset>& dataset) {
+  const std::optional<FileId> id = store_->SnapshotId(dataset->name());
+  std::lock_guard<std::mutex> lock(mu_);
+  dataset->store_id_ = id;
+}
+
+void Registry::ReleaseName(const std::string& name) {
+  if (!store_) return;
+  std::lock_guard<std::mutex> persist(PersistMutex());
+  std::lock_guard<std::mutex> lock(mu_);
+  auto it = name_locks_.find(name);
+  if (it == name_locks_.end()) return;
+  if (store_->Tombstoned(name)) {  // deleted while we held it: what we stored goes too
+    try {
+      store_->RemoveSnapshot(name, /*keep_tombstone=*/true);
+    } catch (const std::exception& e) {
+      spdlog::error("dataset {}: {}", name, e.what());
+    }
+  }
+  name_locks_.erase(it);
 }
 
 void Registry::AddDemo(std::size_t points) {
@@ -379,6 +507,23 @@ std::shared_ptr<Dataset> Registry::BeginIngest(const std::string& name,
                                                const UmbrellaOptions& options) {
   ValidateName(name);
   ValidateOptions(options);
+  // With a store the name is taken there: its lock for the whole ingest and preprocessing, then
+  // its snapshot. A deleted dataset's leftovers (tombstone, snapshot) go once the lock is ours.
+  std::unique_ptr<Store::NameLock> name_lock;
+  if (store_ && !HeldFresh(name)) {
+    name_lock = store_->TryLock(name);
+    if (!name_lock) {
+      throw StatusError(
+          grpc::StatusCode::ALREADY_EXISTS,
+          "dataset '" + name + "' is being ingested or deleted by another replica (retry later)");
+    }
+    if (store_->Tombstoned(name)) {
+      store_->RemoveSnapshot(name, /*keep_tombstone=*/false);
+    } else if (store_->SnapshotId(name)) {
+      throw StatusError(grpc::StatusCode::ALREADY_EXISTS,
+                        "dataset '" + name + "' already exists in the store (delete it first)");
+    }
+  }
   std::lock_guard<std::mutex> lock(mu_);
   if (shut_down_) throw StatusError(grpc::StatusCode::UNAVAILABLE, "server is shutting down");
   if (datasets_.count(name)) {
@@ -392,13 +537,16 @@ std::shared_ptr<Dataset> Registry::BeginIngest(const std::string& name,
   }
   auto dataset = std::make_shared<Dataset>(name, options, false);
   datasets_[name] = dataset;
+  if (name_lock) name_locks_[name] = std::move(name_lock);
   return dataset;
 }
 
 void Registry::AbortIngest(const std::shared_ptr<Dataset>& dataset) {
   std::lock_guard<std::mutex> lock(mu_);
   auto it = datasets_.find(dataset->name());
+  const bool ours = it == datasets_.end() || it->second == dataset;  // else a new upload's
   if (it != datasets_.end() && it->second == dataset) datasets_.erase(it);
+  if (ours) name_locks_.erase(dataset->name());  // nothing of it was stored
   dataset->Cancel();
   dataset->Update([](DatasetStatus& s) { s.deleted = true; }, false);
 }
@@ -444,7 +592,7 @@ void Registry::PersistPoints(const std::shared_ptr<Dataset>& dataset, Points* po
   } restore{s, points};
   std::lock_guard<std::mutex> lock(PersistMutex());
   if (!Registered(dataset)) throw Error(ErrorCode::kCancelled, "upload cancelled");
-  Store(SnapshotPath(dataset->name()), s);
+  WriteStored(SnapshotPath(dataset->name()), s);
 }
 
 // `persist`: the points are already stored; store the umbrellas with them when done.
@@ -459,8 +607,15 @@ struct ReturnFreedMemory {
   }
 };
 
+// With a store, the name is released when preprocessing ends, whichever way.
+struct ReleaseNameAtExit {
+  std::function<void()> release;
+  ~ReleaseNameAtExit() { release(); }
+};
+
 void Registry::Preprocess(const std::shared_ptr<Dataset>& dataset, Points points, bool persist) {
   const ReturnFreedMemory trim_at_exit;
+  const ReleaseNameAtExit release_at_exit{[this, dataset] { ReleaseName(dataset->name()); }};
   // Preprocessing's transient memory counts against the budget while it runs (an upload
   // reserved it already; stored datasets and the demo take it here), and is given back after.
   struct Reservation {
@@ -485,14 +640,28 @@ void Registry::Preprocess(const std::shared_ptr<Dataset>& dataset, Points points
   // dataset is still served now: the failure is logged, not made the dataset's.
   auto persist_now = [&](Snapshot& s) {
     std::lock_guard<std::mutex> lock(PersistMutex());
+    if (store_ && store_->Tombstoned(dataset->name())) {  // deleted through another replica
+      std::lock_guard<std::mutex> lock(mu_);
+      auto it = datasets_.find(dataset->name());
+      if (it != datasets_.end() && it->second == dataset) datasets_.erase(it);
+    }
     if (!Registered(dataset)) throw Error(ErrorCode::kCancelled, "dataset deleted");
     try {
-      Store(path, s);
+      WriteStored(path, s);
+      if (store_) {
+        DatasetStatus info = dataset->status();
+        info.options = s.options;
+        info.stats = ComputeStats(s.umbrellas);
+        info.preprocess_seconds = s.preprocess_seconds;
+        store_->WriteInfo(dataset->name(), EncodeDatasetInfo(info));
+        SetStoreId(dataset);
+      }
     } catch (const StatusError& e) {
       spdlog::error(
           "dataset {}: umbrellas not stored (served from memory; preprocessed again "
           "after a restart): {}",
           dataset->name(), e.what());
+      if (store_) SetStoreId(dataset);  // the stored points are still this dataset's
     }
   };
   try {
@@ -522,6 +691,7 @@ void Registry::Preprocess(const std::shared_ptr<Dataset>& dataset, Points points
       persist_now(s);
       points = std::move(s.points);
       umbrellas = std::move(s.umbrellas);
+      ReleaseName(dataset->name());  // stored: the store's copy now, before anyone sees READY
     }
     dataset->SetProgress(0.95);
     SilhouetteOptions engine_options;
@@ -552,6 +722,16 @@ void Registry::Preprocess(const std::shared_ptr<Dataset>& dataset, Points points
 }
 
 std::shared_ptr<Dataset> Registry::Get(const std::string& name) const {
+  if (store_) {
+    try {
+      ValidateName(name);  // names become file names in the store
+    } catch (const Error&) {
+      throw Error(ErrorCode::kNotFound, "dataset '" + name + "' not found");
+    }
+    if (auto held = HeldFresh(name)) return held;
+    // The registry is a cache of the store here: loading into it changes no caller-visible state.
+    return const_cast<Registry*>(this)->LoadFromStore(name);
+  }
   std::lock_guard<std::mutex> lock(mu_);
   auto it = datasets_.find(name);
   if (it == datasets_.end()) {
@@ -560,23 +740,73 @@ std::shared_ptr<Dataset> Registry::Get(const std::string& name) const {
   return it->second;
 }
 
-std::vector<std::shared_ptr<Dataset>> Registry::List() const {
+std::vector<std::shared_ptr<Dataset>> Registry::Held() const {
   std::lock_guard<std::mutex> lock(mu_);
   std::vector<std::shared_ptr<Dataset>> out;
   for (const auto& [name, d] : datasets_) out.push_back(d);
   return out;
 }
 
+std::vector<std::shared_ptr<Dataset>> Registry::List() const {
+  if (!store_) return Held();
+  std::map<std::string, std::shared_ptr<Dataset>> all;
+  for (const auto& name : store_->Names()) {
+    auto held = HeldFresh(name);
+    all[name] = held ? held : StoredOnly(name);
+  }
+  for (const auto& d : Held()) {  // the built-in demo, uploads not stored yet, and the stale
+    if (all.count(d->name())) continue;
+    if (auto held = HeldFresh(d->name())) all[d->name()] = held;
+  }
+  std::vector<std::shared_ptr<Dataset>> out;
+  for (auto& [name, d] : all) out.push_back(std::move(d));
+  return out;
+}
+
 std::uint64_t Registry::ResidentBytes() const {
   std::uint64_t sum = 0;
-  for (const auto& d : List()) {
+  for (const auto& d : Held()) {
     const DatasetStatus s = d->status();
     sum += s.resident_bytes + s.preprocess_bytes;
   }
   return sum;
 }
 
+// The tombstone first, so that every replica stops serving it even if the snapshot cannot be
+// removed now (another replica holding the name removes it when it sees the tombstone).
+void Registry::DeleteFromStore(const std::string& name) {
+  try {
+    ValidateName(name);
+  } catch (const Error&) {
+    throw Error(ErrorCode::kNotFound, "dataset '" + name + "' not found");
+  }
+  std::shared_ptr<Dataset> dataset = HeldFresh(name);
+  if (dataset && dataset->builtin()) {
+    std::lock_guard<std::mutex> lock(mu_);
+    datasets_.erase(name);
+  } else {
+    if (!dataset && (store_->Tombstoned(name) || !store_->SnapshotId(name))) {
+      throw Error(ErrorCode::kNotFound, "dataset '" + name + "' not found");
+    }
+    std::lock_guard<std::mutex> persist(PersistMutex());
+    store_->WriteTombstone(name);
+    if (auto name_lock = store_->TryLock(name)) store_->RemoveSnapshot(name, true);
+    std::lock_guard<std::mutex> lock(mu_);
+    auto it = datasets_.find(name);
+    if (it != datasets_.end() && it->second == dataset) datasets_.erase(it);
+  }
+  if (dataset) {
+    dataset->Cancel();
+    dataset->Update([](DatasetStatus& s) { s.deleted = true; });
+  }
+  spdlog::info("dataset {}: deleted", name);
+}
+
 void Registry::Delete(const std::string& name) {
+  if (store_) {
+    DeleteFromStore(name);
+    return;
+  }
   std::shared_ptr<Dataset> dataset = Get(name);
   {
     // The file goes first and the dataset only once it is gone, so that a failed removal leaves
@@ -633,6 +863,7 @@ void Registry::Shutdown() {
   CancelPreprocessing();
   pool_.Stop();
   io_pool_.Stop();
+  load_pool_.Stop();
   std::lock_guard<std::mutex> lock(mu_);
   if (lock_fd_ >= 0) ::close(lock_fd_);  // closing releases the flock
   lock_fd_ = -1;

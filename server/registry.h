@@ -9,6 +9,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,7 @@
 #include "ptsil/silhouette.h"
 #include "ptsil/snapshot.h"
 #include "ptsil/umbrella.h"
+#include "store.h"
 #include "worker_pool.h"
 
 namespace ptsil::server {
@@ -34,6 +36,7 @@ struct DatasetStatus {
   bool deleted = false;        // removed from the registry
   bool suspended = false;      // preprocessing stopped by shutdown; resumes after a restart
   bool data_loss = false;      // FAILED because its stored snapshot is corrupt (DATA_LOSS)
+  bool loading = false;        // being loaded from the store (UNAVAILABLE to callers meanwhile)
   UmbrellaOptions options;
   std::size_t points = 0;
   UmbrellaStats stats;  // filled when READY
@@ -83,12 +86,16 @@ class Dataset {
   std::shared_ptr<const SilhouetteEngine> engine_;
   int next_listener_ = 0;
   std::map<int, std::function<void()>> listeners_;
+  std::optional<FileId> store_id_;  // the store's snapshot this copy is (guarded by Registry::mu_)
 };
 
 struct RegistryOptions {
   std::string data_dir = "./ptsil-data";  // snapshots live here, one <name>.snap per dataset
-  int threads = 0;                        // threads for preprocessing and index builds, 0 = all
-  std::size_t max_points = 10'000'000;    // per dataset
+  /// The shared snapshot store (see store.h). When set, snapshots live there instead, data_dir
+  /// is not used, and datasets load from it on their first request.
+  std::string store;
+  int threads = 0;                      // threads for preprocessing and index builds, 0 = all
+  std::size_t max_points = 10'000'000;  // per dataset
   std::size_t max_datasets = 64;
   /// Test hook: runs on the preprocessing thread before a dataset's preprocessing starts
   /// (e.g. to hold a dataset in PREPROCESSING).
@@ -128,10 +135,17 @@ class Registry {
   /// Drops a reserved upload that failed or was aborted; nothing is left behind.
   void AbortIngest(const std::shared_ptr<Dataset>& dataset);
 
-  /// Throws Error(kNotFound) naming the dataset.
+  /// Throws Error(kNotFound) naming the dataset. With a store: a dataset this server does not
+  /// hold but the store has READY is returned LOADING (status().loading) and loads in the
+  /// background; one the store deleted or replaced is dropped first; one another replica is
+  /// ingesting throws StatusError(UNAVAILABLE).
   std::shared_ptr<Dataset> Get(const std::string& name) const;
-  /// Every dataset, sorted by name.
+  /// Every dataset, sorted by name. With a store: also those it has and this server does not
+  /// hold (READY with the status the store keeps, or PREPROCESSING while another replica
+  /// preprocesses them); those are not registered here.
   std::vector<std::shared_ptr<Dataset>> List() const;
+  /// The datasets this server holds in memory, sorted by name.
+  std::vector<std::shared_ptr<Dataset>> Held() const;
   /// The bytes every dataset holds in memory (DatasetStatus::resident_bytes summed) plus what
   /// preprocessing reserves for its transient memory while it runs (preprocess_bytes).
   std::uint64_t ResidentBytes() const;
@@ -159,18 +173,32 @@ class Registry {
   void Preprocess(const std::shared_ptr<Dataset>& dataset, Points points, bool persist);
   void PersistPoints(const std::shared_ptr<Dataset>& dataset, Points* points);
   void LoadOne(const std::shared_ptr<Dataset>& dataset);
+  // Store mode (see Get): the held dataset if it is still the store's, else null (dropping it).
+  std::shared_ptr<Dataset> HeldFresh(const std::string& name) const;
+  std::shared_ptr<Dataset> LoadFromStore(const std::string& name);
+  // Releases NAME.lock if this server holds it, first removing the snapshot if it was deleted.
+  void ReleaseName(const std::string& name);
+  void DeleteFromStore(const std::string& name);
+  std::shared_ptr<Dataset> StoredOnly(const std::string& name) const;
+  void SetStoreId(const std::shared_ptr<Dataset>& dataset);
   void BuildDemo(const std::shared_ptr<Dataset>& dataset, std::size_t points);
   bool Registered(const std::shared_ptr<Dataset>& dataset) const;
   void Schedule(const std::shared_ptr<Dataset>& dataset, std::function<void()> job);
-  void Store(const std::string& path, const Snapshot& snapshot) const;
+  void WriteStored(const std::string& path, const Snapshot& snapshot) const;
   void SyncDirectory() const;
 
   const RegistryOptions options_;
+  std::unique_ptr<Store> store_;
   mutable std::mutex mu_;
-  std::map<std::string, std::shared_ptr<Dataset>> datasets_;
+  // Mutable: Get drops datasets the store deleted (see HeldFresh).
+  mutable std::map<std::string, std::shared_ptr<Dataset>> datasets_;
+  // The store's name locks this server holds: while it ingests and preprocesses the dataset.
+  std::map<std::string, std::unique_ptr<Store::NameLock>> name_locks_;
   WorkerPool pool_;  // preprocessing: one job at a time; each job is itself parallel
   WorkerPool
       io_pool_;  // persisting uploads, so that acknowledging one never waits for preprocessing
+  WorkerPool
+      load_pool_;  // loading from the store, so that a failover never waits for preprocessing
   bool shut_down_ = false;
   int lock_fd_ = -1;  // the data directory's lock, see the constructor
 };

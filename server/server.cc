@@ -76,6 +76,7 @@ Server::Server(ServerOptions options) : options_(std::move(options)), impl_(new 
   }
   RegistryOptions r;
   r.data_dir = options_.data_dir;
+  r.store = options_.store;
   r.threads = options_.threads;
   r.max_points = options_.max_points;
   r.max_datasets = options_.max_datasets;
@@ -165,11 +166,12 @@ void Server::Start() {
                                                auth_.get(), &impl_->service->stream_slots());
     impl_->web->Start();
   }
-  spdlog::info("listening on {} (port {}), {}, data in {}", options_.listen, port_,
+  spdlog::info("listening on {} (port {}), {}, data in {}{}", options_.listen, port_,
                options_.tls_cert.empty()        ? "plaintext"
                : options_.tls_client_ca.empty() ? "TLS"
                                                 : "TLS with client certificates",
-               options_.data_dir);
+               options_.store.empty() ? options_.data_dir : options_.store,
+               options_.store.empty() ? "" : " (shared store)");
 }
 
 // /metrics has no TLS and no tokens: off-host only with --insecure.

@@ -23,7 +23,8 @@ struct ServerOptions {
   std::string listen = "127.0.0.1:50051";  // HOST:PORT; port 0 picks a free one (see port())
   std::string http_listen;  // the web endpoint's HOST:PORT (viewer, JSON, WebSocket); empty = off
   std::string data_dir = "./ptsil-data";
-  bool demo = true;                     // generate the built-in `demo` dataset
+  std::string store;  // the shared snapshot store (see RegistryOptions::store); empty = none
+  bool demo = true;   // generate the built-in `demo` dataset
   std::size_t demo_points = 100000;     // its approximate size
   int threads = 0;                      // preprocessing and stream workers, 0 = all cores
   std::size_t max_points = 10'000'000;  // per dataset

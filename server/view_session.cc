@@ -35,6 +35,10 @@ std::shared_ptr<const SilhouetteEngine> ReadyEngine(const Registry& registry,
                 "dataset '" + name + "' is FAILED: " + s.failure_reason);
   }
   auto engine = dataset->engine();
+  if (!engine && s.loading) {
+    throw Error(ErrorCode::kUnavailable,
+                "dataset '" + name + "' is loading from the store on this replica; retry");
+  }
   if (!engine) {
     throw Error(ErrorCode::kFailedPrecondition,
                 "dataset '" + name + "' is " + StateName(s.state) + " (" +
