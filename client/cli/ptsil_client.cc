@@ -19,6 +19,7 @@
 #include "commands.h"
 #include "ptsil/client.h"
 #include "ptsil/error.h"
+#include "ptsil/health.h"
 #include "ptsil/io.h"
 
 namespace {
@@ -32,6 +33,10 @@ constexpr char kUsage[] = R"(usage: ptsil-client [--server HOST:PORT] COMMAND [o
   list                      List the datasets.
   info NAME                 Show one dataset's state, parameters and statistics.
   delete NAME               Delete a dataset (from memory and disk).
+  health [--service NAME] [--timeout S]
+      Ask grpc.health.v1.Health/Check (NAME "" = the whole server, the default, or
+      ptsil.v1.Silhouettes; S default 5): prints SERVING or NOT_SERVING, exit status 0 only
+      for SERVING (a container's or a probe's health check).
   export NAME --out FILE.ply [--faces]
       Write one vertex per point (x y z nx ny nz boundary feature umbrellas); with --faces
       also every umbrella triangle.
@@ -302,6 +307,20 @@ std::vector<T> Minus(const std::vector<T>& a, const std::vector<T>& b) {
   return out;
 }
 
+int Health(const std::string& server, const ptsil::Connection& connection,
+           const std::vector<std::string>& argv) {
+  const Args args(argv, {"--service", "--timeout"}, {});
+  if (!args.positional().empty()) Usage("unexpected argument '" + args.positional()[0] + "'");
+  const double timeout_s = args.number("--timeout").value_or(5);
+  if (!(timeout_s > 0 && timeout_s <= 3600)) Usage("--timeout must be in (0, 3600] seconds");
+  bool serving = false;
+  const grpc::Status status = ptsil::CheckHealth(
+      server, connection, args.value("--service").value_or(""), timeout_s, &serving);
+  if (!status.ok()) throw ptsil::ClientError(status.error_code(), status.error_message());
+  std::cout << (serving ? "SERVING" : "NOT_SERVING") << "\n";
+  return serving ? 0 : 1;
+}
+
 int StreamViews(ptsil::Client& client, const std::string& views_file,
                 const std::vector<std::string>& argv) {
   const Args args(argv, {"--dataset", "--method", "--threshold", "--boundary", "--out"},
@@ -436,6 +455,7 @@ int main(int argc, char** argv) {
     if (command == "export") return Export(client, rest);
     if (command == "render") return ptsil::cli::Render(client, rest);
     if (command == "load") return ptsil::cli::Load(server, connection, rest);
+    if (command == "health") return Health(server, connection, rest);
     Usage("unknown command '" + command + "'");
   } catch (const Failure& f) {
     std::cerr << "ptsil-client: " << f.message << "\n";

@@ -14,6 +14,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "process_util.h"
+#include "ptsil/health.h"
 #include "service_test_util.h"
 
 namespace ptsil::testing {
@@ -74,37 +75,9 @@ Connection WithToken(const std::string& token) {
   return c;
 }
 
-// One unary call by method name with raw protobuf bytes (for services whose stubs we do not
-// build: health).
-grpc::Status RawUnary(const std::string& target, const Connection& connection,
-                      const std::string& method, const std::string& request_bytes,
-                      std::string* response_bytes) {
-  auto channel = CreateChannel(target, connection, grpc::ChannelArguments());
-  grpc::GenericStub stub(channel);
-  grpc::ClientContext context;
-  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
-  grpc::Slice slice(request_bytes);
-  grpc::ByteBuffer request(&slice, 1), response;
-  std::promise<grpc::Status> done;
-  stub.UnaryCall(&context, method, grpc::StubOptions(), &request, &response,
-                 [&](grpc::Status s) { done.set_value(s); });
-  const grpc::Status status = done.get_future().get();
-  std::vector<grpc::Slice> slices;
-  response_bytes->clear();
-  if (status.ok() && response.Dump(&slices).ok()) {
-    for (const auto& s : slices)
-      response_bytes->append(reinterpret_cast<const char*>(s.begin()), s.size());
-  }
-  return status;
-}
-
 // grpc.health.v1.Health/Check for `service`: the status and whether the answer is SERVING.
 grpc::Status HealthCheck(const std::string& target, const std::string& service, bool* serving) {
-  std::string request = std::string("\x0a", 1) + static_cast<char>(service.size()) + service;
-  std::string response;
-  const grpc::Status s = RawUnary(target, {}, "/grpc.health.v1.Health/Check", request, &response);
-  *serving = response == std::string("\x08\x01", 2);
-  return s;
+  return CheckHealth(target, {}, service, 10, serving);
 }
 
 // One ServerReflectionInfo exchange asking for the service list; the answer's bytes.
