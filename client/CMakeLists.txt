@@ -7,7 +7,8 @@ add_library(ptsil::render ALIAS ptsil_render)
 target_include_directories(ptsil_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ptsil_render PUBLIC ptsil::core PkgConfig::CAIRO PRIVATE ptsil_build_flags)
 
-add_library(ptsil_client src/client.cc src/connection.cc src/health.cc src/load.cc)
+add_library(ptsil_client src/client.cc src/connection.cc src/failover.cc src/health.cc
+  src/load.cc)
 add_library(ptsil::client ALIAS ptsil_client)
 target_include_directories(ptsil_client PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(ptsil_client

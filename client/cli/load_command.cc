@@ -45,6 +45,8 @@ void PrintReport(const LoadOptions& o, const LoadReport& r) {
               static_cast<unsigned long long>(r.streams),
               static_cast<unsigned long long>(r.verified_streams),
               static_cast<unsigned long long>(r.mismatched_streams));
+  std::printf("  reconnects  %llu (streams whose server went away, replaced)\n",
+              static_cast<unsigned long long>(r.reconnects));
   std::printf("  errors      ");
   if (r.errors.empty()) std::printf("none");
   for (const auto& [code, count] : r.errors) {

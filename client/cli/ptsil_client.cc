@@ -353,9 +353,15 @@ int StreamViews(ptsil::Client& client, const std::string& views_file,
   std::string line;
   for (std::size_t seq = 0; seq < views.size(); ++seq) {
     const auto t0 = std::chrono::steady_clock::now();
+    const std::uint64_t reconnects = stream->reconnects();
     const ptsil::v1::SilhouetteDelta delta = stream->Update(views[seq].eye, seq);
     const double latency_ms =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+    if (stream->reconnects() != reconnects) {
+      std::cerr << "ptsil-client: view " << seq << ": the stream's server went away; reconnected ("
+                << stream->reconnects() << " reconnection(s) so far, " << latency_ms
+                << " ms for this view)\n";
+    }
     if (delta.seq() != seq) {
       throw Failure{"the server answered view " + std::to_string(seq) + " with seq " +
                     std::to_string(delta.seq())};
@@ -393,6 +399,10 @@ int StreamViews(ptsil::Client& client, const std::string& views_file,
     previous_arcs = stream->arcs();
   }
   stream->Close();
+  if (stream->reconnects() > 0) {
+    std::cerr << "ptsil-client: " << views.size() << " views streamed, " << stream->reconnects()
+              << " reconnection(s)\n";
+  }
   out.flush();
   if (!out) throw Failure{"cannot write " + out_path.value_or("stdout")};
   return 0;

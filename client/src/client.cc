@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <iterator>
+#include <thread>
 
 #include <grpcpp/grpcpp.h>
 
@@ -89,6 +90,10 @@ v1::Boundary BoundaryToProto(BoundaryMode boundary) {
   return v1::BOUNDARY_NONE;
 }
 
+void AddDatasetMetadata(grpc::ClientContext* context, const std::string& dataset) {
+  context->AddMetadata(kDatasetMetadataKey, dataset);
+}
+
 ClientError::ClientError(int code, const std::string& message)
     : std::runtime_error(message), code_(code) {}
 
@@ -151,12 +156,20 @@ std::size_t ApplyDelta(const v1::SilhouetteDelta& delta, std::vector<PointId>* i
 
 ViewStream::ViewStream(v1::Silhouettes::Stub* stub, const std::string& dataset,
                        const ViewOptions& options)
-    : context_(std::make_unique<grpc::ClientContext>()), dataset_(dataset), options_(options) {
-  stream_ = stub->StreamSilhouettes(context_.get());
+    : stub_(stub), dataset_(dataset), options_(options) {
+  Open();
+}
+
+void ViewStream::Open() {
+  context_ = std::make_unique<grpc::ClientContext>();
+  AddDatasetMetadata(context_.get(), dataset_);
+  stream_ = stub_->StreamSilhouettes(context_.get());
+  first_ = true;
+  finished_ = false;
 }
 
 ViewStream::~ViewStream() {
-  if (!closed_) {
+  if (!closed_ && !finished_) {
     context_->TryCancel();
     stream_->Finish();
   }
@@ -164,8 +177,6 @@ ViewStream::~ViewStream() {
 
 bool ViewStream::Send(const Eigen::Vector3d& eye, std::uint64_t seq, bool resync) {
   v1::ViewRequest request;
-  if (first_) request.set_dataset(dataset_);
-  first_ = false;
   request.set_seq(seq);
   *request.mutable_eye() = ToProto(eye);
   request.set_method(MethodToProto(options_.method));
@@ -174,7 +185,12 @@ bool ViewStream::Send(const Eigen::Vector3d& eye, std::uint64_t seq, bool resync
   request.set_boundary(BoundaryToProto(options_.boundary));
   request.set_resync(resync);
   request.set_ids(options_.compact_ids ? v1::ID_ENCODING_RICE : v1::ID_ENCODING_PLAIN);
-  return stream_->Write(request);
+  last_ = request;
+  if (finished_) return false;
+  if (first_) request.set_dataset(dataset_);
+  first_ = false;
+  // A failed write means the stream is failing: Receive learns why, and reconnects if it may.
+  return stream_->Write(request) || options_.reconnect_timeout_s > 0;
 }
 
 void ViewStream::Apply(const v1::SilhouetteDelta& delta) {
@@ -182,9 +198,51 @@ void ViewStream::Apply(const v1::SilhouetteDelta& delta) {
 }
 
 bool ViewStream::Receive(v1::SilhouetteDelta* delta) {
-  if (closed_ || !stream_->Read(delta)) return false;
-  Apply(*delta);
-  return true;
+  while (!closed_) {
+    if (!finished_ && stream_->Read(delta)) {
+      Apply(*delta);
+      backoff_.Reset();
+      reconnect_deadline_.reset();
+      return true;
+    }
+    if (!finished_) {
+      status_ = stream_->Finish();
+      finished_ = true;
+    }
+    if (writes_done_ || !Reconnect()) return false;
+  }
+  return false;
+}
+
+// Opens new streams, with backoff, until one takes the newest view (with resync set, so its
+// answer replaces the held set), for up to reconnect_timeout_s since the last answer. False if
+// the failure is not one to reconnect after, nothing was sent yet, or time ran out: status_ then
+// holds the last failure.
+bool ViewStream::Reconnect() {
+  if (options_.reconnect_timeout_s <= 0 || !last_ ||
+      !Reconnectable(status_.error_code(), /*cancelled_here=*/false)) {
+    return false;
+  }
+  const auto now = std::chrono::steady_clock::now();
+  if (!reconnect_deadline_) {
+    reconnect_deadline_ = now + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                                    std::chrono::duration<double>(options_.reconnect_timeout_s));
+  }
+  for (;;) {
+    const auto wait = backoff_.Next();
+    if (std::chrono::steady_clock::now() + wait > *reconnect_deadline_) return false;
+    std::this_thread::sleep_for(wait);
+    Open();
+    ++reconnects_;
+    v1::ViewRequest request = *last_;
+    request.set_dataset(dataset_);
+    request.set_resync(true);
+    first_ = false;
+    if (stream_->Write(request)) return true;
+    status_ = stream_->Finish();
+    finished_ = true;
+    if (!Reconnectable(status_.error_code(), false)) return false;
+  }
 }
 
 v1::SilhouetteDelta ViewStream::Update(const Eigen::Vector3d& eye, std::uint64_t seq, bool resync) {
@@ -198,14 +256,18 @@ v1::SilhouetteDelta ViewStream::Update(const Eigen::Vector3d& eye, std::uint64_t
 
 void ViewStream::Close() {
   if (closed_) return;
-  if (!writes_done_) {
-    stream_->WritesDone();
-    writes_done_ = true;
+  if (!finished_) {
+    if (!writes_done_) {
+      stream_->WritesDone();
+      writes_done_ = true;
+    }
+    v1::SilhouetteDelta delta;
+    while (stream_->Read(&delta)) Apply(delta);
+    status_ = stream_->Finish();
+    finished_ = true;
   }
-  v1::SilhouetteDelta delta;
-  while (stream_->Read(&delta)) Apply(delta);
   closed_ = true;
-  Check(stream_->Finish());
+  Check(status_);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -224,6 +286,7 @@ v1::Dataset Client::Ingest(const std::string& name, const Points& points,
                            const v1::UmbrellaParameters& parameters,
                            const std::function<void(double)>& progress, std::size_t chunk_points) {
   grpc::ClientContext context;
+  AddDatasetMetadata(&context, name);
   v1::IngestResponse response;
   auto writer = stub_->Ingest(&context, &response);
   v1::IngestRequest request;
@@ -250,6 +313,7 @@ v1::Dataset Client::Ingest(const std::string& name, const Points& points,
 v1::Dataset Client::Watch(const std::string& name,
                           const std::function<void(const v1::Dataset&)>& on_update) {
   grpc::ClientContext context;
+  AddDatasetMetadata(&context, name);
   v1::WatchDatasetRequest request;
   request.set_name(name);
   auto reader = stub_->WatchDataset(&context, request);
@@ -267,6 +331,7 @@ v1::Dataset Client::Watch(const std::string& name,
 
 v1::Dataset Client::GetDataset(const std::string& name) {
   grpc::ClientContext context;
+  AddDatasetMetadata(&context, name);
   v1::GetDatasetRequest request;
   request.set_name(name);
   v1::Dataset dataset;
@@ -283,6 +348,7 @@ std::vector<v1::Dataset> Client::ListDatasets() {
 
 void Client::DeleteDataset(const std::string& name) {
   grpc::ClientContext context;
+  AddDatasetMetadata(&context, name);
   v1::DeleteDatasetRequest request;
   request.set_name(name);
   v1::DeleteDatasetResponse response;
@@ -291,6 +357,7 @@ void Client::DeleteDataset(const std::string& name) {
 
 ExportedDataset Client::Export(const std::string& name, bool include_umbrellas) {
   grpc::ClientContext context;
+  AddDatasetMetadata(&context, name);
   v1::ExportRequest request;
   request.set_name(name);
   request.set_include_umbrellas(include_umbrellas);
@@ -353,6 +420,7 @@ std::vector<PointId> Client::GetSilhouette(const std::string& dataset, const Eig
   std::vector<Arc> all_arcs;
   for (;;) {
     grpc::ClientContext page_context;
+    AddDatasetMetadata(&page_context, dataset);
     request.set_ids_offset(static_cast<std::uint32_t>(ids.size()));
     request.set_arcs_offset(static_cast<std::uint32_t>(all_arcs.size()));
     v1::GetSilhouetteResponse response;

@@ -23,8 +23,8 @@ using Clock = std::chrono::steady_clock;
 
 constexpr int kMaxReceiveBytes = 64 << 20;
 constexpr double kGolden = 0.6180339887498949;
-// A stream that failed is replaced after this pause, so a server that is down is not hammered.
-constexpr auto kReopenDelay = std::chrono::milliseconds(200);
+// A stream that failed is replaced after a backoff (failover.h), so a server that is down is not
+// hammered.
 // The scheduler's shortest sleep (see the send loop).
 constexpr auto kSendQuantum = std::chrono::microseconds(1000);
 // How long the end of a run waits for streams to drain before cancelling them.
@@ -50,6 +50,7 @@ double Quantile(std::vector<float>* v, double q) {
 // What a finished stream hands back to the run.
 struct StreamResult {
   grpc::Status status;
+  bool cancelled_here = false;  // the run cancelled it (drain timeout)
   bool mismatch = false;
   std::vector<PointId> set;
   std::optional<Eigen::Vector3d> last_eye;  // the eye of the last answered view
@@ -71,6 +72,7 @@ class ViewerStream : public grpc::ClientBidiReactor<v1::ViewRequest, v1::Silhoue
     if (options.threshold) request_.set_threshold(*options.threshold);
     request_.set_boundary(BoundaryToProto(options.boundary));
     request_.set_ids(options.compact_ids ? v1::ID_ENCODING_RICE : v1::ID_ENCODING_PLAIN);
+    AddDatasetMetadata(&context_, options.dataset);
     stub->async()->StreamSilhouettes(&context_, this);
     AddHold();
     StartRead(&delta_);
@@ -104,7 +106,13 @@ class ViewerStream : public grpc::ClientBidiReactor<v1::ViewRequest, v1::Silhoue
     if (now) CloseWrites();
   }
 
-  void Cancel() { context_.TryCancel(); }
+  void Cancel() {
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      result_.cancelled_here = true;
+    }
+    context_.TryCancel();
+  }
   bool broken() const {
     std::lock_guard<std::mutex> lock(mu_);
     return broken_;
@@ -243,8 +251,6 @@ class Verifier {
         job = std::move(jobs_.front());
         jobs_.pop_front();
       }
-      grpc::ClientContext context;
-      context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
       v1::GetSilhouetteRequest request;
       request.set_dataset(options_.dataset);
       SetEye(job.eye, request.mutable_eye());
@@ -252,7 +258,22 @@ class Verifier {
       if (options_.threshold) request.set_threshold(*options_.threshold);
       request.set_boundary(BoundaryToProto(options_.boundary));
       v1::GetSilhouetteResponse response;
-      const grpc::Status status = stub_->GetSilhouette(&context, request, &response);
+      // Asked again while the dataset's replica fails over (up to the deadline).
+      const auto deadline = std::chrono::system_clock::now() + std::chrono::seconds(60);
+      Backoff backoff;
+      grpc::Status status;
+      for (;;) {
+        grpc::ClientContext context;
+        context.set_deadline(deadline);
+        AddDatasetMetadata(&context, options_.dataset);
+        status = stub_->GetSilhouette(&context, request, &response);
+        const auto wait = backoff.Next();
+        if (status.ok() || !Reconnectable(status.error_code(), false) ||
+            std::chrono::system_clock::now() + wait > deadline) {
+          break;
+        }
+        std::this_thread::sleep_for(wait);
+      }
       if (!status.ok()) {
         ++errors[StatusCodeName(status.error_code())];
       } else if (std::equal(job.set.begin(), job.set.end(), response.silhouette().begin(),
@@ -375,6 +396,7 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
   std::uint64_t set_sizes = 0, delta_ids = 0;
   Verifier verifier(channels[0], options);
 
+  bool draining = false;  // once set, failed streams are not replaced: their failures count
   auto retire = [&](std::unique_ptr<ViewerStream> stream) {
     StreamResult& r = stream->result();
     report.coalesced += r.coalesced;
@@ -385,6 +407,9 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
     server.insert(server.end(), r.server_ms.begin(), r.server_ms.end());
     if (r.mismatch) {
       ++report.mismatched_streams;
+    } else if (!r.status.ok() && !draining &&
+               Reconnectable(r.status.error_code(), r.cancelled_here)) {
+      ++report.reconnects;  // its replica went away: a new stream takes its place
     } else if (!r.status.ok()) {
       ++report.errors[StatusCodeName(r.status.error_code())];
     } else if (r.last_eye) {
@@ -408,6 +433,7 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
 
   struct Slot {
     std::unique_ptr<ViewerStream> stream;
+    Backoff backoff;
     std::uint64_t tick = 0;
     Clock::time_point next, close_at, reopen_at;
   };
@@ -463,7 +489,8 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
         const bool failed = s.stream->broken();
         s.stream->RequestClose();
         closing.push_back(std::move(s.stream));
-        s.reopen_at = failed ? now + kReopenDelay : now;
+        s.reopen_at = failed ? now + s.backoff.Next() : now;
+        if (!failed) s.backoff.Reset();
       }
       if (!s.stream && now >= s.reopen_at) open(i, now);
       if (!s.stream) continue;
@@ -483,6 +510,7 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
   report.duration_s = std::chrono::duration<double>(Clock::now() - start).count();
 
   // Drain: half-close every stream, wait for the last deltas, then check the sets.
+  draining = true;
   for (Slot& s : slots) {
     if (!s.stream) continue;
     s.stream->RequestClose();
@@ -516,7 +544,7 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
   report.server_p50_ms = Quantile(&server, 0.50);
   report.server_p99_ms = Quantile(&server, 0.99);
   report.verified = report.error_count() == 0 && report.mismatched_streams == 0 &&
-                    report.verified_streams == report.streams;
+                    report.verified_streams + report.reconnects == report.streams;
   return report;
 }
 
@@ -539,6 +567,7 @@ std::string LoadReportJson(const LoadReport& r) {
          ", \"p95_ms\": " + num(r.p95_ms) + ", \"p99_ms\": " + num(r.p99_ms) +
          ", \"max_ms\": " + num(r.max_ms) + ", \"coalesced\": " + std::to_string(r.coalesced) +
          ", \"skipped\": " + std::to_string(r.skipped) + ", \"errors\": " + errors +
+         ", \"reconnects\": " + std::to_string(r.reconnects) +
          ", \"verified\": " + (r.verified ? "true" : "false") +
          ", \"channels\": " + std::to_string(r.channels) +
          ", \"streams\": " + std::to_string(r.streams) +

@@ -3,6 +3,7 @@
 // ptsil's C++ client library: uploads, dataset calls, export, one-off silhouettes and view
 // streams that apply deltas and expose the current set. Every call throws ClientError on failure.
 
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -15,6 +16,7 @@
 
 #include "ptsil/cloud.h"
 #include "ptsil/connection.h"
+#include "ptsil/failover.h"
 #include "ptsil/silhouette.h"
 #include "ptsil/status_code_name.h"
 #include "ptsil/umbrella.h"
@@ -65,6 +67,12 @@ DeltaLists DecodeDelta(const v1::SilhouetteDelta& delta);
 std::size_t ApplyDelta(const v1::SilhouetteDelta& delta, std::vector<PointId>* ids,
                        std::vector<Arc>* arcs);
 
+/// The metadata key every call about a dataset carries, its value the dataset's name: a
+/// balancer in front of several replicas routes on it (deploy/cluster/haproxy.cfg.in).
+inline constexpr char kDatasetMetadataKey[] = "x-ptsil-dataset";
+/// Adds "x-ptsil-dataset: `dataset`" to a call's metadata.
+void AddDatasetMetadata(grpc::ClientContext* context, const std::string& dataset);
+
 /// The wire values of the core enums.
 v1::Method MethodToProto(SilhouetteMethod method);
 v1::Boundary BoundaryToProto(BoundaryMode boundary);
@@ -76,10 +84,17 @@ struct ViewOptions {
   bool arcs = false;                            // also track consensus arcs
   BoundaryMode boundary = BoundaryMode::kNone;  // how boundary edges count (kSgs; see sgs.h)
   bool compact_ids = true;  // ask for ID_ENCODING_RICE deltas (false: the plain repeated fields)
+  // When the stream fails Reconnectable()-ly (its replica died, see failover.h), open a new one
+  // with backoff and send it the newest view asking for a resync, for up to this long without an
+  // answer; 0 = never: the failure ends the stream.
+  double reconnect_timeout_s = 30;
 };
 
 /// One StreamSilhouettes stream. Not thread-safe; Send and Receive may be interleaved freely
 /// (e.g. several Sends, then Receives), the server answers the newest pending view.
+/// A stream that fails Reconnectable()-ly reconnects by itself inside Receive (see
+/// ViewOptions::reconnect_timeout_s): the next delta is then the resync answer to the newest view
+/// sent (views sent before it whose answers were lost are not answered: count answers by seq).
 class ViewStream {
  public:
   ~ViewStream();
@@ -87,7 +102,8 @@ class ViewStream {
   ViewStream& operator=(const ViewStream&) = delete;
 
   /// Sends a view; `resync` asks for the full set. Returns false if the stream is already broken
-  /// (Receive / Close then report why).
+  /// for good (Receive / Close then report why); a view that a failing stream could not take is
+  /// kept for its reconnection.
   bool Send(const Eigen::Vector3d& eye, std::uint64_t seq, bool resync = false);
   /// Waits for the next delta and applies it to silhouette() / arcs(). Returns false when the
   /// server has ended the stream (then call Close for the status). Throws ClientError if the
@@ -103,12 +119,17 @@ class ViewStream {
   const std::vector<PointId>& silhouette() const { return silhouette_; }
   /// The current consensus arcs, sorted pairs (when tracked).
   const std::vector<Arc>& arcs() const { return arcs_; }
+  /// How many times the stream was opened again after a failure.
+  std::uint64_t reconnects() const { return reconnects_; }
 
  private:
   friend class Client;
   ViewStream(v1::Silhouettes::Stub* stub, const std::string& dataset, const ViewOptions& options);
+  void Open();
   void Apply(const v1::SilhouetteDelta& delta);
+  bool Reconnect();
 
+  v1::Silhouettes::Stub* stub_;
   std::unique_ptr<grpc::ClientContext> context_;
   std::unique_ptr<grpc::ClientReaderWriter<v1::ViewRequest, v1::SilhouetteDelta>> stream_;
   std::string dataset_;
@@ -116,6 +137,12 @@ class ViewStream {
   bool first_ = true;
   bool writes_done_ = false;
   bool closed_ = false;
+  bool finished_ = false;  // the current stream's status is in status_
+  grpc::Status status_;
+  std::optional<v1::ViewRequest> last_;  // the newest view sent, resent after a reconnection
+  std::uint64_t reconnects_ = 0;
+  Backoff backoff_;
+  std::optional<std::chrono::steady_clock::time_point> reconnect_deadline_;
   std::vector<PointId> silhouette_;
   std::vector<Arc> arcs_;
 };

@@ -68,6 +68,9 @@ struct LoadReport {
   std::uint64_t streams = 0;           // streams opened (more than viewers with churn)
   std::uint64_t verified_streams = 0;  // streams whose final set equalled GetSilhouette
   std::uint64_t mismatched_streams = 0;
+  // Streams that failed Reconnectable()-ly (their replica died, see failover.h) during the run
+  // and were replaced by new ones (which are verified); not errors.
+  std::uint64_t reconnects = 0;
   std::map<std::string, std::uint64_t> errors;  // failed streams and checks by status code name
   bool verified = false;                        // every stream ended OK and its set matched
   std::uint64_t error_count() const;
