@@ -21,6 +21,7 @@ PACKAGES=(
   libboost-dev zlib1g-dev  # the web endpoint: Boost.Beast HTTP/WebSocket, gzip
   chromium               # headless browser for the viewer's tests (ctest label browser)
   haproxy                # the gRPC balancer of deploy/cluster.sh (consistent hash on a header)
+  python3-yaml           # the deploy check: Kubernetes manifests parse (tests/deploy)
 )
 # Node.js and npm build the viewer; a machine that has them (any origin) keeps its own.
 if ! command -v node >/dev/null 2>&1 || ! command -v npm >/dev/null 2>&1; then
