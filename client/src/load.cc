@@ -544,7 +544,8 @@ LoadReport RunLoad(const std::string& target, const LoadOptions& options,
   report.server_p50_ms = Quantile(&server, 0.50);
   report.server_p99_ms = Quantile(&server, 0.99);
   report.verified = report.error_count() == 0 && report.mismatched_streams == 0 &&
-                    report.verified_streams + report.reconnects == report.streams;
+                    report.verified_streams + report.reconnects == report.streams &&
+                    report.verified_streams >= static_cast<std::uint64_t>(viewers);
   return report;
 }
 

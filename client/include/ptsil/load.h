@@ -69,7 +69,8 @@ struct LoadReport {
   std::uint64_t verified_streams = 0;  // streams whose final set equalled GetSilhouette
   std::uint64_t mismatched_streams = 0;
   // Streams that failed Reconnectable()-ly (their replica died, see failover.h) during the run
-  // and were replaced by new ones (which are verified); not errors.
+  // and were replaced by new ones (which are verified); not errors. `verified` then also needs
+  // every viewer to end on a stream that was checked.
   std::uint64_t reconnects = 0;
   std::map<std::string, std::uint64_t> errors;  // failed streams and checks by status code name
   bool verified = false;                        // every stream ended OK and its set matched
