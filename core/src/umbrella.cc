@@ -754,7 +754,11 @@ class Builder {
     double last_angle, gap;     // a's gap: counter-clockwise from its last vertex, this wide
     PointId path[kMaxBridge];
     Bridge* best;
+    int steps = 0;  // adjacencies examined so far, at most kMaxBridgeSteps
   };
+  // Bounds one search: the chains through a point's adjacencies grow with the fourth power of
+  // their number, and crowded or duplicated samples could make that large.
+  static constexpr int kMaxBridgeSteps = 4096;
   // Whether some umbrella of l has the face (p, x, y).
   static bool HasFace(const LocalUmbrellas& l, PointId x, PointId y) {
     for (int u = 0; u < l.count; ++u) {
@@ -808,7 +812,7 @@ class Builder {
     if (best.len >= 0 && depth >= best.len) return;
     const LocalUmbrellas& l = *b.l;
     const Onering& r = l.rings[b.a];
-    for (int e = 0; e < b.adj->count; ++e) {
+    for (int e = 0; e < b.adj->count && b.steps < kMaxBridgeSteps; ++e, ++b.steps) {
       PointId w;
       if (b.adj->a[e] == v) {
         w = b.adj->b[e];
