@@ -168,8 +168,14 @@ TEST(MetricsTest, ScrapedValuesFollowTheCalls) {
   s = scrape();
   EXPECT_EQ(s("ptsil_limit_rejections_total", {{"limit", "--max-uploads-per-client"}}), 1)
       << s.text();
-  EXPECT_EQ(s("ptsil_rpcs_total", Rpc("Ingest", "RESOURCE_EXHAUSTED")), 1) << s.text();
-  EXPECT_EQ(s("ptsil_open_streams", {{"method", std::string(kService) + "Ingest"}}), 1) << s.text();
+  // The refused call is counted, and its stream closed, on the server after its status reached
+  // the client.
+  const std::map<std::string, std::string> ingest = {{"method", std::string(kService) + "Ingest"}};
+  EXPECT_TRUE(Eventually([&] {
+    const Scrape now = scrape();
+    return now("ptsil_rpcs_total", Rpc("Ingest", "RESOURCE_EXHAUSTED")) == 1 &&
+           now("ptsil_open_streams", ingest) == 1;
+  })) << scrape().text();
   held.Cancel();
   ASSERT_TRUE(Eventually([&] { return scrape()("ptsil_uploads_in_flight") == 0; }))
       << scrape().text();
