@@ -746,7 +746,7 @@ class Builder {
   // The state of FindBridge's depth-first search.
   struct BridgeSearch {
     const LocalUmbrellas* l;
-    int a, side;
+    int a;
     bool single;
     PointId from;
     const Adjacency* adj;
@@ -789,7 +789,6 @@ class Builder {
     BridgeSearch b;
     b.l = &l;
     b.a = a;
-    b.side = side;
     b.single = l.count == 1;
     if (b.single && (side != 0 || r.NumFaces() < 2)) return false;
     b.from = side == 0 ? r.ids[r.size - 1] : r.ids[0];
