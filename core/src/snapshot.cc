@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "ptsil/error.h"
+#include "ptsil/sgs.h"
 
 namespace ptsil {
 namespace {
@@ -222,35 +223,17 @@ class Reader {
   throw Error(ErrorCode::kDataLoss, path + ": inconsistent contents: " + what);
 }
 
-// Checks the invariants the engine relies on, so that a file that passes its checksum but was
-// written wrongly still cannot make the server index out of bounds.
+// Checks the invariants the engine relies on (the same ValidateUmbrellas the engine runs), so that
+// a file that passes its checksum but was written wrongly still cannot make the server index out
+// of bounds; a failure is the file's, hence DATA_LOSS.
 void CheckUmbrellas(const std::string& path, std::size_t n, const Umbrellas& u) {
-  if (u.first_umbrella.size() != n || u.umbrella_count.size() != n || u.flags.size() != n ||
-      u.normals.size() != n) {
+  if (u.flags.size() != n || u.normals.size() != n) {
     Inconsistent(path, "per-point umbrella arrays do not have one entry per point");
   }
-  const std::size_t num = u.owner.size();
-  if (u.ring_begin.size() != num + 1) Inconsistent(path, "ring_begin size is not umbrellas + 1");
-  if (u.ring_begin[0] != 0 || u.ring_begin[num] != u.ring.size()) {
-    Inconsistent(path, "ring_begin does not span the ring array");
-  }
-  if (u.open.size() != u.ring.size()) Inconsistent(path, "open and ring differ in size");
-  for (std::size_t i = 0; i < num; ++i) {
-    if (u.ring_begin[i] > u.ring_begin[i + 1]) {
-      Inconsistent(path, "ring_begin decreases at umbrella " + std::to_string(i));
-    }
-    if (u.owner[i] >= n) Inconsistent(path, "owner of umbrella " + std::to_string(i));
-  }
-  for (std::size_t j = 0; j < u.ring.size(); ++j) {
-    if (u.ring[j] >= n) Inconsistent(path, "ring slot " + std::to_string(j) + " names no point");
-  }
-  for (std::size_t p = 0; p < n; ++p) {
-    const std::size_t c = u.umbrella_count[p];
-    if (c == 0) continue;
-    if (u.first_umbrella[p] >= num || c > num - u.first_umbrella[p] ||
-        u.owner[u.first_umbrella[p]] != p) {
-      Inconsistent(path, "umbrellas of point " + std::to_string(p));
-    }
+  try {
+    ValidateUmbrellas(u, n);
+  } catch (const Error& e) {
+    Inconsistent(path, e.what());
   }
 }
 

@@ -277,6 +277,13 @@ TEST(SnapshotTest, InconsistentContentsAreRejectedDespiteAValidChecksum) {
   EXPECT_EQ(ReadCode(path), ErrorCode::kDataLoss);
 
   s = MakePyramid();
+  s.umbrellas.owner[2] = 4;  // point 0's second umbrella claims another owner
+  WriteSnapshot(path, s);
+  EXPECT_EQ(ReadCode(path, &message), ErrorCode::kDataLoss);
+  EXPECT_NE(message.find("umbrella 2 listed for point 0 is owned by 4"), std::string::npos)
+      << message;
+
+  s = MakePyramid();
   s.points[2].y() = std::nan("");
   WriteSnapshot(path, s);
   EXPECT_EQ(ReadCode(path, &message), ErrorCode::kDataLoss);
