@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <numeric>
 #include <string>
 #ifdef __SSE2__
 #include <emmintrin.h>
@@ -95,6 +94,24 @@ void SortIds(std::vector<PointId>* ids) {
   }
   // Three passes: the sorted ids are in tmp.
   ids->swap(tmp);
+}
+
+// Sorts keys (30-bit Morton code << 32 | index, indices ascending on entry) by their code, stably:
+// LSD radix sort in two passes of 15 bits, which is their order as integers. std::sort of 10^6
+// groups by a code read through an index took most of a second.
+void SortKeys(std::vector<std::uint64_t>* keys) {
+  std::vector<std::uint64_t> tmp(keys->size());
+  std::uint64_t* src = keys->data();
+  std::uint64_t* dst = tmp.data();
+  for (int shift : {32, 47}) {
+    std::vector<std::size_t> count((1u << 15) + 1, 0);
+    for (std::size_t i = 0; i < keys->size(); ++i) ++count[((src[i] >> shift) & 0x7fffu) + 1];
+    for (std::size_t b = 0; b + 1 < count.size(); ++b) count[b + 1] += count[b];
+    for (std::size_t i = 0; i < keys->size(); ++i)
+      dst[count[(src[i] >> shift) & 0x7fffu]++] = src[i];
+    std::swap(src, dst);
+  }
+  // Two passes: the sorted keys are back in *keys.
 }
 
 void SortUniqueIds(std::vector<PointId>* ids) {
@@ -368,24 +385,39 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
   for (const auto& p : points) radius = std::max(radius, (p - origin_).norm());
   const double tau_d = 1e-8 * std::max(radius, 1e-300);
 
-  // Faces per point, then their duals (parallel over points).
-  std::vector<std::uint32_t> offset(n + 1, 0);
-  for (std::size_t p = 0; p < n; ++p) {
+  // Faces per point, then their duals (parallel over points). Points are taken in the order of
+  // their umbrellas, which is spatial: a face reads three points, and in id order (random on many
+  // clouds) nearly every read would miss the cache; in spatial order the points a face reads were
+  // mostly just read for a neighbour.
+  const std::size_t nu = um.num_umbrellas();
+  std::vector<PointId> by_space;  // points with umbrellas, in the order of their first umbrella
+                                  // (an umbrella no point lists is ignored, as in queries)
+  by_space.reserve(n);
+  for (std::size_t u = 0; u < nu; ++u) {
+    const PointId p = um.owner[u];
+    if (um.umbrella_count[p] > 0 && um.first_umbrella[p] == u) by_space.push_back(p);
+  }
+  stats_.without_umbrella = n - by_space.size();
+  const std::size_t m = by_space.size();
+  std::vector<std::uint32_t> offset(m + 1, 0);
+  for (std::size_t i = 0; i < m; ++i) {
+    const PointId p = by_space[i];
     std::uint32_t count = 0;
     for (std::size_t u = um.first_umbrella[p]; u < um.first_umbrella[p] + um.umbrella_count[p];
          ++u) {
       for (std::uint32_t s = um.ring_begin[u]; s < um.ring_begin[u + 1]; ++s) count += !um.open[s];
     }
-    offset[p + 1] = offset[p] + count;
+    offset[i + 1] = offset[i] + count;
   }
-  std::vector<Eigen::Vector3f> duals(offset[n]);
-  std::vector<std::uint8_t> sigma(offset[n]);
-  std::vector<std::uint8_t> kind(n, kNoFaces);
-  std::vector<std::uint32_t> sigma_count(n, 0);
-  ParallelFor(n, threads, 2048, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t p = begin; p < end; ++p) {
-      if (offset[p] == offset[p + 1]) continue;
-      std::uint32_t i = offset[p];
+  std::vector<Eigen::Vector3f> duals(offset[m]);
+  std::vector<std::uint8_t> sigma(offset[m]);
+  std::vector<std::uint8_t> kind(m, kNoFaces);
+  std::vector<std::uint32_t> sigma_count(m, 0);
+  ParallelFor(m, threads, 2048, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      if (offset[i] == offset[i + 1]) continue;
+      const PointId p = by_space[i];
+      std::uint32_t f = offset[i];
       bool ill = false;
       const Eigen::Vector3d pr = points[p] - origin_;
       for (std::size_t u = um.first_umbrella[p]; u < um.first_umbrella[p] + um.umbrella_count[p];
@@ -403,105 +435,132 @@ void HoughOctree::Build(const HoughOctreeOptions& options) {
             d = unit.dot(pr);
             if (std::abs(d) < tau_d) ill = true;
           }
-          duals[i] = (d * unit).cast<float>();
-          sigma[i] = d < 0;
-          ++i;
+          duals[f] = (d * unit).cast<float>();
+          sigma[f] = d < 0;
+          ++f;
         });
       }
-      kind[p] = ill ? kIllConditioned : kIndexed;
+      kind[i] = ill ? kIllConditioned : kIndexed;
       // σ = 0 faces first, so a mixed point's two groups are contiguous ranges.
-      std::uint32_t zeros = offset[p];
-      for (std::uint32_t f = offset[p]; f < offset[p + 1]; ++f) {
-        if (!sigma[f]) {
-          std::swap(duals[f], duals[zeros]);
-          std::swap(sigma[f], sigma[zeros]);
+      std::uint32_t zeros = offset[i];
+      for (std::uint32_t g = offset[i]; g < offset[i + 1]; ++g) {
+        if (!sigma[g]) {
+          std::swap(duals[g], duals[zeros]);
+          std::swap(sigma[g], sigma[zeros]);
           ++zeros;
         }
       }
-      sigma_count[p] = offset[p + 1] - zeros;
+      sigma_count[i] = offset[i + 1] - zeros;
     }
   });
+  std::vector<std::uint8_t>().swap(sigma);
 
   // Groups and the exact lists.
   struct Pending {
     std::uint32_t point_flags, face_begin, face_end;
   };
   std::vector<Pending> pending;
-  pending.reserve(n);
-  for (std::size_t p = 0; p < n; ++p) {
-    if (um.umbrella_count[p] == 0) {
-      ++stats_.without_umbrella;
+  pending.reserve(m + m / 8);
+  for (std::size_t i = 0; i < m; ++i) {
+    const PointId p = by_space[i];
+    if (kind[i] == kNoFaces) continue;
+    if (kind[i] == kIllConditioned) {
+      always_exact_.push_back(p);
       continue;
     }
-    if (kind[p] == kNoFaces) continue;
-    if (kind[p] == kIllConditioned) {
-      always_exact_.push_back(static_cast<PointId>(p));
-      continue;
-    }
-    const std::uint32_t nf = offset[p + 1] - offset[p], s1 = sigma_count[p];
+    const std::uint32_t nf = offset[i + 1] - offset[i], s1 = sigma_count[i];
     const bool mixed = s1 > 0 && s1 < nf;
-    std::uint32_t flags = static_cast<std::uint32_t>(p);
+    std::uint32_t flags = p;
     if (mixed) {
       flags |= kExact;
-      exact_on_visit_.push_back(static_cast<PointId>(p));
+      exact_on_visit_.push_back(p);
     }
-    const std::uint32_t split = offset[p + 1] - s1;
-    if (split > offset[p]) pending.push_back({flags, offset[p], split});
-    if (s1 > 0) pending.push_back({flags | kSigma, split, offset[p + 1]});
+    const std::uint32_t split = offset[i + 1] - s1;
+    if (split > offset[i]) pending.push_back({flags, offset[i], split});
+    if (s1 > 0) pending.push_back({flags | kSigma, split, offset[i + 1]});
   }
+  std::sort(always_exact_.begin(), always_exact_.end());
+  std::sort(exact_on_visit_.begin(), exact_on_visit_.end());
+  std::vector<PointId>().swap(by_space);
 
   // Morton order of the groups' mean duals over the duals' bounding box.
-  Eigen::Vector3d lo = Eigen::Vector3d::Constant(std::numeric_limits<double>::max());
-  Eigen::Vector3d hi = -lo;
-  std::vector<Eigen::Vector3d> mean(pending.size());
-  for (std::size_t g = 0; g < pending.size(); ++g) {
-    Eigen::Vector3d s = Eigen::Vector3d::Zero();
-    for (std::uint32_t f = pending[g].face_begin; f < pending[g].face_end; ++f) {
-      s += duals[f].cast<double>();
-      max_h_ = std::max(max_h_, static_cast<double>(duals[f].norm()));
+  const std::size_t num_pending = pending.size();
+  std::vector<Eigen::Vector3f> mean(num_pending);
+  std::vector<double> max_norm((num_pending + 8191) / 8192, 0.0);
+  ParallelFor(num_pending, threads, 8192, [&](std::size_t begin, std::size_t end) {
+    double largest = 0;
+    for (std::size_t g = begin; g < end; ++g) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (std::uint32_t f = pending[g].face_begin; f < pending[g].face_end; ++f) {
+        sum += duals[f].cast<double>();
+        largest = std::max(largest, static_cast<double>(duals[f].norm()));
+      }
+      mean[g] = (sum / (pending[g].face_end - pending[g].face_begin)).cast<float>();
     }
-    mean[g] = s / (pending[g].face_end - pending[g].face_begin);
-    lo = lo.cwiseMin(mean[g]);
-    hi = hi.cwiseMax(mean[g]);
-  }
-  std::vector<std::uint32_t> code(pending.size());
-  const Eigen::Vector3d extent = (hi - lo).cwiseMax(1e-300);
-  for (std::size_t g = 0; g < pending.size(); ++g) {
-    std::uint32_t c[3];
-    for (int a = 0; a < 3; ++a) {
-      const double t = (mean[g][a] - lo[a]) / extent[a];
-      c[a] = static_cast<std::uint32_t>(std::clamp(t * 1024.0, 0.0, 1023.0));
-    }
-    code[g] = Spread(c[0]) | (Spread(c[1]) << 1) | (Spread(c[2]) << 2);
-  }
-  std::vector<std::uint32_t> order(pending.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) {
-    return code[a] != code[b] ? code[a] < code[b] : a < b;
+    max_norm[begin / 8192] = largest;  // blocks start at multiples of the grain
   });
-  faces_.reserve(duals.size() + 3);
-  groups_.reserve(pending.size() + 1);
-  exact_groups_.assign(2 * exact_on_visit_.size(), 0);
-  std::vector<std::uint32_t> sorted_code(pending.size());
-  for (std::size_t i = 0; i < order.size(); ++i) {
-    const Pending& g = pending[order[i]];
-    if (g.point_flags & kExact) {
-      const std::size_t e = std::lower_bound(exact_on_visit_.begin(), exact_on_visit_.end(),
-                                             g.point_flags & kIdMask) -
-                            exact_on_visit_.begin();
-      exact_groups_[2 * e + ((g.point_flags & kSigma) ? 1 : 0)] =
-          static_cast<std::uint32_t>(groups_.size());
-    }
-    groups_.push_back({g.point_flags, static_cast<std::uint32_t>(faces_.size())});
-    faces_.insert(faces_.end(), duals.begin() + g.face_begin, duals.begin() + g.face_end);
-    sorted_code[i] = code[order[i]];
+  for (double v : max_norm) max_h_ = std::max(max_h_, v);
+  Eigen::Vector3f lo = Eigen::Vector3f::Constant(std::numeric_limits<float>::max());
+  Eigen::Vector3f hi = -lo;
+  for (const Eigen::Vector3f& c : mean) {
+    lo = lo.cwiseMin(c);
+    hi = hi.cwiseMax(c);
   }
-  groups_.push_back({0, static_cast<std::uint32_t>(faces_.size())});
-  faces_.resize(faces_.size() + 3, Eigen::Vector3f::Zero());  // Eval4 reads up to 3 past a group
+  // Sort keys: the Morton code above the group's index, so that plain integer order is the
+  // Morton order with ties in pending order.
+  std::vector<std::uint64_t> key(num_pending);
+  const Eigen::Vector3d extent = (hi - lo).cast<double>().cwiseMax(1e-300);
+  ParallelFor(num_pending, threads, 16384, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t g = begin; g < end; ++g) {
+      std::uint32_t c[3];
+      for (int a = 0; a < 3; ++a) {
+        const double t = (static_cast<double>(mean[g][a]) - lo[a]) / extent[a];
+        c[a] = static_cast<std::uint32_t>(std::clamp(t * 1024.0, 0.0, 1023.0));
+      }
+      const std::uint64_t code = Spread(c[0]) | (Spread(c[1]) << 1) | (Spread(c[2]) << 2);
+      key[g] = code << 32 | g;
+    }
+  });
+  std::vector<Eigen::Vector3f>().swap(mean);
+  SortKeys(&key);
+
+  // Groups and their duals in Morton order: offsets first, then the copies in parallel.
+  groups_.resize(num_pending + 1);
+  std::vector<std::uint32_t> sorted_code(num_pending);
+  {
+    std::uint32_t at = 0;
+    for (std::size_t i = 0; i < num_pending; ++i) {
+      const Pending& g = pending[key[i] & 0xffffffffu];
+      groups_[i] = {g.point_flags, at};
+      at += g.face_end - g.face_begin;
+      sorted_code[i] = static_cast<std::uint32_t>(key[i] >> 32);
+    }
+    groups_[num_pending] = {0, at};
+  }
+  faces_.resize(groups_[num_pending].face_begin + 3, Eigen::Vector3f::Zero());  // Eval4 reads up
+                                                                                // to 3 past a group
+  ParallelFor(num_pending, threads, 8192, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) {
+      const Pending& g = pending[key[i] & 0xffffffffu];
+      std::copy(duals.begin() + g.face_begin, duals.begin() + g.face_end,
+                faces_.begin() + groups_[i].face_begin);
+    }
+  });
+  exact_groups_.assign(2 * exact_on_visit_.size(), 0);
+  for (std::size_t i = 0; i < num_pending; ++i) {
+    const std::uint32_t flags = groups_[i].point_flags;
+    if (!(flags & kExact)) continue;
+    const std::size_t e =
+        std::lower_bound(exact_on_visit_.begin(), exact_on_visit_.end(), flags & kIdMask) -
+        exact_on_visit_.begin();
+    exact_groups_[2 * e + ((flags & kSigma) ? 1 : 0)] = static_cast<std::uint32_t>(i);
+  }
+  std::vector<std::uint64_t>().swap(key);
+  std::vector<Pending>().swap(pending);
   std::vector<Eigen::Vector3f>().swap(duals);
 
   // The linear octree: split sorted ranges by successive octal digits of the Morton code.
-  const std::uint32_t num_groups = static_cast<std::uint32_t>(pending.size());
+  const std::uint32_t num_groups = static_cast<std::uint32_t>(num_pending);
   const std::uint32_t leaf = static_cast<std::uint32_t>(options.leaf_size);
   if (num_groups > 0) {
     struct Task {
