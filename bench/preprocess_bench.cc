@@ -1,9 +1,17 @@
 // Preprocessing benchmark: kNN graph, umbrellas (paper §4) and the PCA baseline on uniform
 // random samples of a torus and of a cube surface, for several sizes and thread counts.
 //
-//   ptsil-bench-preprocess [--sizes 100000,1000000] [--threads 1,2] [--shapes torus,cube]
+//   ptsil-bench-preprocess [--sizes 100000,1000000] [--threads 1,2] [--shapes torus,cube,sphere]
 //                          [--k 16] [--repeats 1] [--knn-only] [--no-pca] [--markdown]
-//                          [--baseline] [--leaf-sizes 8,16,32]
+//                          [--baseline] [--leaf-sizes 8,16,32] [--engine]
+//
+// Shapes: torus and cube surface uniform random (ids in random order), sphere a Fibonacci
+// spiral (blue-noise-like, ids along the spiral).
+//
+// --engine adds the silhouette engine's build (Hough index, feature weights, boundary arcs) and
+// ready/knn = (kNN + umbrellas + engine) / kNN, the preprocessing a dataset takes from its last
+// point to READY, over kNN alone measured in the same run; ready/knn_cpu is the same in process
+// CPU seconds, steadier when other work shares the machine.
 //
 // Every time is the best of --repeats runs, in seconds of wall time. --baseline adds a table
 // comparing ComputeKnn with plain nanoflann queried in input order (the k+1 nearest, the point
@@ -17,6 +25,7 @@
 #include <cstdlib>
 #include <ctime>
 #include <functional>
+#include <memory>
 #include <random>
 #include <sstream>
 #include <stdexcept>
@@ -30,6 +39,7 @@
 #include "ptsil/error.h"
 #include "ptsil/knn.h"
 #include "ptsil/parallel.h"
+#include "ptsil/silhouette.h"
 #include "ptsil/umbrella.h"
 
 namespace {
@@ -40,6 +50,7 @@ struct Flags {
   std::vector<long> sizes = {100000, 1000000};
   std::vector<long> threads = {1, 2};
   std::vector<std::string> shapes = {"torus", "cube"};
+  bool engine = false;
   std::vector<long> leaf_sizes;
   int k = 16;
   int repeats = 1;
@@ -102,7 +113,9 @@ Flags ParseFlags(int argc, char** argv) {
     } else if (arg == "--shapes") {
       flags.shapes = SplitCommas(value());
       for (const auto& s : flags.shapes) {
-        if (s != "torus" && s != "cube") Usage("--shapes: unknown shape '" + s + "'");
+        if (s != "torus" && s != "cube" && s != "sphere") {
+          Usage("--shapes: unknown shape '" + s + "'");
+        }
       }
     } else if (arg == "--k") {
       flags.k = static_cast<int>(ParsePositive(arg, value()));
@@ -110,6 +123,8 @@ Flags ParseFlags(int argc, char** argv) {
       flags.repeats = static_cast<int>(ParsePositive(arg, value()));
     } else if (arg == "--knn-only") {
       flags.knn_only = true;
+    } else if (arg == "--engine") {
+      flags.engine = true;
     } else if (arg == "--no-pca") {
       flags.pca = false;
     } else if (arg == "--markdown") {
@@ -136,6 +151,17 @@ Points Torus(std::size_t n, std::uint64_t seed) {
     if (unit(rng) * (kR + kr) > kR + kr * std::cos(v)) continue;
     const double ring = kR + kr * std::cos(v);
     points.emplace_back(ring * std::cos(u), ring * std::sin(u), kr * std::sin(v));
+  }
+  return points;
+}
+
+// The Fibonacci spiral on the unit sphere: nearly even spacing, ids in spiral order.
+Points Sphere(std::size_t n) {
+  Points points(n);
+  const double golden = ptsil::kPi * (3 - std::sqrt(5.0));
+  for (std::size_t i = 0; i < n; ++i) {
+    const double z = 1 - (2 * i + 1.0) / n, r = std::sqrt(std::max(0.0, 1 - z * z));
+    points[i] = {r * std::cos(golden * i), r * std::sin(golden * i), z};
   }
   return points;
 }
@@ -239,6 +265,7 @@ class Table {
   Table(std::vector<std::string> header, bool markdown)
       : header_(std::move(header)), markdown_(markdown) {}
   void Add(std::vector<std::string> row) { rows_.push_back(std::move(row)); }
+  std::vector<std::string>& LastRow() { return rows_.back(); }
   void Print() const {
     std::vector<std::size_t> width(header_.size());
     for (std::size_t c = 0; c < header_.size(); ++c) {
@@ -294,16 +321,21 @@ int main(int argc, char** argv) {
               flags.k, flags.repeats, ptsil::ResolveThreads(0), LoadAverage().c_str());
   // cpu_use: CPU seconds / (wall seconds x threads) of kNN + umbrellas; near 1 when the run had
   // its cores to itself.
-  Table main_table({"shape", "n", "threads", "knn_s", "umbrellas_s", "pca_s", "total_s",
-                    "points_per_s", "umbrellas/knn", "cpu_use", "boundary_pct"},
-                   flags.markdown);
+  std::vector<std::string> columns = {"shape",         "n",       "threads",     "knn_s",
+                                      "umbrellas_s",   "pca_s",   "total_s",     "points_per_s",
+                                      "umbrellas/knn", "cpu_use", "boundary_pct"};
+  if (flags.engine) {
+    for (const char* c : {"engine_s", "ready/knn", "ready/knn_cpu"}) columns.push_back(c);
+  }
+  Table main_table(columns, flags.markdown);
   Table baseline_table({"shape", "n", "threads", "nanoflann_input_order_s", "knn_s", "speedup"},
                        flags.markdown);
   Table leaf_table({"shape", "n", "threads", "leaf_size", "knn_s"}, flags.markdown);
   try {
     for (const auto& shape : flags.shapes) {
       for (long n : flags.sizes) {
-        const Points points = shape == "torus" ? Torus(n, 1) : Cube(n, 1);
+        const Points points =
+            shape == "torus" ? Torus(n, 1) : (shape == "sphere" ? Sphere(n) : Cube(n, 1));
         for (long threads : flags.threads) {
           ptsil::KnnOptions knn_options;
           knn_options.k = flags.k;
@@ -311,7 +343,7 @@ int main(int argc, char** argv) {
           ptsil::KnnGraph knn;
           const Timing knn_t =
               Best(flags.repeats, [&] { knn = ptsil::ComputeKnn(points, knn_options); });
-          Timing umbrellas_t{0, 0};
+          Timing umbrellas_t{0, 0}, engine_t;
           double boundary_pct = 0;  // points flagged kBoundary; both shapes are closed surfaces
           if (umbrellas) {
             ptsil::UmbrellaOptions options;
@@ -321,6 +353,22 @@ int main(int argc, char** argv) {
             umbrellas_t =
                 Best(flags.repeats, [&] { built = ptsil::BuildUmbrellas(points, knn, options); });
             boundary_pct = 100.0 * ptsil::ComputeStats(built).boundary / std::max(1L, n);
+            if (flags.engine) {
+              ptsil::SilhouetteOptions engine_options;
+              engine_options.threads = static_cast<int>(threads);
+              // The server moves its points and umbrellas into the engine: copies are made
+              // outside the timing, and the engine is freed outside it too.
+              for (int r = 0; r < flags.repeats; ++r) {
+                Points p = points;
+                ptsil::Umbrellas u = built;
+                std::unique_ptr<ptsil::SilhouetteEngine> engine;
+                const Timing t = Best(1, [&] {
+                  engine = std::make_unique<ptsil::SilhouetteEngine>(std::move(p), std::move(u),
+                                                                     engine_options);
+                });
+                if (t.wall_s < engine_t.wall_s) engine_t = t;
+              }
+            }
           }
           Timing pca_t{0, 0};
           if (flags.pca) {
@@ -336,6 +384,15 @@ int main(int argc, char** argv) {
                           Count(n / total_s),
                           umbrellas ? Fixed(umbrellas_t.wall_s / knn_t.wall_s, 2) : "-",
                           Fixed(cpu_use, 2), umbrellas ? Fixed(boundary_pct, 2) : "-"});
+          if (flags.engine && umbrellas) {
+            auto& row = main_table.LastRow();
+            row.push_back(Fixed(engine_t.wall_s, 3));
+            row.push_back(Fixed((total_s + engine_t.wall_s) / knn_t.wall_s, 2));
+            row.push_back(
+                Fixed((knn_t.cpu_s + umbrellas_t.cpu_s + engine_t.cpu_s) / knn_t.cpu_s, 2));
+          } else if (flags.engine) {
+            for (int c = 0; c < 3; ++c) main_table.LastRow().push_back("-");
+          }
           if (flags.baseline) {
             const Timing plain =
                 PlainNanoflann(points, flags.k, static_cast<int>(threads), flags.repeats);
