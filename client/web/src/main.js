@@ -207,6 +207,7 @@ class SilhouetteStream {
     this.coalesced = 0;
     this.latencies = new Samples();
     this.closed = null; // {code, reason}
+    this.record = null; // the test hook's orbit: each answered view's eye and ids
     this.error = null;
     const scheme = location.protocol === "https:" ? "wss:" : "ws:";
     const url = `${scheme}//${location.host}/v1/datasets/${encodeURIComponent(dataset)}/silhouettes`;
@@ -274,6 +275,7 @@ class SilhouetteStream {
       this.latencies.push(now - this.inFlight.t);
       this.answeredEye = this.inFlight.eye;
       this.answeredSeq = this.inFlight.seq;
+      if (this.record) this.record.push({ eye: this.answeredEye, ids: this.ids.data.slice(0, this.ids.size) });
       this.inFlight = null;
     }
     this.size = Number(d.size);
@@ -322,15 +324,21 @@ function rawColor(hex) {
 // The lift of the ink layers toward the eye, in point spacings.
 const LIFT_SPACINGS = 3;
 
+// A splat's colour, world size (sizeFactor × size), pixels per unit of size at unit depth
+// (scale) and lift toward the eye.
+function splatUniforms(color, sizeFactor) {
+  return {
+    color: { value: rawColor(color) },
+    size: { value: 1 },
+    scale: { value: 1 },
+    sizeFactor: { value: sizeFactor },
+    lift: { value: 0 },
+  };
+}
+
 function splatMaterial(color, sizeFactor, shaded, ink) {
   return new THREE.ShaderMaterial({
-    uniforms: {
-      color: { value: rawColor(color) },
-      size: { value: 1 },
-      scale: { value: 1 },
-      sizeFactor: { value: sizeFactor },
-      lift: { value: 0 },
-    },
+    uniforms: splatUniforms(color, sizeFactor),
     vertexShader: `
       uniform float size; uniform float scale; uniform float sizeFactor; uniform float lift;
       varying float vShade;
@@ -352,6 +360,105 @@ function splatMaterial(color, sizeFactor, shaded, ink) {
         gl_FragColor = vec4(color * vShade, 1.0);
       }`,
     depthWrite: !ink,
+  });
+}
+
+// While the camera moves, a coarse subset stands in for the base splats, drawn at a bounded
+// resolution. Without a GPU, WebGL runs on SwiftShader (the CPU), which pays about a microsecond
+// per point drawn whatever its size, plus its fragments: the 10^5 splats take 100-200 ms a
+// frame there (see the README's "Web viewer"). `coarseOrder` orders the points so that every
+// prefix is spread evenly over the surface; a moving frame draws the prefix that puts about
+// MOTION_SPLATS of them in the view, as discs sized to cover the surface at the prefix's
+// spacing, into a drawing buffer of at most MOTION_PIXELS pixels that the compositor scales up;
+// REST_MS after the camera stopped, the full set is drawn once at the device's resolution.
+// Where a full frame is fast (a GPU), every frame draws the full set (motionBudget below).
+const MOTION_SPLATS = 1500;
+const MOTION_PIXELS = 60000; // the drawing buffer's pixels while the camera moves
+const REST_MS = 150;
+const COARSE_COVER = 1.3; // coarse disc size over the base splats' at the prefix's mean spacing
+const COARSE_MAX_PX = 64; // bounds the fragments of a point close to the eye
+
+// A permutation of 0 … n−1 whose every prefix is spread evenly: level 0 holds one point per
+// cell of a grid a quarter of the bounding box wide, each next level one point per cell of a
+// grid twice as fine that no earlier point occupies, down to cells of `finest`; the points of a
+// level (and the rest, last) in a fixed pseudo-random order.
+function coarseOrder(xyz, n, lo, extent, finest) {
+  let seed = 0x2545f491;
+  const random = () => {
+    seed = (seed + 0x6d2b79f5) | 0;
+    let t = Math.imul(seed ^ (seed >>> 15), 1 | seed);
+    t = (t + Math.imul(t ^ (t >>> 7), 61 | t)) ^ t;
+    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
+  };
+  const shuffled = new Uint32Array(n);
+  for (let i = 0; i < n; ++i) shuffled[i] = i;
+  for (let i = n - 1; i > 0; --i) {
+    const j = Math.floor(random() * (i + 1));
+    const t = shuffled[i];
+    shuffled[i] = shuffled[j];
+    shuffled[j] = t;
+  }
+  const order = new Uint32Array(n);
+  const taken = new Uint8Array(n);
+  let count = 0;
+  for (let cell = extent / 4; cell >= finest && count < n; cell /= 2) {
+    const cells = new Set();
+    const key = (i) => Math.floor((xyz[3 * i] - lo.x) / cell) +
+        4096 * (Math.floor((xyz[3 * i + 1] - lo.y) / cell) +
+                4096 * Math.floor((xyz[3 * i + 2] - lo.z) / cell));
+    for (let k = 0; k < count; ++k) cells.add(key(order[k]));
+    for (let k = 0; k < n; ++k) {
+      const i = shuffled[k];
+      if (taken[i]) continue;
+      const c = key(i);
+      if (cells.has(c)) continue;
+      cells.add(c);
+      taken[i] = 1;
+      order[count++] = i;
+    }
+  }
+  for (let k = 0; k < n; ++k) if (!taken[shuffled[k]]) order[count++] = shuffled[k];
+  return order;
+}
+
+// The coarse frames' splats: discs in the plane of each point's normal (an ellipse on screen,
+// thin where the surface is seen edge-on, so a few large ones neither bulge past the rim nor
+// pile up on slanted parts), each fragment at the depth of its disc, so the ink layers are
+// depth-tested against the surface as in a full frame.
+function discMaterial(color, sizeFactor) {
+  return new THREE.ShaderMaterial({
+    // maxSize: the largest sprite in pixels; depthA, depthB: NDC z = (depthA z + depthB) / -z.
+    uniforms: { ...splatUniforms(color, sizeFactor), maxSize: { value: 1024 }, depthA: { value: 0 },
+                depthB: { value: 0 } },
+    vertexShader: `
+      uniform float size; uniform float scale; uniform float sizeFactor; uniform float maxSize;
+      varying float vShade; varying vec3 vNormal; varying float vRadius; varying float vZ;
+      void main() {
+        vec4 mv = modelViewMatrix * vec4(position, 1.0);
+        gl_Position = projectionMatrix * mv;
+        float px = sizeFactor * size * scale / -mv.z;
+        gl_PointSize = clamp(px, 1.0, maxSize);
+        vec3 v = normalize(-mv.xyz);
+        vec3 n = normalMatrix * normal;
+        float len = length(n);
+        n = len > 0.0 ? n / len : v;
+        if (dot(n, v) < 0.0) n = -n;
+        vShade = len > 0.0 ? 0.55 + 0.45 * dot(n, v) : 0.8;
+        vNormal = n;
+        vRadius = 0.5 * sizeFactor * size * gl_PointSize / max(px, 1e-6);
+        vZ = mv.z;
+      }`,
+    fragmentShader: `
+      uniform vec3 color; uniform float depthA; uniform float depthB;
+      varying float vShade; varying vec3 vNormal; varying float vRadius; varying float vZ;
+      void main() {
+        vec2 c = vec2(gl_PointCoord.x * 2.0 - 1.0, 1.0 - gl_PointCoord.y * 2.0);
+        float dz = -dot(vNormal.xy, c) / max(vNormal.z, 0.25);
+        if (dot(c, c) + dz * dz > 1.0) discard;
+        float z = vZ + dz * vRadius;
+        gl_FragDepth = 0.5 * (depthA * z + depthB) / -z + 0.5;
+        gl_FragColor = vec4(color * vShade, 1.0);
+      }`,
   });
 }
 
@@ -378,6 +485,7 @@ let compare = false;
 let statusText = "";
 let frames = 0, fps = 0, fpsT0 = performance.now();
 let drawn = 0; // frames drawn since the page loaded
+let coarseDrawn = 0; // points of the coarse subset in the last moving frame
 const frameMs = new Samples(); // the page's own time per rendered frame: uploads and draw calls
 
 function subset(geometry, ids, material) {
@@ -470,11 +578,19 @@ async function openDataset(name) {
     if ((p.flags[i] & FLAG_MULTI) || p.feature[i] >= FEATURE_WEIGHT) features.push(i);
   }
   layers.points = new THREE.Points(geometry, splatMaterial(0xb9bcc2, 1.25, true, false));
+  const box = new THREE.Box3().setFromBufferAttribute(geometry.getAttribute("position"));
+  const extent = Math.max(1e-9, ...box.getSize(new THREE.Vector3()).toArray());
+  const coarse = new THREE.BufferGeometry();
+  coarse.setAttribute("position", geometry.getAttribute("position"));
+  coarse.setAttribute("normal", geometry.getAttribute("normal"));
+  coarse.setIndex(new THREE.BufferAttribute(coarseOrder(p.xyz, p.n, box.min, extent, cloud.spacing), 1));
+  layers.coarse = new THREE.Points(coarse, discMaterial(0xb9bcc2, 1.25 * COARSE_COVER));
+  layers.coarse.visible = false;
   layers.boundary = subset(geometry, boundary, splatMaterial(0x1769d6, 1.5, true, false));
   layers.features = subset(geometry, features, splatMaterial(0xe07800, 1.5, true, false));
   layers.boundary.renderOrder = 1;
   layers.features.renderOrder = 1;
-  scene.add(layers.points, layers.boundary, layers.features);
+  scene.add(layers.points, layers.coarse, layers.boundary, layers.features);
   camera.near = cloud.radius / 200;
   camera.far = cloud.radius * 200;
   controls.target.copy(cloud.center);
@@ -485,6 +601,7 @@ async function openDataset(name) {
   makeView(0, Method.SGS);
   if (compare) makeView(1, Method.THRESHOLD);
   applyLayers();
+  cloud.fullFrameMs = timeFullFrame();
   statusText = "";
   const url = new URL(location.href);
   url.searchParams.set("dataset", name);
@@ -495,6 +612,7 @@ function applyLayers() {
   needsRender = true;
   if (!cloud) return;
   layers.points.visible = $("layer-points").checked;
+  layers.coarse.visible = false;
   layers.boundary.visible = $("layer-boundary").checked;
   layers.features.visible = $("layer-features").checked;
   for (const v of views) {
@@ -561,15 +679,23 @@ function eye() {
 // the frames rendered over the last second.
 let needsRender = true;
 let spin = null; // the test hook's orbit, stepped each frame
+let motionSplats = null; // the test hook's base splats per moving frame (0: the full set)
+let lastMove = -Infinity; // when the camera last moved
+let coarseShown = false; // the last frame drawn stood in the coarse subset
+let drawTimes = null; // the test hook's orbit: requestAnimationFrame times of drawn frames
 const requestRender = () => {
   needsRender = true;
 };
-controls.addEventListener("change", requestRender);
+const cameraMoved = () => {
+  needsRender = true;
+  lastMove = performance.now();
+};
+controls.addEventListener("change", cameraMoved);
 
 // One frame: send the view if the camera moved, upload what deltas changed, and draw only if
 // something changed. Its own CPU time (uploads and draw calls, not the GPU's work) goes to
 // frameMs.
-function frame() {
+function frame(time) {
   requestAnimationFrame(frame);
   const now = performance.now();
   if (now - fpsT0 >= 1000) {
@@ -596,17 +722,74 @@ function frame() {
     if (v.dirty) needsRender = true;
     refreshView(v);
   }
+  const moving = motionBudget() > 0 && now - lastMove < REST_MS;
+  if (coarseShown && !moving) needsRender = true; // at rest: the full set, once
   if (needsRender) {
     needsRender = false;
     frames += 1;
     drawn += 1;
-    draw();
+    draw(moving ? "coarse" : "full");
+    coarseShown = moving;
     frameMs.push(performance.now() - t0);
+    if (drawTimes) drawTimes.push(time);
   }
   if (overlayDue) overlay();
 }
 
-function draw() {
+// Base splats per moving frame: MOTION_SPLATS where a full frame is slow (SLOW_FRAME_MS or more
+// of the GL's time when the dataset opened), else 0 (the full set, e.g. on a GPU).
+const SLOW_FRAME_MS = 8;
+function motionBudget() {
+  if (motionSplats !== null) return motionSplats;
+  return cloud && cloud.fullFrameMs >= SLOW_FRAME_MS ? MOTION_SPLATS : 0;
+}
+
+// The GL's time for one full frame: drawn twice (the first compiles the shaders), the second
+// timed up to a one-pixel readPixels, which returns once the GL has drawn it.
+function timeFullFrame() {
+  const gl = renderer.getContext();
+  const pixel = new Uint8Array(4);
+  draw("full");
+  gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
+  const t0 = performance.now();
+  draw("full");
+  gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
+  return performance.now() - t0;
+}
+
+// The drawing buffer's pixels per CSS pixel: the device's, and while the camera moves at most
+// MOTION_PIXELS in all (the compositor scales the canvas up).
+function pixelRatio(moving) {
+  const device = window.devicePixelRatio || 1;
+  if (!moving) return device;
+  return Math.min(device, Math.sqrt(MOTION_PIXELS / (window.innerWidth * window.innerHeight)));
+}
+
+// The number of points of the coarse prefix that puts about `budget` of them in the view: the
+// prefix's first 1024 points, spread evenly, tell what fraction of it the view holds.
+function coarseCount(budget) {
+  const order = layers.coarse.geometry.getIndex().array;
+  const sample = Math.min(1024, cloud.n);
+  const m = new THREE.Matrix4().multiplyMatrices(camera.projectionMatrix, camera.matrixWorldInverse);
+  const e = m.elements, xyz = cloud.xyz;
+  let inside = 0;
+  for (let k = 0; k < sample; ++k) {
+    const i = 3 * order[k], x = xyz[i], y = xyz[i + 1], z = xyz[i + 2];
+    const w = e[3] * x + e[7] * y + e[11] * z + e[15];
+    if (w <= 0) continue;
+    const cx = (e[0] * x + e[4] * y + e[8] * z + e[12]) / w;
+    const cy = (e[1] * x + e[5] * y + e[9] * z + e[13]) / w;
+    if (Math.abs(cx) <= 1 && Math.abs(cy) <= 1) ++inside;
+  }
+  return Math.min(cloud.n, Math.round((budget * sample) / Math.max(1, inside)));
+}
+
+// One frame; `base`: how the base splats are drawn: "full", "coarse" (the coarse subset stands
+// in for them) or "none".
+function draw(base = "full") {
+  const coarse = base === "coarse";
+  const ratio = pixelRatio(coarse);
+  if (renderer.getPixelRatio() !== ratio) renderer.setPixelRatio(ratio);
   renderer.setViewport(0, 0, window.innerWidth, window.innerHeight);
   renderer.setScissorTest(false);
   renderer.clear();
@@ -617,7 +800,25 @@ function draw() {
       u.size.value = cloud.spacing;
       u.scale.value = scale * renderer.getPixelRatio();
     }
-    if (obj.renderOrder >= 2) u.lift.value = LIFT_SPACINGS * cloud.spacing;
+    // The ink, and in a coarse frame the boundary and feature splats too (the discs beside a
+    // crease reach over it), lifted toward the eye.
+    if (obj.renderOrder >= 2 || (obj.renderOrder === 1 && u.lift)) {
+      u.lift.value = obj.renderOrder >= 2 || coarse ? LIFT_SPACINGS * cloud.spacing : 0;
+    }
+  }
+  const points = $("layer-points").checked;
+  layers.points.visible = points && base === "full";
+  layers.coarse.visible = points && coarse;
+  if (coarse) {
+    camera.updateMatrixWorld();
+    const count = coarseCount(motionBudget() / Math.max(1, views.length));
+    const u = layers.coarse.material.uniforms;
+    u.size.value = cloud.spacing * Math.sqrt(cloud.n / Math.max(1, count));
+    u.maxSize.value = COARSE_MAX_PX * ratio;
+    u.depthA.value = camera.projectionMatrix.elements[10];
+    u.depthB.value = camera.projectionMatrix.elements[14];
+    layers.coarse.geometry.setDrawRange(0, count);
+    coarseDrawn = count;
   }
   const silhouettes = $("layer-silhouette").checked, arcs = $("layer-arcs").checked;
   renderer.setScissorTest(true);
@@ -761,6 +962,66 @@ async function start() {
 // ---------------------------------------------------------------------------------------------
 // The test hook.
 
+function settled() {
+  const e = eye();
+  return cloud !== null && views.length > 0 && views.every((v) =>
+      v.stream.open && !v.stream.inFlight && v.stream.answeredEye &&
+      v.stream.answeredEye.every((x, i) => x === e[i]));
+}
+
+// spin() and orbit(): {seconds} or {frames}, `degrees` per frame, `record` the answered views.
+function orbit({ seconds = Infinity, frames = Infinity, degrees, record = false }) {
+  return new Promise((resolve) => {
+    frameMs.values.length = 0;
+    drawTimes = [];
+    if (record) for (const v of views) v.stream.record = [];
+    const t0 = performance.now();
+    let count = 0;
+    const finish = (now) => {
+      const own = new Samples();
+      own.values = frameMs.values.slice();
+      const rates = [];
+      for (let i = 1; i < drawTimes.length; ++i) rates.push(1000 / (drawTimes[i] - drawTimes[i - 1]));
+      const result = {
+        frames: count, seconds: (now - t0) / 1000, fps: (count * 1000) / (now - t0),
+        frameMsP50: own.percentile(0.5), frameMsP99: own.percentile(0.99),
+        fpsMedian: percentile(rates, 0.5), fpsP10: percentile(rates, 0.1),
+        fpsMean: rates.length ? (1000 * rates.length) / (drawTimes[drawTimes.length - 1] - drawTimes[0]) : NaN,
+        coarsePoints: coarseDrawn,
+      };
+      drawTimes = null;
+      if (!record) return resolve(result);
+      const wait = () => {
+        if (!settled()) return setTimeout(wait, 10);
+        result.streams = views.map((v) => {
+          const answered = v.stream.record.map((a) => ({ eye: a.eye, ids: Array.from(a.ids).sort((x, y) => x - y) }));
+          v.stream.record = null;
+          return { method: v.method === Method.SGS ? "sgs" : "threshold", views: answered };
+        });
+        resolve(result);
+      };
+      wait();
+    };
+    spin = {
+      step(now) {
+        if (count >= frames || now - t0 >= seconds * 1000) {
+          spin = null;
+          finish(now);
+          return;
+        }
+        const a = (degrees * Math.PI) / 180, t = controls.target, p = camera.position;
+        const x = p.x - t.x, y = p.y - t.y;
+        p.x = t.x + x * Math.cos(a) - y * Math.sin(a);
+        p.y = t.y + x * Math.sin(a) + y * Math.cos(a);
+        camera.lookAt(t);
+        controls.update();
+        cameraMoved();
+        count += 1;
+      },
+    };
+  });
+}
+
 window.ptsilViewer = {
   /// What the page holds: the dataset, the camera eye, and per stream the method, the eye and
   /// seq of the last answered view, its sorted ids, arc count, whether a view is in flight, and
@@ -798,44 +1059,36 @@ window.ptsilViewer = {
   /// `seconds`, as fast as the page draws; resolves to {frames, seconds, fps} and the page's
   /// own time per frame (frameMsP50, frameMsP99) over those frames.
   spin(seconds, degrees = 0.5) {
-    return new Promise((resolve) => {
-      frameMs.values.length = 0;
-      const t0 = performance.now();
-      let count = 0;
-      spin = {
-        step(now) {
-          if (now - t0 >= seconds * 1000) {
-            spin = null;
-            const own = new Samples();
-            own.values = frameMs.values.slice();
-            resolve({ frames: count, seconds: (now - t0) / 1000, fps: (count * 1000) / (now - t0),
-                      frameMsP50: own.percentile(0.5), frameMsP99: own.percentile(0.99) });
-            return;
-          }
-          const a = (degrees * Math.PI) / 180, t = controls.target, p = camera.position;
-          const x = p.x - t.x, y = p.y - t.y;
-          p.x = t.x + x * Math.cos(a) - y * Math.sin(a);
-          p.y = t.y + x * Math.sin(a) + y * Math.cos(a);
-          camera.lookAt(t);
-          controls.update();
-          needsRender = true;
-          count += 1;
-        },
-      };
-    });
+    return orbit({ seconds, degrees });
+  },
+  /// Orbits as spin() does for `frames` drawn frames, each moving the camera, then waits until
+  /// every stream has answered the last eye; resolves to spin()'s figures and the frame rate from
+  /// the requestAnimationFrame times of those frames (the median, 10th percentile and mean of
+  /// 1000 / interval), the coarse points drawn in the last frame, and per stream each view
+  /// answered during the orbit ({eye, ids}, ids sorted).
+  orbit(frames, degrees = 0.5) {
+    return orbit({ frames, degrees, record: true });
+  },
+  /// Base splats per moving frame: `count` (0: the full set in every frame; null: the page's
+  /// choice). Returns {count, fullFrameMs}: the number in use and the full frame's GL time that
+  /// chose it.
+  motionSplats(count) {
+    if (count !== undefined) motionSplats = count;
+    return { count: motionBudget(), fullFrameMs: cloud ? cloud.fullFrameMs : NaN };
   },
   /// Where a frame's time goes: draws `count` frames back to back, each followed by a one-pixel
   /// readPixels (which waits until the GL has drawn the frame: gl.finish() does not, in
   /// Chromium), and returns the median ms of the draw calls (the page's CPU) and of the wait (the
-  /// GL's rasterisation), with the splats on and off.
+  /// GL's rasterisation), with the full set of splats, with the coarse subset of a moving frame
+  /// and without base splats.
   profile(count = 20) {
     const gl = renderer.getContext();
     const pixel = new Uint8Array(4);
-    const run = () => {
+    const run = (base) => {
       const submit = [], wait = [];
       for (let i = 0; i < count; ++i) {
         const t0 = performance.now();
-        draw();
+        draw(base);
         const t1 = performance.now();
         gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, pixel);
         submit.push(t1 - t0);
@@ -843,20 +1096,18 @@ window.ptsilViewer = {
       }
       return { drawMs: percentile(submit, 0.5), glMs: percentile(wait, 0.5) };
     };
-    const withSplats = run();
-    const shown = layers.points.visible;
-    layers.points.visible = false;
-    const withoutSplats = run();
-    layers.points.visible = shown;
+    const withSplats = run("full");
+    const coarse = run("coarse");
+    coarse.points = coarseDrawn;
+    const withoutSplats = run("none");
     needsRender = true;
-    return { withSplats, withoutSplats };
+    return { withSplats, coarse, withoutSplats };
   },
   /// True when every stream has answered the camera's current eye.
-  settled() {
-    const e = eye();
-    return cloud !== null && views.length > 0 && views.every((v) =>
-        v.stream.open && !v.stream.inFlight && v.stream.answeredEye &&
-        v.stream.answeredEye.every((x, i) => x === e[i]));
+  settled,
+  /// True when the camera rests and the last frame drawn it with the full set of splats.
+  rested() {
+    return cloud !== null && !coarseShown && !needsRender;
   },
   /// CSS-pixel positions of points `ids` in viewport `index` (0: SGS).
   project(ids, index = 0) {
@@ -877,6 +1128,11 @@ window.ptsilViewer = {
       version: gl.getParameter(gl.VERSION),
       renderer: gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER),
     };
+  },
+  /// For measuring tools (test/frame_factors.mjs): three.js, the renderer, camera, layers, the
+  /// open cloud and draw(base) with base "full", "coarse" or "none".
+  internals() {
+    return { THREE, renderer, camera, layers, cloud, draw };
   },
   setCompare,
   choose,
