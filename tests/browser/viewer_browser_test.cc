@@ -100,7 +100,7 @@ TEST(ViewerBrowserTest, OrbitScreenshotProgressAndWebSocketErrorsInHeadlessChrom
   std::ofstream(gate).flush();  // "slow" is released however the page fared
   ASSERT_EQ(status, 0) << "browser_test.mjs failed; its output:\n" << Slurp(log);
 
-  std::vector<PageView> views;
+  std::vector<PageView> views, orbit;
   std::map<std::string, std::string> closes, measures;
   long idle_frames = -1, frames_before_idle = 0;
   long hits = 0, sampled = 0, clean = -1, tested = 0, visible = 0, hidden = 0, grazing = 0;
@@ -123,6 +123,11 @@ TEST(ViewerBrowserTest, OrbitScreenshotProgressAndWebSocketErrorsInHeadlessChrom
       in >> v.method >> v.eye.x() >> v.eye.y() >> v.eye.z();
       for (PointId id; in >> id;) v.ids.push_back(id);
       views.push_back(std::move(v));
+    } else if (kind == "orbit") {
+      PageView v;
+      in >> v.method >> v.eye.x() >> v.eye.y() >> v.eye.z();
+      for (PointId id; in >> id;) v.ids.push_back(id);
+      orbit.push_back(std::move(v));
     } else if (kind == "screenshot") {
       in >> hits >> sampled >> dark;
     } else if (kind == "idle") {
@@ -182,6 +187,26 @@ TEST(ViewerBrowserTest, OrbitScreenshotProgressAndWebSocketErrorsInHeadlessChrom
     previous = views[i].eye;
   }
 
+  // The measured orbit: at least 120 frames, each moving the camera, at 60 frames per second: the
+  // median interval between the requestAnimationFrame times of the frames drawn is one 60 Hz
+  // vsync (the page's timestamps are coarsened to 0.1 ms, so one reads 16.6 or 16.7 ms, 59.9 or
+  // 60.2 fps; the next possible interval is two vsyncs, 30 fps). The median, not the 10th
+  // percentile: on these 2 shared cores a frame misses its vsync whenever other work takes the
+  // CPU, and the median says that most frames did not. Every view answered during the orbit
+  // (one in flight at a time) held GetSilhouette at its eye.
+  auto measure = [&](const std::string& key) {
+    return measures.count(key) ? std::stod(measures[key]) : -1.0;
+  };
+  EXPECT_GE(measure("orbit_frames"), 120);
+  EXPECT_GE(measure("orbit_fps_median"), 59.5)
+      << "orbit: fps p10 " << measures["orbit_fps_p10"] << ", mean " << measures["orbit_fps_mean"]
+      << ", coarse points " << measures["orbit_coarse_points"] << ", full frame "
+      << measures["full_frame_ms"] << " ms";
+  ASSERT_GE(orbit.size(), 20u) << "views answered during the orbit";
+  for (std::size_t i = 0; i < orbit.size(); ++i) {
+    EXPECT_EQ(orbit[i].ids, client.GetSilhouette("demo", orbit[i].eye)) << "orbit view " << i;
+  }
+
   // The silhouette is drawn where the surface does not hide it: nearly every silhouette point
   // the geometry says is visible has dark ink within 2 px, while most of the picture is not
   // dark; and none of those it hides (behind the surface by more than 10 spacings) leaves ink
@@ -235,9 +260,21 @@ TEST(ViewerBrowserTest, OrbitScreenshotProgressAndWebSocketErrorsInHeadlessChrom
             << measures["delta_apply_ms_p50"] << " ms, p99 " << measures["delta_apply_ms_p99"]
             << " ms\n  one frame: draw calls " << measures["draw_ms"] << " ms, then the GL "
             << measures["gl_ms"] << " ms; without the splats " << measures["draw_ms_without_splats"]
-            << " + " << measures["gl_ms_without_splats"] << " ms\n  silhouette points: " << visible
-            << " visible, " << hidden << " hidden, " << grazing
-            << " grazing\n  progress bar:" << bar_values.str() << "\n  screenshot " << shot << "\n";
+            << " + " << measures["gl_ms_without_splats"] << " ms, with the coarse subset ("
+            << measures["coarse_points"] << " points) the GL " << measures["gl_ms_coarse"]
+            << " ms\n  orbit of " << measures["orbit_frames"] << " frames ("
+            << measures["orbit_seconds"] << " s, " << measures["orbit_views"] << " views answered, "
+            << measures["orbit_coarse_points"] << " coarse points; a full frame took "
+            << measures["full_frame_ms"] << " ms of GL at load): fps median "
+            << measures["orbit_fps_median"] << ", p10 " << measures["orbit_fps_p10"] << ", mean "
+            << measures["orbit_fps_mean"] << "; page's own time per frame p50 "
+            << measures["orbit_frame_ms_p50"]
+            << " ms\n  the full set in every frame instead: fps median "
+            << measures["full_orbit_fps_median"] << ", mean " << measures["full_orbit_fps_mean"]
+            << " (" << measures["full_orbit_frames"]
+            << " frames in 2 s)\n  silhouette points: " << visible << " visible, " << hidden
+            << " hidden, " << grazing << " grazing\n  progress bar:" << bar_values.str()
+            << "\n  screenshot " << shot << "\n";
 }
 
 }  // namespace

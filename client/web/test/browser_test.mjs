@@ -8,13 +8,17 @@
 //   close CASE CODE REASON              the WebSocket's error cases
 //   measure KEY VALUE                   fps while orbiting, the page's own time per frame and
 //                                       per delta, where a frame's time goes, delta latency
+//   orbit METHOD ex ey ez id id ...     each view answered during the measured orbit (--orbit
+//                                       frames, the page's own choice of splats)
 //   progress STATE VALUE SHOWN          the picker's bar for --slow, each change, then
 //   opened DATASET ex ey ez id id ...   the set the page held once it opened it
 // node browser_test.mjs --url URL --out FILE --client BIN --grpc HOST:PORT [--views 32]
 //   [--screenshot FILE.png] [--delete DATASET] [--measure-seconds 5]
 //   [--slow DATASET --gate FILE]   pick DATASET while PREPROCESSING (held by the server until FILE
 //                                  exists), then create FILE and follow the bar until it opens
-//   [--gl "FLAG ..."]              Chromium's GL flags (default: ANGLE on SwiftShader)
+//   [--orbit FRAMES]               the measured orbit's frames (default 150)
+//   [--gl "FLAG ..."]              Chromium's GL flags (default: SwiftShader's WebGL, software
+//                                  compositing)
 // PTSIL_DEBUG=1 prints each hidden silhouette point found with ink at its pixel.
 import { execFileSync } from "node:child_process";
 import { mkdtempSync, readFileSync, rmSync, writeFileSync, appendFileSync } from "node:fs";
@@ -38,10 +42,13 @@ const deleted = option("--delete", "");
 const measureSeconds = parseFloat(option("--measure-seconds", "5"));
 const slow = option("--slow", "");
 const gate = option("--gate", "");
-// WebGL without a GPU: ANGLE on SwiftShader, the GPU process and its compositor kept (no
-// --disable-gpu, which composites in software and reads every WebGL frame back).
-const glFlags = option("--gl", "--use-gl=angle --use-angle=swiftshader --enable-unsafe-swiftshader " +
-                              "--ignore-gpu-blocklist --enable-gpu-rasterization").split(" ").filter((f) => f);
+const orbitFrames = parseInt(option("--orbit", "150"), 10);
+// WebGL without a GPU as Chromium falls back to it: WebGL on SwiftShader (ANGLE), the page
+// composited in software. (Compositing on SwiftShader too, --use-gl=angle --use-angle=swiftshader
+// --ignore-gpu-blocklist, costs the GPU process 15-20 ms of CPU per frame against 3-5 ms: see
+// the README.)
+const glFlags = option("--gl", "--use-angle=swiftshader-webgl --enable-unsafe-swiftshader")
+    .split(" ").filter((f) => f);
 writeFileSync(out, "");
 const emit = (line) => appendFileSync(out, line + "\n");
 
@@ -145,6 +152,7 @@ try {
     }
   });
   await page.waitForTimeout(100);
+  await page.waitForFunction(() => window.ptsilViewer.rested(), null, { timeout: 20000, polling: 20 });
   const state = await page.evaluate(() => window.ptsilViewer.state());
   const ids = state.streams[0].ids;
   const projected = await page.evaluate((s) => window.ptsilViewer.project(s), ids);
@@ -259,6 +267,39 @@ try {
   emit(`measure gl_ms ${prof.withSplats.glMs.toFixed(2)}`);
   emit(`measure draw_ms_without_splats ${prof.withoutSplats.drawMs.toFixed(2)}`);
   emit(`measure gl_ms_without_splats ${prof.withoutSplats.glMs.toFixed(2)}`);
+  emit(`measure gl_ms_coarse ${prof.coarse.glMs.toFixed(2)}`);
+  emit(`measure coarse_points ${prof.coarse.points}`);
+
+  // Measured and checked: an orbit of orbitFrames frames, each moving the camera 0.5°, with the
+  // page's own choice of splats (the coarse subset while moving, on SwiftShader); its frame rate
+  // from the requestAnimationFrame times of the frames drawn, and every view answered during it
+  // (checked against GetSilhouette by the C++ test). Then, for comparison in the same run, a
+  // short orbit drawing the full set in every frame.
+  await page.waitForFunction(() => window.ptsilViewer.rested(), null, { timeout: 20000, polling: 20 });
+  const chosen = await page.evaluate(() => window.ptsilViewer.motionSplats());
+  const orbit = await page.evaluate((f) => window.ptsilViewer.orbit(f), orbitFrames);
+  for (const st of orbit.streams) {
+    for (const v of st.views) emit(`orbit ${st.method} ${v.eye.join(" ")} ${v.ids.join(" ")}`);
+  }
+  emit(`measure orbit_frames ${orbit.frames}`);
+  emit(`measure orbit_seconds ${orbit.seconds.toFixed(2)}`);
+  emit(`measure orbit_fps_median ${orbit.fpsMedian.toFixed(1)}`);
+  emit(`measure orbit_fps_p10 ${orbit.fpsP10.toFixed(1)}`);
+  emit(`measure orbit_fps_mean ${orbit.fpsMean.toFixed(1)}`);
+  emit(`measure orbit_frame_ms_p50 ${orbit.frameMsP50.toFixed(2)}`);
+  emit(`measure orbit_coarse_points ${orbit.coarsePoints}`);
+  emit(`measure orbit_views ${orbit.streams[0].views.length}`);
+  emit(`measure full_frame_ms ${chosen.fullFrameMs.toFixed(1)}`);
+  emit(`measure motion_splats ${chosen.count}`);
+  const full = await page.evaluate(async () => {
+    window.ptsilViewer.motionSplats(0);
+    const r = await window.ptsilViewer.spin(2);
+    window.ptsilViewer.motionSplats(null);
+    return r;
+  });
+  emit(`measure full_orbit_fps_median ${full.fpsMedian.toFixed(1)}`);
+  emit(`measure full_orbit_fps_mean ${full.fpsMean.toFixed(1)}`);
+  emit(`measure full_orbit_frames ${full.frames}`);
   emit(`measure gl ${JSON.stringify(await page.evaluate(() => window.ptsilViewer.gl()))}`);
 
   // The WebSocket's error cases, from the page's own WebSocket API.
