@@ -785,10 +785,9 @@ function coarseCount(budget) {
 }
 
 // One frame; `base`: how the base splats are drawn: "full", "coarse" (the coarse subset stands
-// in for them) or "none".
-function draw(base = "full") {
+// in for them) or "none"; `ratio`: the drawing buffer's pixels per CSS pixel.
+function draw(base = "full", ratio = pixelRatio(base === "coarse")) {
   const coarse = base === "coarse";
-  const ratio = pixelRatio(coarse);
   if (renderer.getPixelRatio() !== ratio) renderer.setPixelRatio(ratio);
   renderer.setViewport(0, 0, window.innerWidth, window.innerHeight);
   renderer.setScissorTest(false);
@@ -1130,7 +1129,7 @@ window.ptsilViewer = {
     };
   },
   /// For measuring tools (test/frame_factors.mjs): three.js, the renderer, camera, layers, the
-  /// open cloud and draw(base) with base "full", "coarse" or "none".
+  /// open cloud and draw(base, ratio) with base "full", "coarse" or "none".
   internals() {
     return { THREE, renderer, camera, layers, cloud, draw };
   },
