@@ -55,10 +55,32 @@ TEST(CrashTest, KillNineAtRandomPointsLosesNothingAcknowledged) {
   std::set<std::string> acked, deleted;
   int next_name = 0, kills = 0, in_writes = 0;
   int phases[kPhases] = {};
-  // How long an upload takes to be acknowledged and to be READY (ms from its start), measured.
-  double ack_ms = 20, ready_ms = 150, delete_ms = 5;
+  // How long an upload takes to be acknowledged and to be READY (ms from its start, per 1000
+  // points: both grow with the cloud, whose size varies 4x), and a delete (ms), measured.
+  double ack_ms_per_k = 0, ready_ms_per_k = 0, delete_ms = 5;
   double longest_start = 0;
   const auto t0 = std::chrono::steady_clock::now();
+
+  // The first upload is not killed: its times aim the first windows, which then follow the
+  // uploads that got to READY. (Guessed times never recover when they are too short: no kill
+  // lands after READY, so no run measures it; a sanitized build is that much slower.)
+  {
+    ServerProcess server(data, dir.path() + "/first.log");
+    ASSERT_GT(server.port, 0) << Slurp(server.log);
+    Client c(server.target());
+    c.ListDatasets();
+    const std::string name = "d" + std::to_string(next_name++);
+    sent[name] = RandomCloud(rng);
+    const double k_points = sent[name].size() / 1000.0;
+    v1::UmbrellaParameters p;
+    p.set_k(12);
+    const auto start = std::chrono::steady_clock::now();
+    c.Ingest(name, sent[name], p, {}, 500);
+    ack_ms_per_k = Seconds(start) * 1000 / k_points;
+    ASSERT_EQ(c.Watch(name).state(), v1::DATASET_STATE_READY) << Slurp(server.log);
+    ready_ms_per_k = Seconds(start) * 1000 / k_points;
+    acked.insert(name);
+  }
 
   for (;;) {
     const auto start = std::chrono::steady_clock::now();
@@ -108,6 +130,10 @@ TEST(CrashTest, KillNineAtRandomPointsLosesNothingAcknowledged) {
     } else {
       name = "d" + std::to_string(next_name);
       sent[name] = RandomCloud(rng);
+      // This upload's times, from its size (an average cloud's would miss the small and the
+      // large ones wherever preprocessing dominates, as in a sanitized build).
+      const double k_points = sent[name].size() / 1000.0;
+      const double ack_ms = ack_ms_per_k * k_points, ready_ms = ready_ms_per_k * k_points;
       const double windows[3][2] = {
           {0, ack_ms}, {ack_ms, ready_ms}, {ack_ms + 0.7 * (ready_ms - ack_ms), ready_ms * 1.3}};
       const auto& w = windows[next_name++ % 3];
@@ -152,8 +178,9 @@ TEST(CrashTest, KillNineAtRandomPointsLosesNothingAcknowledged) {
     in_writes += TempFiles(data) > 0;
     if (delete_acked) delete_ms = 0.7 * delete_ms + 0.3 * acked_at;
     if (ready_at > 0) {  // a whole run: the windows follow it
-      ack_ms = 0.7 * ack_ms + 0.3 * acked_at;
-      ready_ms = 0.7 * ready_ms + 0.3 * ready_at;
+      const double k_points = sent[name].size() / 1000.0;
+      ack_ms_per_k = 0.7 * ack_ms_per_k + 0.3 * acked_at / k_points;
+      ready_ms_per_k = 0.7 * ready_ms_per_k + 0.3 * ready_at / k_points;
     }
     ++phases[delete_acked ? kDeleted : phase.load()];
     if (do_delete) {
@@ -172,8 +199,9 @@ TEST(CrashTest, KillNineAtRandomPointsLosesNothingAcknowledged) {
               in_writes);
   std::printf(
       "[ crash    ] %d kills in %.1f s, %zu uploads, %zu deletes, slowest start %.2f s; "
-      "an upload took %.0f ms to its ack, %.0f ms to READY, a delete %.1f ms\n",
-      kills, Seconds(t0), sent.size(), deleted.size(), longest_start, ack_ms, ready_ms, delete_ms);
+      "an upload took %.1f ms to its ack and %.0f ms to READY per 1000 points, a delete %.1f ms\n",
+      kills, Seconds(t0), sent.size(), deleted.size(), longest_start, ack_ms_per_k, ready_ms_per_k,
+      delete_ms);
   EXPECT_GE(kills, 50);
   for (int p : {kUploading, kPreprocessing, kReady, kDeleting}) {
     EXPECT_GE(phases[p], 3) << kPhaseNames[p];
