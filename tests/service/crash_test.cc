@@ -116,12 +116,16 @@ TEST(CrashTest, KillNineAtRandomPointsLosesNothingAcknowledged) {
     if (kills >= kKillPoints || Seconds(t0) > kBudgetSeconds) break;
 
     // The next kill: during a delete (a sixth of the time, when there is one to delete), or at a
-    // random moment of an upload's life, aiming in turn at its upload, its preprocessing and
-    // the end of its preprocessing (the umbrella snapshot's write, just before READY).
+    // random moment of an upload's life, aiming in turn at its upload, its preprocessing, the
+    // end of its preprocessing (the umbrella snapshot's write, just before READY) and the time
+    // after READY. The last waits for the client to see READY: aimed by time alone, a kill lands
+    // after READY only as often as the estimate overshoots, which under a loaded or sanitized
+    // build can be never; these runs are also the unbiased measurements of READY.
     const bool do_delete = !acked.empty() && (acked.size() >= kMaxDatasets || rng() % 6 == 0);
     std::atomic<int> phase{do_delete ? kDeleting : kUploading};
     std::string victim, name;
     double delay_ms;
+    bool after_ready = false;
     if (do_delete) {
       auto it = acked.begin();
       std::advance(it, rng() % acked.size());
@@ -136,12 +140,17 @@ TEST(CrashTest, KillNineAtRandomPointsLosesNothingAcknowledged) {
       const double ack_ms = ack_ms_per_k * k_points, ready_ms = ready_ms_per_k * k_points;
       const double windows[3][2] = {
           {0, ack_ms}, {ack_ms, ready_ms}, {ack_ms + 0.7 * (ready_ms - ack_ms), ready_ms * 1.3}};
-      const auto& w = windows[next_name++ % 3];
-      delay_ms = std::uniform_real_distribution<double>(w[0], w[1])(rng);
+      const int aim = next_name++ % 4;
+      after_ready = aim == 3;
+      if (after_ready) {
+        delay_ms = std::uniform_real_distribution<double>(0, 0.3 * ready_ms)(rng);
+      } else {
+        delay_ms = std::uniform_real_distribution<double>(windows[aim][0], windows[aim][1])(rng);
+      }
     }
     std::atomic<bool> delete_acked{false};
     std::atomic<double> acked_at{0}, ready_at{0};
-    std::atomic<bool> connected{false};
+    std::atomic<bool> connected{false}, finished{false};
     auto op_start = std::chrono::steady_clock::now();
     std::thread op([&] {
       try {
@@ -168,8 +177,12 @@ TEST(CrashTest, KillNineAtRandomPointsLosesNothingAcknowledged) {
         // The server died under it.
       }
       connected = true;
+      finished = true;
     });
     while (!connected) std::this_thread::sleep_for(std::chrono::microseconds(100));
+    while (after_ready && phase != kReady && !finished) {
+      std::this_thread::sleep_for(std::chrono::microseconds(100));
+    }
     std::this_thread::sleep_for(std::chrono::duration<double, std::milli>(delay_ms));
     ASSERT_EQ(::kill(server.pid, SIGKILL), 0);
     WaitExit(server.pid);
