@@ -240,7 +240,8 @@ void ValidateUmbrellas(const Umbrellas& umbrellas, std::size_t num_points) {
   }
   if (umbrellas.ring_begin[0] != 0) fail("ring_begin[0] is not 0");
   for (std::size_t u = 0; u < nu; ++u) {
-    if (umbrellas.ring_begin[u + 1] < umbrellas.ring_begin[u] + 2) {
+    // In 64 bits: a start near 2^32 must not wrap around and pass.
+    if (umbrellas.ring_begin[u + 1] < std::uint64_t{umbrellas.ring_begin[u]} + 2) {
       fail("umbrella " + std::to_string(u) + " has fewer than 2 ring slots");
     }
     if (umbrellas.owner[u] >= n) fail("owner of umbrella " + std::to_string(u) + " out of range");

@@ -284,6 +284,13 @@ TEST(SnapshotTest, InconsistentContentsAreRejectedDespiteAValidChecksum) {
       << message;
 
   s = MakePyramid();
+  s.umbrellas.ring_begin[1] = 0xffffffffu;  // wraps past 2^32 - 1: not increasing after all
+  s.umbrellas.ring_begin[2] = 1;
+  WriteSnapshot(path, s);
+  EXPECT_EQ(ReadCode(path, &message), ErrorCode::kDataLoss);
+  EXPECT_NE(message.find("fewer than 2 ring slots"), std::string::npos) << message;
+
+  s = MakePyramid();
   s.points[2].y() = std::nan("");
   WriteSnapshot(path, s);
   EXPECT_EQ(ReadCode(path, &message), ErrorCode::kDataLoss);
