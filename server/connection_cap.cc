@@ -120,8 +120,9 @@ class CapOption : public grpc::ServerBuilderOption {
 int DefaultMaxConnections() {
   struct rlimit limit {};
   if (::getrlimit(RLIMIT_NOFILE, &limit) != 0 || limit.rlim_cur == RLIM_INFINITY) return 1 << 20;
-  const rlim_t cap = limit.rlim_cur / 8 * 7;
-  return static_cast<int>(std::min<rlim_t>(std::max<rlim_t>(cap, 1), 1 << 30));
+  const rlim_t n = limit.rlim_cur;
+  const rlim_t reserve = std::max<rlim_t>(n / 8, std::min<rlim_t>(kMinReservedDescriptors, n / 2));
+  return static_cast<int>(std::min<rlim_t>(std::max<rlim_t>(n - reserve, 1), 1 << 30));
 }
 
 ConnectionCap::ConnectionCap(int total, int per_client) : total_(total), per_client_(per_client) {}

@@ -26,8 +26,14 @@ class ServerBuilderOption;
 
 namespace ptsil::server {
 
+/// Descriptors the --max-connections default leaves out at least, whatever the open-file limit:
+/// a server with all three endpoints holds 16 at start (stdio, log, lock file, listeners, gRPC's
+/// and Asio's event descriptors), the metrics endpoint at most kMetricsDescriptors more, and
+/// uploads and snapshot loads a file or two each.
+constexpr int kMinReservedDescriptors = 128;
+
 /// The --max-connections default: 7/8 of the open-file limit (RLIMIT_NOFILE, after the server
-/// raised it), the rest left for data files, listeners and the web and metrics endpoints.
+/// raised it), and at least kMinReservedDescriptors below it (half of a limit below twice that).
 int DefaultMaxConnections();
 
 /// Connections accepted and still open, overall and by peer address. Thread-safe.

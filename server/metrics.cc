@@ -11,6 +11,7 @@
 #include <cstring>
 #include <exception>
 
+#include "connection_cap.h"
 #include "ptsil/error.h"
 #include "ptsil/v1/ptsil.pb.h"
 #include "registry.h"
@@ -18,6 +19,10 @@
 #include "web_endpoint.h"
 
 namespace ptsil::server {
+
+static_assert(kMetricsDescriptors <= kMinReservedDescriptors / 8,
+              "the descriptors the connection cap leaves out must cover the metrics endpoint's");
+
 namespace {
 
 namespace ix = grpc::experimental;
@@ -270,7 +275,11 @@ Metrics::Metrics(const std::string& listen, const Registry* registry,
                  const SilhouettesService* service)
     : impl_(std::make_shared<Impl>(registry, service)) {
   try {
-    impl_->exposer = std::make_unique<prometheus::Exposer>(listen, 1);
+    // civetweb's options that bound its descriptors (kMetricsDescriptors, metrics.h).
+    impl_->exposer = std::make_unique<prometheus::Exposer>(std::vector<std::string>{
+        "listening_ports", listen, "num_threads", std::to_string(kMetricsThreads),
+        "connection_queue", std::to_string(kMetricsQueue), "request_timeout_ms",
+        std::to_string(kMetricsRequestTimeoutMs), "enable_keep_alive", "no"});
   } catch (const std::exception& e) {
     throw Error(ErrorCode::kFailedPrecondition,
                 "--metrics-listen: cannot listen on " + listen + ": " + e.what());

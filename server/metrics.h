@@ -18,6 +18,18 @@ class Registry;
 class SilhouettesService;
 class WebObserver;
 
+// /metrics is served by civetweb 1.15 (Debian 12's, under prometheus-cpp's Exposer), which has
+// no accept hook for the connection cap; instead its descriptors are bounded. Each worker serves
+// one connection at a time and waits at most kMetricsRequestTimeoutMs for its request (keep-alive
+// is off); accepted connections wait in a queue of kMetricsQueue, and while that is full the accept
+// thread holds one more and stops accepting. Connections beyond those wait in the kernel's
+// listen backlog, which costs no descriptor.
+constexpr int kMetricsThreads = 2;
+constexpr int kMetricsQueue = 2;
+constexpr int kMetricsRequestTimeoutMs = 2000;
+/// The most descriptors the metrics endpoint holds: its listener and the connections above.
+constexpr int kMetricsDescriptors = 1 + kMetricsThreads + kMetricsQueue + 1;
+
 class Metrics {
  public:
   /// Serves /metrics on `listen` (HOST:PORT, port 0 = any free one) for `registry` and
