@@ -158,9 +158,9 @@ bool ConnectionCap::Admit(int fd) {
     last_scan_ = now;
   }
   if (full()) {
-    ++refused_;
     const auto p = by_peer_.find(peer);
     const bool mine = p != by_peer_.end() && p->second >= per_client_;
+    ++(mine ? refused_per_client_ : refused_total_);
     auto& last_warning = mine ? last_client_warning_ : last_total_warning_;
     if (now - last_warning >= std::chrono::seconds(1)) {  // one line a second for each cap
       last_warning = now;
@@ -169,7 +169,7 @@ bool ConnectionCap::Admit(int fd) {
                    mine ? " from " + peer : "",
                    mine ? "--max-connections-per-client " + std::to_string(per_client_)
                         : "--max-connections " + std::to_string(total_),
-                   refused_);
+                   refused_total_ + refused_per_client_);
     }
     return false;
   }
@@ -184,9 +184,14 @@ int ConnectionCap::open() {
   return static_cast<int>(open_.size());
 }
 
-std::uint64_t ConnectionCap::refused() const {
+std::uint64_t ConnectionCap::refused_total() const {
   std::lock_guard<std::mutex> lock(mu_);
-  return refused_;
+  return refused_total_;
+}
+
+std::uint64_t ConnectionCap::refused_per_client() const {
+  std::lock_guard<std::mutex> lock(mu_);
+  return refused_per_client_;
 }
 
 std::unique_ptr<grpc::ServerBuilderOption> ConnectionCap::Option(

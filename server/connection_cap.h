@@ -45,8 +45,10 @@ class ConnectionCap {
   bool Admit(int fd);
   /// Connections counted now (closed ones are dropped first).
   int open();
-  /// Connections refused so far.
-  std::uint64_t refused() const;
+  /// Connections refused so far because --max-connections was reached ...
+  std::uint64_t refused_total() const;
+  /// ... and because their address had --max-connections-per-client open.
+  std::uint64_t refused_per_client() const;
   int total() const { return total_; }
   int per_client() const { return per_client_; }
 
@@ -64,7 +66,7 @@ class ConnectionCap {
   mutable std::mutex mu_;
   std::map<int, Open> open_;  // by descriptor
   std::map<std::string, int> by_peer_;
-  std::uint64_t refused_ = 0;
+  std::uint64_t refused_total_ = 0, refused_per_client_ = 0;
   std::chrono::steady_clock::time_point last_scan_, last_client_warning_, last_total_warning_;
 };
 

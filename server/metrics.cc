@@ -93,6 +93,7 @@ prometheus::MetricFamily Family(const std::string& name, const std::string& help
 struct Metrics::Impl : prometheus::Collectable, WebObserver {
   const Registry* datasets;
   const SilhouettesService* service;
+  std::shared_ptr<ConnectionCap> cap;
   std::shared_ptr<prometheus::Registry> live = std::make_shared<prometheus::Registry>();
   prometheus::Family<prometheus::Counter>& rpcs =
       prometheus::BuildCounter()
@@ -142,7 +143,8 @@ struct Metrics::Impl : prometheus::Collectable, WebObserver {
   prometheus::Counter& frames_sent = frames.Add({{"direction", "sent"}});
   std::unique_ptr<prometheus::Exposer> exposer;
 
-  Impl(const Registry* r, const SilhouettesService* s) : datasets(r), service(s) {}
+  Impl(const Registry* r, const SilhouettesService* s, std::shared_ptr<ConnectionCap> c)
+      : datasets(r), service(s), cap(std::move(c)) {}
 
   Transport AddTransport(const std::string& name) {
     return {&delta_family.Add({{"transport", name}},
@@ -192,10 +194,15 @@ struct Metrics::Impl : prometheus::Collectable, WebObserver {
       resident.metric.push_back(std::move(m));
     }
     auto rejections = Family("ptsil_limit_rejections_total",
-                             "Calls refused (RESOURCE_EXHAUSTED) or uploads cancelled by a limit, "
-                             "by the limit's flag",
+                             "Calls refused (RESOURCE_EXHAUSTED), uploads cancelled or connections "
+                             "closed as accepted by a limit, by the limit's flag",
                              MetricType::Counter);
-    for (const auto& [flag, n] : service->LimitRejections()) {
+    auto by_flag = service->LimitRejections();
+    if (cap) {
+      by_flag["--max-connections"] = cap->refused_total();
+      by_flag["--max-connections-per-client"] = cap->refused_per_client();
+    }
+    for (const auto& [flag, n] : by_flag) {
       prometheus::ClientMetric m;
       m.label.push_back({"limit", flag});
       m.counter.value = static_cast<double>(n);
@@ -210,7 +217,17 @@ struct Metrics::Impl : prometheus::Collectable, WebObserver {
                "Bytes uploads in flight hold against the memory budget", MetricType::Gauge);
     reserved.metric.emplace_back();
     reserved.metric.back().gauge.value = static_cast<double>(service->memory().reserved());
-    return {uploads, resident, rejections, budget, reserved};
+    std::vector<prometheus::MetricFamily> all = {uploads, resident, rejections, budget, reserved};
+    if (cap) {
+      auto connections =
+          Family("ptsil_connections_open",
+                 "Connections open that --max-connections counts (gRPC and the web endpoint)",
+                 MetricType::Gauge);
+      connections.metric.emplace_back();
+      connections.metric.back().gauge.value = cap->open();
+      all.push_back(std::move(connections));
+    }
+    return all;
   }
 };
 
@@ -272,8 +289,8 @@ class MetricsInterceptorFactory : public ix::ServerInterceptorFactoryInterface {
 }  // namespace
 
 Metrics::Metrics(const std::string& listen, const Registry* registry,
-                 const SilhouettesService* service)
-    : impl_(std::make_shared<Impl>(registry, service)) {
+                 const SilhouettesService* service, std::shared_ptr<ConnectionCap> cap)
+    : impl_(std::make_shared<Impl>(registry, service, std::move(cap))) {
   try {
     // civetweb's options that bound its descriptors (kMetricsDescriptors, metrics.h).
     impl_->exposer = std::make_unique<prometheus::Exposer>(std::vector<std::string>{

@@ -3,7 +3,8 @@
 // Prometheus metrics (--metrics-listen HOST:PORT, text format at /metrics): RPCs by method and
 // status code, open streams by method, the time each silhouette delta took, coalesced views (each
 // by transport: gRPC or the web endpoint's WebSockets), the web endpoint's HTTP answers, WebSocket
-// frames and close codes, uploads in flight, resident bytes per dataset, and refusals by limit.
+// frames and close codes, uploads in flight, resident bytes per dataset, refusals by limit
+// (connection caps included), and the connections the caps count.
 // prometheus-cpp stays behind this header.
 
 #include <memory>
@@ -14,6 +15,7 @@
 
 namespace ptsil::server {
 
+class ConnectionCap;
 class Registry;
 class SilhouettesService;
 class WebObserver;
@@ -33,9 +35,10 @@ constexpr int kMetricsDescriptors = 1 + kMetricsThreads + kMetricsQueue + 1;
 class Metrics {
  public:
   /// Serves /metrics on `listen` (HOST:PORT, port 0 = any free one) for `registry` and
-  /// `service`, which must outlive it. Throws Error(kFailedPrecondition) if the address cannot
-  /// be bound.
-  Metrics(const std::string& listen, const Registry* registry, const SilhouettesService* service);
+  /// `service`, which must outlive it, and `cap` (may be null). Throws
+  /// Error(kFailedPrecondition) if the address cannot be bound.
+  Metrics(const std::string& listen, const Registry* registry, const SilhouettesService* service,
+          std::shared_ptr<ConnectionCap> cap);
   ~Metrics();
   Metrics(const Metrics&) = delete;
   Metrics& operator=(const Metrics&) = delete;

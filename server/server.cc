@@ -62,6 +62,7 @@ std::shared_ptr<grpc::ServerCredentials> Credentials(const ServerOptions& o) {
 }
 
 struct Server::Impl {
+  std::shared_ptr<ConnectionCap> cap;  // gRPC's connections
   std::unique_ptr<WorkerPool> compute;
   std::unique_ptr<SilhouettesService> service;
   std::unique_ptr<grpc::Server> server;
@@ -113,6 +114,18 @@ void Server::Start() {
       registry_.get(), impl_->compute.get(), options_.max_send_bytes, auth_.get(), options_.limits);
   grpc::EnableDefaultHealthCheckService(true);  // open to all: probes carry no token
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  // Connections: at most max_connections open (below the open-file limit) and half of them
+  // from one address, unless set; those past a cap are shut down as they are accepted. Made
+  // first: the metrics read it.
+  const Limits& l = options_.limits;
+  const int connections = l.max_connections ? l.max_connections : DefaultMaxConnections();
+  const int per_client =
+      l.max_connections_per_client ? l.max_connections_per_client : std::max(1, connections / 2);
+  impl_->cap = std::make_shared<ConnectionCap>(connections, per_client);
+  spdlog::info(
+      "connections capped at {} (--max-connections), {} per client address "
+      "(--max-connections-per-client)",
+      connections, per_client);
   grpc::ServerBuilder builder;
   if (!options_.metrics_listen.empty()) StartMetrics(&builder);
   // Reflection tells anyone the whole API; off unless asked for.
@@ -123,7 +136,6 @@ void Server::Start() {
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   // Connections: a bounded number of concurrent streams each; closed when idle; peers that stop
   // answering pings are dropped, and clients that ping too often are sent away.
-  const Limits& l = options_.limits;
   builder.AddChannelArgument(GRPC_ARG_MAX_CONCURRENT_STREAMS, l.max_streams_per_connection);
   builder.AddChannelArgument(GRPC_ARG_MAX_CONNECTION_IDLE_MS,
                              static_cast<int>(l.idle_timeout_s * 1000));
@@ -132,17 +144,7 @@ void Server::Start() {
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, 20000);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 2);
-  // Connections: at most max_connections open (below the open-file limit) and half of them
-  // from one address, unless set; those past a cap are shut down as they are accepted.
-  const int connections = l.max_connections ? l.max_connections : DefaultMaxConnections();
-  const int per_client =
-      l.max_connections_per_client ? l.max_connections_per_client : std::max(1, connections / 2);
-  builder.SetOption(
-      ConnectionCap::Option(std::make_shared<ConnectionCap>(connections, per_client)));
-  spdlog::info(
-      "connections capped at {} (--max-connections), {} per client address "
-      "(--max-connections-per-client)",
-      connections, per_client);
+  builder.SetOption(ConnectionCap::Option(impl_->cap));
   builder.SetMaxReceiveMessageSize(static_cast<int>(options_.max_receive_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(options_.max_send_bytes));
   builder.RegisterService(impl_->service.get());
@@ -183,8 +185,8 @@ void Server::StartMetrics(grpc::ServerBuilder* builder) {
                     ": /metrics has no TLS and no tokens and names every dataset. Use a loopback "
                     "address, or --insecure if the network is trusted");
   }
-  impl_->metrics =
-      std::make_unique<Metrics>(options_.metrics_listen, registry_.get(), impl_->service.get());
+  impl_->metrics = std::make_unique<Metrics>(options_.metrics_listen, registry_.get(),
+                                             impl_->service.get(), impl_->cap);
   builder->experimental().SetInterceptorCreators(impl_->metrics->InterceptorFactories());
   spdlog::info("metrics on http://{}/metrics (metrics port {})", options_.metrics_listen,
                impl_->metrics->port());
