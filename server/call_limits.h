@@ -31,7 +31,7 @@ struct Limits {
                                          // running, overall
   int max_queued_calls_per_client = 32;  // --max-queued-calls-per-client
   double idle_timeout_s = 300;           // --idle-timeout: a connection without calls is closed
-  int max_connections = 0;               // --max-connections: open gRPC connections, overall;
+  int max_connections = 0;               // --max-connections: open gRPC and web connections;
                                          // 0 = DefaultMaxConnections() (7/8 of the open-file limit)
   int max_connections_per_client = 0;    // --max-connections-per-client (by IP address); 0 = half
                                          // of max_connections

@@ -1,17 +1,18 @@
 #pragma once
 
-// The cap on gRPC connections (--max-connections, --max-connections-per-client), kept below the
-// open-file limit so that idle sockets can never take the descriptors the server needs for its
-// files and for new clients.
+// The cap on connections (--max-connections, --max-connections-per-client): gRPC's and the web
+// endpoint's together, kept below the open-file limit so that idle sockets can never take the
+// descriptors the server needs for its files and for new clients.
 //
 // gRPC 1.51's C++ server has no setting for this (GRPC_ARG_MAX_ALLOWED_INCOMING_CONNECTIONS came
 // in a later release), but it calls the socket mutator of its channel arguments
 // (ChannelArguments::SetSocketMutator, GRPC_ARG_SOCKET_MUTATOR) on every socket it accepts,
 // before it reads from it, with the usage GRPC_FD_SERVER_CONNECTION_USAGE. The cap is such a
 // mutator: it counts the accepted connections that are still open (by descriptor and socket
-// inode, so it sees gRPC close them) overall and per peer IP address, and shuts a connection past
+// inode, so it sees them closed) overall and per peer IP address, and shuts a connection past
 // a limit down at once (shutdown(2); gRPC then reads end-of-file and closes it). A mutator must
-// not return false: gRPC 1.51 would stop accepting altogether.
+// not return false: gRPC 1.51 would stop accepting altogether. The web endpoint calls Admit on
+// the sockets it accepts and closes a refused one itself.
 
 #include <chrono>
 #include <cstdint>

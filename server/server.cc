@@ -62,7 +62,7 @@ std::shared_ptr<grpc::ServerCredentials> Credentials(const ServerOptions& o) {
 }
 
 struct Server::Impl {
-  std::shared_ptr<ConnectionCap> cap;  // gRPC's connections
+  std::shared_ptr<ConnectionCap> cap;  // gRPC's and the web endpoint's connections
   std::unique_ptr<WorkerPool> compute;
   std::unique_ptr<SilhouettesService> service;
   std::unique_ptr<grpc::Server> server;
@@ -114,9 +114,9 @@ void Server::Start() {
       registry_.get(), impl_->compute.get(), options_.max_send_bytes, auth_.get(), options_.limits);
   grpc::EnableDefaultHealthCheckService(true);  // open to all: probes carry no token
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
-  // Connections: at most max_connections open (below the open-file limit) and half of them
-  // from one address, unless set; those past a cap are shut down as they are accepted. Made
-  // first: the metrics read it.
+  // Connections, gRPC's and the web endpoint's together: at most max_connections open (below
+  // the open-file limit) and half of them from one address, unless set; those past a cap are
+  // closed as they are accepted. Made first: the metrics read it.
   const Limits& l = options_.limits;
   const int connections = l.max_connections ? l.max_connections : DefaultMaxConnections();
   const int per_client =
@@ -163,6 +163,7 @@ void Server::Start() {
     w.max_send_bytes = options_.max_send_bytes;
     w.idle_timeout_s = l.idle_timeout_s;
     w.insecure = options_.insecure;
+    w.cap = impl_->cap;
     if (impl_->metrics) w.observer = impl_->metrics->web_observer();
     impl_->web = std::make_unique<WebEndpoint>(w, registry_.get(), impl_->compute.get(),
                                                auth_.get(), &impl_->service->stream_slots());

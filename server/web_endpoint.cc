@@ -24,6 +24,7 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/websocket.hpp>
 
+#include "connection_cap.h"
 #include "listen.h"
 #include "ptsil/error.h"
 #include "ptsil/status_code_name.h"
@@ -742,7 +743,10 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
 void WebEndpoint::Impl::Accept() {
   acceptor->async_accept(net::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
     if (stopping) return;
-    if (!ec) {
+    if (!ec && options.cap && !options.cap->Admit(socket.native_handle())) {
+      beast::error_code ignored;  // past a connection cap: closed before anything is read
+      socket.close(ignored);
+    } else if (!ec) {
       beast::error_code ignored;  // small frames go out at once, as gRPC's do (no Nagle delay)
       socket.set_option(tcp::no_delay(true), ignored);
       std::make_shared<HttpSession>(this, std::move(socket))->Read();

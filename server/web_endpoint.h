@@ -25,6 +25,8 @@
 
 namespace ptsil::server {
 
+class ConnectionCap;
+
 /// The HTTP status for a gRPC status code: INVALID_ARGUMENT 400, UNAUTHENTICATED 401,
 /// PERMISSION_DENIED 403, NOT_FOUND 404, ALREADY_EXISTS 409, FAILED_PRECONDITION 409,
 /// RESOURCE_EXHAUSTED 429, CANCELLED 499, UNAVAILABLE 503, DEADLINE_EXCEEDED 504, others 500.
@@ -80,6 +82,8 @@ struct WebOptions {
   double idle_timeout_s = 300;            // a connection with no traffic is closed
   bool insecure = false;                  // allow a non-loopback address (plaintext HTTP)
   std::shared_ptr<WebObserver> observer;  // told of requests, streams and frames; may be null
+  std::shared_ptr<ConnectionCap> cap;     // admits each accepted connection (with gRPC's); may
+                                          // be null
 };
 
 class WebEndpoint {
