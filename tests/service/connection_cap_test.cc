@@ -2,7 +2,9 @@
 // 127.0.0.1. Idle TCP connections come from other loopback addresses (127.0.0.2, ...), which the
 // server sees as other clients than the well-behaved one on 127.0.0.1. Past a cap, a connection is
 // closed as soon as it is accepted; closing held connections makes room again; a client whose
-// connection fits is served within 2 s while the idle ones stay open.
+// connection fits is served within 2 s while the idle ones stay open. The web endpoint's
+// connections count together with gRPC's; the metrics endpoint holds a fixed number of
+// descriptors however many connect to it.
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
@@ -16,6 +18,7 @@
 #include <grpcpp/grpcpp.h>
 
 #include "process_util.h"
+#include "scrape_util.h"
 #include "service_test_util.h"
 
 namespace ptsil::testing {
@@ -81,10 +84,13 @@ class IdleConnections {
   std::vector<int> fds_;
 };
 
-// A stub on a connection of its own (no subchannel shared with other channels).
+// A stub on a connection of its own (no subchannel shared with other channels) that tries to
+// connect once within a call's 2 s, so that each refusal the server counts is one call's.
 std::unique_ptr<v1::Silhouettes::Stub> OwnConnection(const std::string& target) {
   grpc::ChannelArguments args;
   args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);
+  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 10000);
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 10000);
   return v1::Silhouettes::NewStub(
       grpc::CreateCustomChannel(target, grpc::InsecureChannelCredentials(), args));
 }
@@ -157,6 +163,157 @@ TEST(ConnectionCapTest, ConnectionsPastTheCapsAreClosedAndAnotherClientIsServed)
   const grpc::Status again = Served(server.target(), eye, &ids);
   EXPECT_TRUE(again.ok()) << again.error_message();
   EXPECT_EQ(ids, truth->BruteForce(eye));
+}
+
+// The web endpoint's connections count against the same caps as gRPC's, per client and overall,
+// and the metrics show the connections open and every refusal by the cap that made it.
+TEST(ConnectionCapTest, WebConnectionsCountWithGrpcOnesAndRefusalsShowInTheMetrics) {
+  TempDir dir("connections-web");
+  ServerProcess server(dir.path() + "/data", dir.path() + "/server.log",
+                       {"--max-connections", "40", "--max-connections-per-client", "16",
+                        "--http-listen", "127.0.0.1:0", "--metrics-listen", "127.0.0.1:0"});
+  ASSERT_GT(server.port, 0) << Slurp(server.log);
+  const int web = WebPort(server.log), metrics = MetricsPort(server.log);
+  ASSERT_GT(web, 0) << Slurp(server.log);
+  ASSERT_GT(metrics, 0) << Slurp(server.log);
+  auto scrape = [&] { return Scrape(HttpGet(metrics, "/metrics")); };
+  auto per_client = [](const Scrape& s) {
+    return s("ptsil_limit_rejections_total", {{"limit", "--max-connections-per-client"}});
+  };
+  auto overall = [](const Scrape& s) {
+    return s("ptsil_limit_rejections_total", {{"limit", "--max-connections"}});
+  };
+  // Once the connections the test closed are gone, exactly `n` are open.
+  auto open_becomes = [&](double n) {
+    return Eventually([&] { return scrape()("ptsil_connections_open") == n; });
+  };
+  const Scrape s0 = scrape();
+  EXPECT_EQ(per_client(s0), 0) << s0.text();
+  EXPECT_EQ(overall(s0), 0) << s0.text();
+  const Points points = SmallTorus();
+  {
+    Client client(server.target());
+    IngestReady(client, "torus", points);
+  }
+  EXPECT_TRUE(open_becomes(0)) << scrape().text();
+  const auto truth = LocalEngine(points);
+  const Eigen::Vector3d eye(3, 1, 1);
+  std::vector<PointId> ids;
+
+  // 30 idle web connections from one address: 16 are held, the other 14 are closed at once.
+  const auto t0 = std::chrono::steady_clock::now();
+  IdleConnections web_flood("127.0.0.2", web, 30);
+  EXPECT_EQ(web_flood.Open(14), 16);
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 5.0)
+      << "closed as accepted, not after the 30 s request timeout";
+  EXPECT_NE(Slurp(server.log).find("(--max-connections-per-client 16)"), std::string::npos)
+      << Slurp(server.log);
+  // The same address's gRPC connection is past its cap too: both kinds count per client.
+  IdleConnections grpc_same("127.0.0.2", server.port, 1);
+  EXPECT_EQ(grpc_same.Open(1), 0);
+  // A well-behaved client is served on a new connection within 2 s, exactly as brute force.
+  const auto t1 = std::chrono::steady_clock::now();
+  const grpc::Status served = Served(server.target(), eye, &ids);
+  EXPECT_TRUE(served.ok()) << served.error_message();
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count(), 2.0);
+  EXPECT_EQ(ids, truth->BruteForce(eye));
+  EXPECT_TRUE(open_becomes(16)) << scrape().text();  // its connection closed with its channel
+  const Scrape s1 = scrape();
+  EXPECT_EQ(per_client(s1), 15) << s1.text();
+  EXPECT_EQ(overall(s1), 0) << s1.text();
+
+  // The overall cap, 40: 16 idle gRPC connections from 127.0.0.3 fit, then of 16 from 127.0.0.4
+  // only 8 (16 web + 16 + 8).
+  IdleConnections grpc_third("127.0.0.3", server.port, 16);
+  EXPECT_EQ(grpc_third.Open(0), 16);
+  IdleConnections grpc_fourth("127.0.0.4", server.port, 16);
+  EXPECT_EQ(grpc_fourth.Open(8), 8);
+  // Full: a new gRPC connection is refused (UNAVAILABLE) even from 127.0.0.1, and so is a new
+  // web connection.
+  EXPECT_EQ(Served(server.target(), eye, &ids).error_code(), grpc::StatusCode::UNAVAILABLE);
+  IdleConnections web_fifth("127.0.0.5", web, 1);
+  EXPECT_EQ(web_fifth.Open(1), 0);
+  EXPECT_NE(Slurp(server.log).find("refused: 40 connections open (--max-connections 40)"),
+            std::string::npos)
+      << Slurp(server.log);
+  const Scrape s2 = scrape();
+  EXPECT_EQ(s2("ptsil_connections_open"), 40) << s2.text();
+  EXPECT_EQ(per_client(s2), 15) << s2.text();
+  EXPECT_EQ(overall(s2), 8 + 1 + 1) << s2.text();
+
+  // Closing web connections makes room for gRPC ones, and the other way round.
+  web_flood.CloseFirst(4);
+  EXPECT_TRUE(open_becomes(36)) << scrape().text();
+  const grpc::Status again = Served(server.target(), eye, &ids);
+  EXPECT_TRUE(again.ok()) << again.error_message();
+  EXPECT_EQ(ids, truth->BruteForce(eye));
+  EXPECT_TRUE(open_becomes(36)) << scrape().text();
+  IdleConnections web_refill("127.0.0.5", web, 4);
+  EXPECT_EQ(web_refill.Open(0), 4);
+  std::string status;
+  HttpGet(web, "/v1/datasets", &status);
+  EXPECT_EQ(status, "") << "full again: closed before the request is read";
+  grpc_fourth.CloseFirst(8);
+  const std::string datasets = HttpGet(web, "/v1/datasets", &status);
+  EXPECT_NE(status.find(" 200 "), std::string::npos) << status;
+  EXPECT_NE(datasets.find("\"torus\""), std::string::npos) << datasets;
+  const Scrape s3 = scrape();
+  EXPECT_EQ(per_client(s3), 15) << s3.text();
+  EXPECT_EQ(overall(s3), 8 + 1 + 1 + 1) << s3.text();
+}
+
+// civetweb, which serves /metrics, has no accept hook for the cap; its options bound the
+// descriptors it holds instead (metrics.h): 2 worker threads, a queue of 2 and the one its
+// accept thread holds while the queue is full, each waiting at most 2 s for a request.
+TEST(ConnectionCapTest, MetricsEndpointHoldsAFixedNumberOfDescriptors) {
+  TempDir dir("connections-metrics");
+  ServerProcess server(dir.path() + "/data", dir.path() + "/server.log",
+                       {"--metrics-listen", "127.0.0.1:0"});
+  ASSERT_GT(server.port, 0) << Slurp(server.log);
+  const int metrics = MetricsPort(server.log);
+  ASSERT_GT(metrics, 0) << Slurp(server.log);
+  ASSERT_GE(Scrape(HttpGet(metrics, "/metrics"))("ptsil_uploads_in_flight"), 0);
+  // The fewest over 0.5 s: the server may close a scrape's socket a moment after the client.
+  int before = OpenDescriptors(server.pid);
+  for (int i = 0; i < 25; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    before = std::min(before, OpenDescriptors(server.pid));
+  }
+  ASSERT_GT(before, 0);
+
+  // 200 idle connections: the server holds at most 5 more descriptors, also while the workers
+  // time theirs out (after 2 s) and take the next ones.
+  {
+    IdleConnections flood("127.0.0.2", metrics, 200);
+    int most = 0;
+    for (int i = 0; i < 30; ++i) {  // 3 s
+      most = std::max(most, OpenDescriptors(server.pid) - before);
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    EXPECT_GE(most, 1) << "the first ones are accepted";
+    EXPECT_LE(most, 5);
+    // The first ones accepted have timed out: closed by the server.
+    EXPECT_LE(flood.Open(2), 198);
+  }
+  // Once they are closed, a scrape is answered at once, and the descriptors are given back.
+  const auto t0 = std::chrono::steady_clock::now();
+  EXPECT_GE(Scrape(HttpGet(metrics, "/metrics"))("ptsil_uploads_in_flight"), 0);
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 2.0);
+  EXPECT_TRUE(Eventually([&] { return OpenDescriptors(server.pid) <= before; }, 5))
+      << OpenDescriptors(server.pid) << " open, " << before << " before";
+
+  // Idle connections held open are closed after 2 s each, two at a time, and then another
+  // client's scrape, waiting behind them, is answered.
+  IdleConnections held("127.0.0.3", metrics, 5);
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const auto t1 = std::chrono::steady_clock::now();
+  const Scrape late(HttpGet(metrics, "/metrics", nullptr, 20));
+  const double waited =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count();
+  EXPECT_GE(late("ptsil_uploads_in_flight"), 0) << late.text();
+  EXPECT_GT(waited, 3.0) << "it waited behind the idle ones";
+  EXPECT_LT(waited, 10.0);
+  EXPECT_EQ(held.Open(5), 0) << "the server timed them all out";
 }
 
 TEST(ConnectionCapTest, FlagsAreChecked) {

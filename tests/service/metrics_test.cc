@@ -27,41 +27,6 @@ namespace {
 
 constexpr char kService[] = "ptsil.v1.Silhouettes/";
 
-// The body of an HTTP/1.0 GET of `path` on 127.0.0.1:`port`, or "" on any failure.
-std::string HttpGet(int port, const std::string& path, std::string* status_line = nullptr) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  if (fd < 0) return "";
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<std::uint16_t>(port));
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  timeval timeout{10, 0};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
-  std::string reply;
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0) {
-    const std::string request = "GET " + path + " HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n";
-    if (::send(fd, request.data(), request.size(), 0) == static_cast<ssize_t>(request.size())) {
-      char buffer[65536];
-      ssize_t n;
-      while ((n = ::recv(fd, buffer, sizeof buffer, 0)) > 0) reply.append(buffer, n);
-    }
-  }
-  ::close(fd);
-  const std::size_t body = reply.find("\r\n\r\n");
-  if (status_line) *status_line = reply.substr(0, reply.find("\r\n"));
-  return body == std::string::npos ? "" : reply.substr(body + 4);
-}
-
-int MetricsPort(const std::string& log) {
-  for (int i = 0; i < 3000; ++i) {
-    const std::string text = Slurp(log);
-    const std::size_t at = text.find("(metrics port ");
-    if (at != std::string::npos) return std::stoi(text.substr(at + 14));
-    ::usleep(10000);
-  }
-  return 0;
-}
-
 std::map<std::string, std::string> Rpc(const std::string& method, const std::string& code) {
   return {{"method", kService + method}, {"code", code}, {"transport", "grpc"}};
 }

@@ -12,6 +12,7 @@
 #include <unistd.h>
 
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -82,6 +83,47 @@ inline int LoggedPort(const std::string& log, pid_t pid = -1) {
     ::usleep(10000);
   }
   return 0;
+}
+
+/// The number the server logged right after `marker`, waiting up to 30 s; 0 if none.
+inline int LoggedNumberAfter(const std::string& log, const std::string& marker) {
+  for (int i = 0; i < 3000; ++i) {
+    const std::string text = Slurp(log);
+    const std::size_t at = text.find(marker);
+    if (at != std::string::npos) return std::atoi(text.c_str() + at + marker.size());
+    ::usleep(10000);
+  }
+  return 0;
+}
+
+/// The --metrics-listen port the server logged ("metrics port N").
+inline int MetricsPort(const std::string& log) { return LoggedNumberAfter(log, "(metrics port "); }
+
+/// The --http-listen port the server logged ("web viewer on http://HOST:N/").
+inline int WebPort(const std::string& log) {
+  const std::string line = "web viewer on http://";
+  for (int i = 0; i < 3000; ++i) {
+    const std::string text = Slurp(log);
+    const std::size_t at = text.find(line);
+    const std::size_t end = text.find("/ (--http-listen)", at);
+    if (at != std::string::npos && end != std::string::npos) {
+      const std::size_t colon = text.rfind(':', end);
+      return std::atoi(text.c_str() + colon + 1);
+    }
+    ::usleep(10000);
+  }
+  return 0;
+}
+
+/// Descriptors `pid` has open (entries of /proc/PID/fd), or -1 if unknown.
+inline int OpenDescriptors(pid_t pid) {
+  std::error_code ec;
+  int n = 0;
+  for (auto it = std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/fd", ec);
+       !ec && it != std::filesystem::directory_iterator(); it.increment(ec)) {
+    ++n;
+  }
+  return ec ? -1 : n;
 }
 
 /// The resident set size of `pid` in KiB (VmRSS in /proc/PID/status), or -1 if unknown.

@@ -2,9 +2,13 @@
 
 // Prometheus text as scraped from --metrics-listen, parsed for the tests that check it.
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <chrono>
+#include <cstdint>
 #include <functional>
 #include <map>
 #include <optional>
@@ -66,6 +70,35 @@ class Scrape {
   std::string text_;
   std::vector<Sample> samples_;
 };
+
+/// The body of an HTTP/1.0 GET of `path` on 127.0.0.1:`port`, or "" on any failure (waiting at
+/// most `timeout_s` for each read).
+inline std::string HttpGet(int port, const std::string& path, std::string* status_line = nullptr,
+                           int timeout_s = 10) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return "";
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<std::uint16_t>(port));
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  timeval timeout{timeout_s, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof timeout);
+  std::string reply;
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) == 0) {
+    const std::string request = "GET " + path + " HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n";
+    // MSG_NOSIGNAL: a server that closed the connection at once must not kill the test.
+    if (::send(fd, request.data(), request.size(), MSG_NOSIGNAL) ==
+        static_cast<ssize_t>(request.size())) {
+      char buffer[65536];
+      ssize_t n;
+      while ((n = ::recv(fd, buffer, sizeof buffer, 0)) > 0) reply.append(buffer, n);
+    }
+  }
+  ::close(fd);
+  const std::size_t body = reply.find("\r\n\r\n");
+  if (status_line) *status_line = reply.substr(0, reply.find("\r\n"));
+  return body == std::string::npos ? "" : reply.substr(body + 4);
+}
 
 /// Polls `condition` every 20 ms until it holds (true) or `seconds` have passed (false).
 inline bool Eventually(const std::function<bool()>& condition, double seconds = 10) {
