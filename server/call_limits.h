@@ -32,7 +32,7 @@ struct Limits {
   int max_queued_calls_per_client = 32;  // --max-queued-calls-per-client
   double idle_timeout_s = 300;           // --idle-timeout: a connection without calls is closed
   int max_connections = 0;               // --max-connections: open gRPC and web connections;
-                                         // 0 = DefaultMaxConnections() (7/8 of the open-file limit)
+                                         // 0 = DefaultMaxConnections()
   int max_connections_per_client = 0;    // --max-connections-per-client (by IP address); 0 = half
                                          // of max_connections
   // --silhouette-page: ids per GetSilhouette answer (and half as many arcs), at most 400000.

@@ -60,7 +60,8 @@ limits (RESOURCE_EXHAUSTED names the flag; a client is its token, else its IP ad
   --max-queued-calls-per-client N  ... and per client (default 32)
   --idle-timeout S               close connections without calls after S s (default 300)
   --max-connections N            open gRPC and web connections (default 7/8 of the open-file
-                                 limit, which is raised to its maximum at start) ...
+                                 limit, raised to its maximum at start, and at least 128 below
+                                 it) ...
   --max-connections-per-client N ... and per client IP address (default half of
                                  --max-connections); a connection past either is closed at once
   --silhouette-page N            ids per GetSilhouette answer, [1, 400000] (default 400000,
