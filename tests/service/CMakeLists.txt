@@ -2,6 +2,11 @@
 # the CLI tests run the real ptsil-client binary against it.
 find_package(Boost 1.74 REQUIRED)  # the web endpoint tests' HTTP and WebSocket clients (Beast)
 find_package(ZLIB REQUIRED)
+# A slow disk for the honest-errors test: preloaded into the server, it delays the fsync of
+# snapshot writes (support/slow_fsync.cc).
+add_library(ptsil_test_slow_fsync SHARED support/slow_fsync.cc)
+target_link_libraries(ptsil_test_slow_fsync PRIVATE ${CMAKE_DL_LIBS})
+target_compile_options(ptsil_test_slow_fsync PRIVATE -Wall -Wextra)
 file(GLOB PTSIL_SERVICE_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
 foreach(src ${PTSIL_SERVICE_TESTS})
   get_filename_component(name ${src} NAME_WE)
@@ -13,6 +18,11 @@ foreach(src ${PTSIL_SERVICE_TESTS})
     PTSIL_CLIENT_BINARY="$<TARGET_FILE:ptsil-client>"
     PTSIL_SERVER_BINARY="$<TARGET_FILE:ptsil-server>"
     PTSIL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  if(name STREQUAL "honest_errors_test")
+    target_compile_definitions(${target} PRIVATE
+      PTSIL_SLOW_FSYNC_LIBRARY="$<TARGET_FILE:ptsil_test_slow_fsync>")
+    add_dependencies(${target} ptsil_test_slow_fsync)
+  endif()
   if(name STREQUAL "web_endpoint_test")
     target_link_libraries(${target} PRIVATE Boost::headers ZLIB::ZLIB)
   endif()

@@ -2,13 +2,16 @@
 // delete that cannot remove its file fails and keeps the dataset, a full disk is
 // RESOURCE_EXHAUSTED naming the file, a vanished data directory UNAVAILABLE, shutdown during
 // preprocessing UNAVAILABLE (not FAILED) and the dataset READY after the restart, the proto's
-// φ range is the one enforced, and the data directory's foreign or special files are left alone.
+// φ range is the one enforced, the data directory's foreign or special files are left alone, and
+// deletes waiting for a slow snapshot write do not hold up other calls.
 
 #include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -215,6 +218,91 @@ TEST(HonestErrorsTest, ForeignAndSpecialFilesInTheDataDirectoryAreLeftAlone) {
   EXPECT_TRUE(fs::is_regular_file(fs::symlink_status(data + "/torus.snap")));
   EXPECT_EQ(::kill(server.pid, SIGTERM), 0);
   EXPECT_EQ(server.ExitStatus(30), 0) << "the FIFO did not hang the shutdown";
+}
+
+// A snapshot write stalled on a slow disk (fsync delayed by support/slow_fsync.cc) holds the
+// persist lock; deletes queue behind it. They must wait on their own thread, not on the compute
+// workers (two here, as the deletes): another dataset's GetSilhouette is answered meanwhile.
+TEST(HonestErrorsTest, DeletesWaitingForASlowSnapshotWriteDoNotHoldUpOtherCalls) {
+  TempDir dir("slowdisk");
+  const std::string data = dir.path() + "/data";
+  const std::string control = dir.path() + "/fsync-delay-ms";
+  std::ofstream(control) << "0\n";
+  ::setenv("LD_PRELOAD", PTSIL_SLOW_FSYNC_LIBRARY, 1);
+  ::setenv("PTSIL_SLOW_FSYNC_FILE", control.c_str(), 1);
+  // Under ASan the preloaded library comes before ASan's runtime, which ASan checks by default.
+  const char* asan = std::getenv("ASAN_OPTIONS");
+  const std::string asan_before = asan ? asan : "";
+  ::setenv("ASAN_OPTIONS", (asan_before + ":verify_asan_link_order=0").c_str(), 1);
+  ServerProcess server(data, dir.path() + "/server.log");
+  ::unsetenv("LD_PRELOAD");
+  ::unsetenv("PTSIL_SLOW_FSYNC_FILE");
+  if (asan) {
+    ::setenv("ASAN_OPTIONS", asan_before.c_str(), 1);
+  } else {
+    ::unsetenv("ASAN_OPTIONS");
+  }
+  ASSERT_GT(server.port, 0) << Slurp(server.log);
+  Client client(server.target());
+  const Points points = SmallTorus(2000, 5);
+  IngestReady(client, "view", points);
+  IngestReady(client, "gone1", SmallTorus(300, 6));
+  IngestReady(client, "gone2", SmallTorus(300, 7));
+  const auto truth = LocalEngine(points);
+  const Eigen::Vector3d eye(3, 1, 1);
+  const std::vector<PointId> expected = truth->BruteForce(eye);
+
+  constexpr int kDelayMs = 3000;
+  std::ofstream(control) << kDelayMs << "\n";
+  std::thread writer([&] {
+    Client c(server.target());
+    c.Ingest("slow", SmallTorus(1000, 8));  // acknowledged once its points are stored
+  });
+  // The upload's snapshot write is under way once its temporary file exists.
+  auto writing = [&] {
+    for (const auto& e : fs::directory_iterator(data)) {
+      const std::string name = e.path().filename().string();
+      if (name.rfind("slow.snap.", 0) == 0 && name.size() > 4 &&
+          name.compare(name.size() - 4, 4, ".tmp") == 0) {
+        return true;
+      }
+    }
+    return false;
+  };
+  const auto t0 = std::chrono::steady_clock::now();
+  while (!writing() && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(10)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(writing()) << Slurp(server.log);
+  const auto deletes_start = std::chrono::steady_clock::now();
+  std::vector<double> delete_seconds(2);
+  std::vector<std::thread> deletes;
+  for (int i = 0; i < 2; ++i) {
+    deletes.emplace_back([&, i] {
+      Client c(server.target());
+      c.DeleteDataset("gone" + std::to_string(i + 1));
+      delete_seconds[i] =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - deletes_start).count();
+    });
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the deletes are waiting
+  double slowest = 0;
+  for (int i = 0; i < 5; ++i) {
+    const auto a = std::chrono::steady_clock::now();
+    EXPECT_EQ(client.GetSilhouette("view", eye), expected);
+    slowest = std::max(slowest,
+                       std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count());
+  }
+  EXPECT_LT(slowest, 0.5) << "a GetSilhouette waited behind the deletes";
+  for (auto& t : deletes) t.join();
+  std::ofstream(control) << "0\n";
+  writer.join();
+  // The deletes did wait for the write (else this test shows nothing), and then went through.
+  for (const double s : delete_seconds) EXPECT_GT(s, 1.0) << "the delete did not wait";
+  EXPECT_EQ(CodeOf([&] { client.GetDataset("gone1"); }), grpc::StatusCode::NOT_FOUND);
+  EXPECT_EQ(CodeOf([&] { client.GetDataset("gone2"); }), grpc::StatusCode::NOT_FOUND);
+  EXPECT_FALSE(fs::exists(data + "/gone1.snap"));
+  EXPECT_EQ(client.Watch("slow").state(), v1::DATASET_STATE_READY);
 }
 
 }  // namespace
