@@ -2,13 +2,14 @@
 # Capacity of ptsil-server on this machine, measured with `ptsil-client load` (README
 # "Capacity"). Builds the two programs, starts a server on a free loopback port with its data
 # under ./out/capacity/ (snapshots make re-runs skip preprocessing), makes sure the datasets are
-# there (demo is built in; sphere1m, a 10^6-point Fibonacci sphere, is generated and ingested
-# once), then for each dataset climbs a ladder of viewer counts at RATE Hz and reports the
-# largest count whose run stays within p99 <= P99 ms with no errors, every stream verified and
-# at least 95 % of the asked rate answered. Optional steps: server memory per stream (many idle
+# there (demo is built in; sphere1m, a 10^6-point Fibonacci sphere, and torus1m, 10^6 uniform-
+# random points on a torus, are generated and ingested once), then for each dataset climbs a
+# ladder of viewer counts at RATE Hz and reports the largest count whose run stays within
+# p99 <= P99 ms with no errors, every stream verified and at least 95 % of the asked rate
+# answered. Optional steps: server memory per stream (many idle
 # streams) and RSS across viewer churn.
 #
-#   bash deploy/capacity.sh [--datasets demo,sphere1m] [--ladder "8 16 32 ..."] [--rate 60]
+#   bash deploy/capacity.sh [--datasets demo,sphere1m,torus1m] [--ladder "8 16 32 ..."] [--rate 60]
 #                           [--duration 10] [--p99-ms 16] [--memory-streams 0]
 #                           [--churn-minutes 0] [--churn-viewers 64]
 #
@@ -19,7 +20,7 @@ root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 build="${PTSIL_BUILD_DIR:-$root/build}"
 out="$root/out/capacity"
 
-datasets="demo,sphere1m"
+datasets="demo,sphere1m,torus1m"
 ladder="8 16 24 32 48 64 96 128 160 192 256"
 rate=60
 duration=10
@@ -67,6 +68,26 @@ if [[ ",$datasets," == *",sphere1m,"* ]] && [ -z "$(dataset_state sphere1m)" ]; 
     }' >"$sphere"
   fi
   "$client_bin" ingest "$sphere" --name sphere1m
+fi
+
+# The uniform-random 10^6-point torus (R = 1, r = 0.35, as ptsil-bench-preprocess's): area-uniform
+# by rejection on the tube angle, from a MINSTD generator (exact in awk's doubles, so every awk
+# writes the same file).
+if [[ ",$datasets," == *",torus1m,"* ]] && [ -z "$(dataset_state torus1m)" ]; then
+  torus="$out/torus1m.xyz"
+  if [ ! -s "$torus" ]; then
+    awk -v n=1000000 'function u() { s = (s * 48271) % 2147483647; return s / 2147483647 }
+    BEGIN {
+      s = 1; R = 1; r = 0.35; tau = 2 * 3.14159265358979
+      for (i = 0; i < n; i++) {
+        phi = tau * u()
+        do { t = tau * u() } while (u() * (R + r) > R + r * cos(t))
+        rho = R + r * cos(t)
+        printf "%.9f %.9f %.9f\n", rho * cos(phi), rho * sin(phi), r * sin(t)
+      }
+    }' >"$torus"
+  fi
+  "$client_bin" ingest "$torus" --name torus1m
 fi
 
 json() {  # json KEY: the value of KEY in the report held in $report (objects whole)
