@@ -247,18 +247,20 @@ void PrintFacts(const std::vector<Job>& jobs, const Flags& flags) {
       "≥ 40°)",
       {"mesh", "V", "triangles", "components", "flipped", "conflicts", "bnd edges", "sharp edges",
        "non-manifold edges", "dup vertices", "isolated", "zero-area", "skipped faces",
-       "bnd / sharp / smooth vertices"});
+       "bnd / sharp / smooth vertices", "bnd loops (small-hole vertices)"});
   for (const Job& job : jobs) {
     if (!job.error.empty()) continue;
     const MeshFacts& f = job.result.facts;
-    table.AddRow({job.result.name, std::to_string(f.vertices), std::to_string(f.triangles),
-                  std::to_string(f.components), std::to_string(f.flipped_faces),
-                  std::to_string(f.orientation_conflicts), std::to_string(f.boundary_edges),
-                  std::to_string(f.sharp_edges), std::to_string(f.non_manifold_edges),
-                  std::to_string(f.duplicate_vertices), std::to_string(f.isolated_vertices),
-                  std::to_string(f.zero_area_faces), std::to_string(f.skipped_faces),
-                  std::to_string(f.boundary_vertices) + " / " + std::to_string(f.sharp_vertices) +
-                      " / " + std::to_string(f.smooth_vertices)});
+    table.AddRow(
+        {job.result.name, std::to_string(f.vertices), std::to_string(f.triangles),
+         std::to_string(f.components), std::to_string(f.flipped_faces),
+         std::to_string(f.orientation_conflicts), std::to_string(f.boundary_edges),
+         std::to_string(f.sharp_edges), std::to_string(f.non_manifold_edges),
+         std::to_string(f.duplicate_vertices), std::to_string(f.isolated_vertices),
+         std::to_string(f.zero_area_faces), std::to_string(f.skipped_faces),
+         std::to_string(f.boundary_vertices) + " / " + std::to_string(f.sharp_vertices) + " / " +
+             std::to_string(f.smooth_vertices),
+         std::to_string(f.boundary_loops) + " (" + std::to_string(f.small_hole_vertices) + ")"});
   }
   Print(table, flags.markdown);
 }
@@ -266,7 +268,8 @@ void PrintFacts(const std::vector<Job>& jobs, const Flags& flags) {
 void PrintDiag(const std::vector<Job>& jobs, CloudKind kind, const Flags& flags) {
   Table table(std::string("SGS umbrellas per point, cloud ") + CloudName(kind),
               {"mesh", "n", "no umbrella", "multi-umbrella", "untrusted", "boundary",
-               "smooth: 1 complete %", "crease: ≥ 2 umbrellas %", "umbrellas s"});
+               "smooth: 1 complete %", "crease: ≥ 2 umbrellas %", "bnd missed on small holes",
+               "umbrellas s"});
   for (const Job& job : jobs) {
     if (!job.error.empty()) continue;
     for (const CloudQuality& q : job.result.clouds) {
@@ -278,7 +281,11 @@ void PrintDiag(const std::vector<Job>& jobs, CloudKind kind, const Flags& flags)
           {job.result.name, std::to_string(q.points), std::to_string(q.stats.without_umbrella),
            std::to_string(q.stats.multi_umbrella), std::to_string(q.points - q.stats.trusted),
            std::to_string(q.stats.boundary), pct(q.smooth_one_complete, q.smooth),
-           pct(q.crease_multi, q.true_crease), Fixed(q.umbrella_seconds, 3)});
+           pct(q.crease_multi, q.true_crease),
+           kind == CloudKind::kVertices
+               ? std::to_string(q.missed_small_holes) + " of " + std::to_string(q.boundary.missed)
+               : std::string("-"),
+           Fixed(q.umbrella_seconds, 3)});
     }
   }
   Print(table, flags.markdown);

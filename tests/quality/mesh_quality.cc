@@ -220,6 +220,10 @@ CloudQuality MeasureCloud(const MeshTruth& truth, const CloudTruth& cloud,
   std::vector<std::uint8_t> detected(q.points);
   for (std::size_t i = 0; i < q.points; ++i) detected[i] = (umbrellas.flags[i] & kBoundary) != 0;
   q.boundary = ScoreBoundary(cloud.boundary, detected);
+  if (cloud.kind == CloudKind::kVertices) {
+    for (PointId i = 0; i < q.points; ++i)
+      q.missed_small_holes += cloud.boundary[i] && !detected[i] && truth.small_hole[i];
+  }
   q.normal_sgs = MedianNormalError(cloud, umbrellas.normals);
   q.normal_pca = MedianNormalError(cloud, pca.normals);
   q.auc_sgs = RocAuc(FeatureWeights(cloud.points, umbrellas, threads), cloud.crease);

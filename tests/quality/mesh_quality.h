@@ -72,6 +72,7 @@ struct CloudQuality {
   UmbrellaStats stats;
   std::size_t smooth_one_complete = 0;  // smooth points with exactly one complete umbrella
   std::size_t crease_multi = 0;         // crease points with two or more umbrellas
+  std::size_t missed_small_holes = 0;   // cloud A: missed boundary points on small holes
   double seconds = 0;                   // wall time of MeasureCloud
   double umbrella_seconds = 0;          // of BuildUmbrellas alone
 };

@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -322,6 +323,44 @@ OrientReport OrientFaces(const MeshEdges& edges, std::vector<Triangle>* triangle
   return report;
 }
 
+namespace {
+
+// Boundary loops (components of the boundary edges, by union-find) and the vertices of those at
+// most kSmallHoleEdges mean edge lengths across.
+void MarkSmallHoles(MeshTruth& truth, MeshFacts& facts) {
+  const Points& v = truth.mesh.vertices;
+  std::vector<PointId> parent(v.size());
+  std::iota(parent.begin(), parent.end(), 0);
+  auto find = [&](PointId x) {
+    while (parent[x] != x) x = parent[x] = parent[parent[x]];
+    return x;
+  };
+  double length = 0;
+  for (std::size_t e = 0; e < truth.edges.size(); ++e) {
+    const auto [a, b] = truth.edges.ends[e];
+    length += (v[a] - v[b]).norm();
+    if (truth.edges.FaceCount(e) == 1) parent[find(a)] = find(b);
+  }
+  truth.small_hole.assign(v.size(), 0);
+  if (truth.edges.size() == 0) return;
+  const double limit = kSmallHoleEdges * length / truth.edges.size();
+  std::map<PointId, std::vector<PointId>> loops;
+  for (PointId x = 0; x < v.size(); ++x) {
+    if (truth.vertex_features[x] & kBoundaryFeature) loops[find(x)].push_back(x);
+  }
+  facts.boundary_loops = loops.size();
+  for (const auto& [root, loop] : loops) {
+    double across = 0;
+    for (const PointId a : loop)
+      for (const PointId b : loop) across = std::max(across, (v[a] - v[b]).norm());
+    if (across > limit) continue;
+    for (const PointId x : loop) truth.small_hole[x] = 1;
+    facts.small_hole_vertices += loop.size();
+  }
+}
+
+}  // namespace
+
 MeshTruth AnalyzeMesh(TriMesh mesh, double sharp_angle_deg) {
   MeshTruth truth;
   MeshFacts& facts = truth.facts;
@@ -403,6 +442,7 @@ MeshTruth AnalyzeMesh(TriMesh mesh, double sharp_angle_deg) {
     facts.sharp_vertices += (truth.vertex_features[x] & kSharpFeature) != 0;
     facts.smooth_vertices += truth.IsSmoothVertex(x);
   }
+  MarkSmallHoles(truth, facts);
   std::vector<PointId> order(nv);
   std::iota(order.begin(), order.end(), 0);
   auto less = [&](PointId a, PointId b) {

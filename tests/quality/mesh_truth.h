@@ -86,7 +86,14 @@ struct MeshFacts {
   std::size_t duplicate_vertices = 0;  // vertices at the position of a lower-numbered one
   std::size_t isolated_vertices = 0;   // vertices without faces
   std::size_t boundary_vertices = 0, sharp_vertices = 0, smooth_vertices = 0;
+  std::size_t boundary_loops = 0;       // connected components of the boundary edges
+  std::size_t small_hole_vertices = 0;  // boundary vertices on loops at most kSmallHoleEdges mean
+                                        // edge lengths across (a missing face or two)
 };
+
+/// A boundary loop at most this many mean edge lengths across (its largest vertex distance) is a
+/// small hole: a missing face or two, which vertices alone show as one more face.
+constexpr double kSmallHoleEdges = 3;
 
 /// A mesh with consistently oriented faces and its edge and vertex classification.
 struct MeshTruth {
@@ -94,6 +101,7 @@ struct MeshTruth {
   MeshEdges edges;
   std::vector<std::uint8_t> edge_features;    // per edge: MeshFeature bits
   std::vector<std::uint8_t> vertex_features;  // per vertex: the bits of its edges
+  std::vector<std::uint8_t> small_hole;       // per vertex: on a small hole's loop (above)
   std::vector<Eigen::Vector3d> face_normals;  // unit (consistent orientation); zero if zero area
   std::vector<Eigen::Vector3d> face_centroids;
   std::vector<Eigen::Vector3d> vertex_normals;   // unit area-weighted mean of the incident face

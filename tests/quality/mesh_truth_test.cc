@@ -248,6 +248,28 @@ TEST(MeshTruth, ClosedMeshHasNoBoundaryAndOpenTorusHasItsTwoRims) {
   EXPECT_EQ(rim, 2u * nu);
 }
 
+// A missing face is a small hole (its loop is one edge length across); the open torus's two rims
+// of 40 vertices are not.
+TEST(MeshTruth, BoundaryLoopsAndSmallHolesAreCounted) {
+  TriMesh sphere = Icosphere(3);
+  const Triangle removed = sphere.triangles.back();
+  sphere.triangles.pop_back();
+  const MeshTruth holed = AnalyzeMesh(sphere);
+  EXPECT_EQ(holed.facts.boundary_vertices, 3u);
+  EXPECT_EQ(holed.facts.boundary_loops, 1u);
+  EXPECT_EQ(holed.facts.small_hole_vertices, 3u);
+  for (PointId x = 0; x < holed.mesh.vertices.size(); ++x) {
+    const bool on_hole = x == removed[0] || x == removed[1] || x == removed[2];
+    EXPECT_EQ(holed.small_hole[x] != 0, on_hole) << x;
+  }
+  const MeshTruth closed = AnalyzeMesh(Icosphere(3));
+  EXPECT_EQ(closed.facts.boundary_loops, 0u);
+  EXPECT_EQ(closed.facts.small_hole_vertices, 0u);
+  const MeshTruth half = AnalyzeMesh(TorusTriMesh(40, 16, true));
+  EXPECT_EQ(half.facts.boundary_loops, 2u);
+  EXPECT_EQ(half.facts.small_hole_vertices, 0u);
+}
+
 TEST(MeshTruth, CubeSharpPointsAreExactlyOnItsEdges) {
   const int m = 8;
   const MeshTruth cube = AnalyzeMesh(CubeMesh(m));
