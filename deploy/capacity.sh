@@ -6,8 +6,8 @@
 # random points on a torus, are generated and ingested once), then for each dataset climbs a
 # ladder of viewer counts at RATE Hz and reports the largest count whose run stays within
 # p99 <= P99 ms with no errors, every stream verified and at least 95 % of the asked rate
-# answered. Optional steps: server memory per stream (many idle
-# streams) and RSS across viewer churn.
+# answered. Optional steps: server memory per stream (many idle streams) and RSS across viewer
+# churn.
 #
 #   bash deploy/capacity.sh [--datasets demo,sphere1m,torus1m] [--ladder "8 16 32 ..."] [--rate 60]
 #                           [--duration 10] [--p99-ms 16] [--memory-streams 0]
