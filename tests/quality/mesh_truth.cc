@@ -350,6 +350,14 @@ void MarkSmallHoles(MeshTruth& truth, MeshFacts& facts) {
   }
   facts.boundary_loops = loops.size();
   for (const auto& [root, loop] : loops) {
+    // A box side beyond the limit already rules the loop out (and keeps the pairwise scan off
+    // long rims); what is left lies in a small box, so holds few vertices.
+    Eigen::Vector3d lo = v[loop[0]], hi = v[loop[0]];
+    for (const PointId x : loop) {
+      lo = lo.cwiseMin(v[x]);
+      hi = hi.cwiseMax(v[x]);
+    }
+    if ((hi - lo).maxCoeff() > limit) continue;
     double across = 0;
     for (const PointId a : loop)
       for (const PointId b : loop) across = std::max(across, (v[a] - v[b]).norm());
