@@ -112,6 +112,17 @@ grpc::Status Served(const std::string& target, const Eigen::Vector3d& eye,
   return status;
 }
 
+// A client on a new connection is served within 2 s, with exactly `expected`.
+void ExpectServedWithin2s(const std::string& target, const Eigen::Vector3d& eye,
+                          const std::vector<PointId>& expected) {
+  std::vector<PointId> ids;
+  const auto t0 = std::chrono::steady_clock::now();
+  const grpc::Status served = Served(target, eye, &ids);
+  EXPECT_TRUE(served.ok()) << served.error_message();
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 2.0);
+  EXPECT_EQ(ids, expected);
+}
+
 TEST(ConnectionCapTest, ConnectionsPastTheCapsAreClosedAndAnotherClientIsServed) {
   TempDir dir("connections");
   ServerProcess server(dir.path() + "/data", dir.path() + "/server.log",
@@ -133,11 +144,7 @@ TEST(ConnectionCapTest, ConnectionsPastTheCapsAreClosedAndAnotherClientIsServed)
   IdleConnections flood("127.0.0.2", server.port, 100);
   EXPECT_EQ(flood.Open(76), 24);
   // Another client is served on a new connection, within 2 s.
-  const auto t0 = std::chrono::steady_clock::now();
-  const grpc::Status served = Served(server.target(), eye, &ids);
-  EXPECT_TRUE(served.ok()) << served.error_message();
-  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count(), 2.0);
-  EXPECT_EQ(ids, truth->BruteForce(eye));
+  ExpectServedWithin2s(server.target(), eye, truth->BruteForce(eye));
   EXPECT_EQ(flood.Open(76), 24) << "the idle ones stay open meanwhile";
 
   // Closing held connections makes room for as many: 10 closed, of 12 new ones 10 are held.
@@ -212,11 +219,7 @@ TEST(ConnectionCapTest, WebConnectionsCountWithGrpcOnesAndRefusalsShowInTheMetri
   IdleConnections grpc_same("127.0.0.2", server.port, 1);
   EXPECT_EQ(grpc_same.Open(1), 0);
   // A well-behaved client is served on a new connection within 2 s, exactly as brute force.
-  const auto t1 = std::chrono::steady_clock::now();
-  const grpc::Status served = Served(server.target(), eye, &ids);
-  EXPECT_TRUE(served.ok()) << served.error_message();
-  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count(), 2.0);
-  EXPECT_EQ(ids, truth->BruteForce(eye));
+  ExpectServedWithin2s(server.target(), eye, truth->BruteForce(eye));
   EXPECT_TRUE(open_becomes(16)) << scrape().text();  // its connection closed with its channel
   const Scrape s1 = scrape();
   EXPECT_EQ(per_client(s1), 15) << s1.text();

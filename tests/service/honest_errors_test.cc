@@ -16,6 +16,8 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <memory>
+#include <optional>
 #include <thread>
 
 #include "process_util.h"
@@ -45,6 +47,29 @@ class Tmpfs {
  private:
   std::string path_;
   bool mounted_ = false;
+};
+
+// Sets an environment variable (inherited by the servers spawned meanwhile) and puts back what
+// was there before when it goes out of scope.
+class ScopedEnv {
+ public:
+  ScopedEnv(const char* name, const std::string& value) : name_(name) {
+    if (const char* old = std::getenv(name)) before_ = old;
+    ::setenv(name, value.c_str(), 1);
+  }
+  ~ScopedEnv() {
+    if (before_) {
+      ::setenv(name_, before_->c_str(), 1);
+    } else {
+      ::unsetenv(name_);
+    }
+  }
+  ScopedEnv(const ScopedEnv&) = delete;
+  ScopedEnv& operator=(const ScopedEnv&) = delete;
+
+ private:
+  const char* name_;
+  std::optional<std::string> before_;
 };
 
 #define REQUIRE_ROOT() \
@@ -228,20 +253,16 @@ TEST(HonestErrorsTest, DeletesWaitingForASlowSnapshotWriteDoNotHoldUpOtherCalls)
   const std::string data = dir.path() + "/data";
   const std::string control = dir.path() + "/fsync-delay-ms";
   std::ofstream(control) << "0\n";
-  ::setenv("LD_PRELOAD", PTSIL_SLOW_FSYNC_LIBRARY, 1);
-  ::setenv("PTSIL_SLOW_FSYNC_FILE", control.c_str(), 1);
-  // Under ASan the preloaded library comes before ASan's runtime, which ASan checks by default.
-  const char* asan = std::getenv("ASAN_OPTIONS");
-  const std::string asan_before = asan ? asan : "";
-  ::setenv("ASAN_OPTIONS", (asan_before + ":verify_asan_link_order=0").c_str(), 1);
-  ServerProcess server(data, dir.path() + "/server.log");
-  ::unsetenv("LD_PRELOAD");
-  ::unsetenv("PTSIL_SLOW_FSYNC_FILE");
-  if (asan) {
-    ::setenv("ASAN_OPTIONS", asan_before.c_str(), 1);
-  } else {
-    ::unsetenv("ASAN_OPTIONS");
-  }
+  const std::unique_ptr<ServerProcess> started = [&] {
+    ScopedEnv preload("LD_PRELOAD", PTSIL_SLOW_FSYNC_LIBRARY);
+    ScopedEnv delay_file("PTSIL_SLOW_FSYNC_FILE", control);
+    // Under ASan the preloaded library comes before ASan's runtime, which ASan checks by default.
+    const char* asan = std::getenv("ASAN_OPTIONS");
+    ScopedEnv asan_options("ASAN_OPTIONS",
+                           std::string(asan ? asan : "") + ":verify_asan_link_order=0");
+    return std::make_unique<ServerProcess>(data, dir.path() + "/server.log");
+  }();
+  ServerProcess& server = *started;
   ASSERT_GT(server.port, 0) << Slurp(server.log);
   Client client(server.target());
   const Points points = SmallTorus(2000, 5);
