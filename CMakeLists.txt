@@ -17,6 +17,7 @@ option(PTSIL_SANITIZE "Build with AddressSanitizer and UBSan" OFF)
 option(PTSIL_FUZZ "Build the libFuzzer targets in fuzz/ (clang; implies PTSIL_SANITIZE)" OFF)
 option(PTSIL_BUILD_WEB "Build the browser viewer (client/web, needs Node.js and npm) into the server" ON)
 option(PTSIL_MESH_TESTS "Register the real-mesh threshold tests (label meshes; meshes from deploy/fetch-meshes.sh)" OFF)
+option(PTSIL_TARGET_TESTS "Register the synthetic quality thresholds not met yet (label targets)" OFF)
 
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)

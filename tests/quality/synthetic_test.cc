@@ -581,9 +581,10 @@ std::uint64_t HashWhole(const SyntheticCloud& c) {
   return f.hash();
 }
 
-// Other tests' recorded figures depend on the uniform and blue-noise clouds bit for bit: the
-// hashes below (n = 1000, seed 7) were computed by the generator before the density-gradient and
-// anisotropic samplings and the noise option were added.
+// The figures the README and earlier measurements quote were taken on these uniform and
+// blue-noise clouds, so they must stay bit for bit: the hashes below (n = 1000, seed 7) were
+// computed by the generator before the density-gradient and anisotropic samplings and the noise
+// option were added.
 TEST(Synthetic, UniformAndBlueNoiseCloudsAreUnchanged) {
   struct Recorded {
     const char* shape;

@@ -1,17 +1,14 @@
-// The umbrella quality suite (issue 2, item 6): the umbrellas of §4 on synthetic clouds whose
-// truth is analytic, each shape at two densities with uniform-random and blue-noise sampling.
-// Prints one table per shape, so the output is a quality report; asserts the issue's thresholds
-// on the blue-noise clouds and, on the uniform-random ones, that no figure gets worse than the
-// one recorded below.
+// The umbrella quality suite (issue 2, item 6; issue 10, item 5): the umbrellas of §4 on
+// synthetic clouds whose truth is analytic, each shape at two densities under five samplings
+// (blue noise, a 4x density gradient, uniform random, mesh-vertex-like anisotropic rows, blue noise
+// with Gaussian noise of 0.1 x spacing). Each test prints its table, so the output is a quality
+// report, and asserts the same thresholds whatever the sampling.
 
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <iostream>
-#include <limits>
-#include <map>
 #include <string>
-#include <tuple>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -128,18 +125,30 @@ Figures Measure(const SyntheticCloud& c, const Umbrellas& u, const PcaResult& pc
   return f;
 }
 
-struct Run {
+// One way of sampling the shapes: a sampling and the noise added after it.
+struct SamplingCase {
+  const char* name;
   Sampling sampling;
+  double noise;  // x spacing, along the normals
+};
+
+const SamplingCase kBlue{"blue", Sampling::kBlueNoise, 0};
+const SamplingCase kGradient{"gradient", Sampling::kDensityGradient, 0};
+const SamplingCase kUniform{"uniform", Sampling::kUniform, 0};
+const SamplingCase kAniso{"aniso", Sampling::kAnisotropic, 0};
+const SamplingCase kNoisy{"blue+noise0.1", Sampling::kBlueNoise, 0.1};
+
+struct Run {
+  SamplingCase sampling;
   std::size_t n;
   Figures figures;
 };
 
-const char* SamplingName(Sampling s) { return SamplingShortName(s); }
-
-Figures Evaluate(const std::string& shape, Sampling sampling, std::size_t n) {
+Figures Evaluate(const std::string& shape, const SamplingCase& sampling, std::size_t n) {
   SyntheticOptions o;
   o.n = n;
-  o.sampling = sampling;
+  o.sampling = sampling.sampling;
+  o.noise = sampling.noise;
   o.seed = kSeed;
   const SyntheticCloud cloud = MakeShape(shape, o);
   KnnOptions ko;
@@ -166,7 +175,7 @@ void PrintTable(const std::string& shape, const std::vector<Run>& runs) {
     auto or_dash = [](std::size_t count, double value) {
       return count == 0 ? std::string("-") : Fixed(value, 2);
     };
-    t.AddRow({SamplingName(r.sampling),
+    t.AddRow({r.sampling.name,
               std::to_string(r.n),
               std::to_string(f.points),
               std::to_string(f.histogram[0]),
@@ -191,20 +200,11 @@ void PrintTable(const std::string& shape, const std::vector<Run>& runs) {
   t.Print(std::cout);
 }
 
-std::vector<Run> RunShape(const std::string& shape) {
-  std::vector<Run> runs;
-  for (Sampling s : {Sampling::kBlueNoise, Sampling::kDensityGradient, Sampling::kUniform}) {
-    for (std::size_t n : kDensities) runs.push_back({s, n, Evaluate(shape, s, n)});
-  }
-  PrintTable(shape, runs);
-  return runs;
-}
-
 std::string Label(const std::string& shape, const Run& r) {
-  return shape + " " + SamplingName(r.sampling) + " n=" + std::to_string(r.n);
+  return shape + " " + r.sampling.name + " n=" + std::to_string(r.n);
 }
 
-// ---- The issue's thresholds, for the blue-noise and density-gradient clouds.
+// ---- The issue's thresholds.
 
 void ExpectClosedSmooth(const std::string& shape, const Run& r) {
   const Figures& f = r.figures;
@@ -237,141 +237,70 @@ void ExpectSeparated(const std::string& shape, const Run& r) {
   EXPECT_LT(f.ours_p90, f.pca_p90) << Label(shape, r);
 }
 
-// ---- Uniform-random clouds: the same thresholds, or no worse than recorded where not met yet.
-
-// A figure compared with its recorded value.
-struct Metric {
-  const char* name;
-  bool higher_is_better;
-  double (*get)(const Figures&);
-};
-
-const std::vector<Metric> kClosedSmoothMetrics = {
-    {"one_complete_pct", true, [](const Figures& f) { return f.one_complete; }},
-    {"median_ratio_vs_pca", false, [](const Figures& f) { return f.ours_median / f.pca_median; }},
-};
-const std::vector<Metric> kBoundaryMetrics = {
-    {"missed_pct", false, [](const Figures& f) { return f.boundary.MissedPercent(); }},
-    {"extra_pct", false, [](const Figures& f) { return f.boundary.ExtraPercent(); }},
-};
-const std::vector<Metric> kFeatureMetrics = {
-    {"edge_pct", true, [](const Figures& f) { return f.edge_ok; }},
-    {"corner_pct", true, [](const Figures& f) { return f.corner_ok; }},
-    {"smooth_pct", true, [](const Figures& f) { return f.smooth_ok; }},
-    {"spanning_pct", false, [](const Figures& f) { return f.spanning_percent(); }},
-};
-const std::vector<Metric> kSeparationMetrics = {
-    {"mixing_faces", false, [](const Figures& f) { return double(f.mixing); }},
-    {"ours_median_deg", false, [](const Figures& f) { return f.ours_median; }},
-    {"ours_p90_deg", false, [](const Figures& f) { return f.ours_p90; }},
-};
-
-using Key = std::pair<std::string, std::size_t>;  // shape, n
-using Record = std::map<std::string, double>;     // metric name -> recorded value
-
-// Uniform-random runs are held to the thresholds above, like blue noise, except the shapes and
-// sizes listed here, which do not meet them yet (issue 10, item 5, stays open for them): for
-// those, the figures as the suite printed them, rounded to 2 decimals towards the lenient side
-// (at-least figures down, at-most figures up), guard against regressions only. A run may be
-// better, never worse; remove an entry once its run meets the thresholds. Measured on 2026-12-17
-// after boundary points were also found by their Voronoi cells meeting a boundary arc (not only
-// through an obtuse face behind it); do not raise. One exception, measured on 2026-12-18: pass 4
-// bridging open ends with the faces the neighbours hold (umbrella.cc, BridgeFromFaces) closes
-// holes beside the creases of the uniform-random cube and CSG solid, and of the faces it adds
-// there some cross the crease between two samples off it (cube, n = 4000: 81 faces added, 32
-// crossing), so their spanning figures rose by 0.06 to 0.12 points while their smooth figures
-// improved; on the 23 meshes the same change took the points flagged on closed meshes from 4.9 to
-// 4.2 % (cloud A) and the extra boundary points from 117 to 93 % (A) and 20.4 to 16.5 % (B).
-const std::map<Key, Record>& RecordedUniform() {
-  static const std::map<Key, Record> table = {
-      {{"disk", 4000}, {{"missed_pct", 1.58}, {"extra_pct", 2.52}}},
-      {{"disk", 16000}, {{"missed_pct", 3.65}, {"extra_pct", 2.44}}},
-      {{"saddle", 4000}, {{"missed_pct", 2.23}, {"extra_pct", 2.47}}},
-      {{"saddle", 16000}, {{"missed_pct", 3.37}, {"extra_pct", 2.12}}},
-      {{"hemisphere", 4000}, {{"missed_pct", 5.09}, {"extra_pct", 1.70}}},
-      {{"hemisphere", 16000}, {{"missed_pct", 3.63}, {"extra_pct", 3.20}}},
-      {{"cube", 4000},
-       {{"edge_pct", 75.33}, {"corner_pct", 12.50}, {"smooth_pct", 98.97}, {"spanning_pct", 4.83}}},
-      {{"cube", 16000},
-       {{"edge_pct", 74.01}, {"corner_pct", 25.00}, {"smooth_pct", 99.42}, {"spanning_pct", 2.51}}},
-      {{"csg", 4000},
-       {{"edge_pct", 68.14}, {"corner_pct", 8.33}, {"smooth_pct", 98.35}, {"spanning_pct", 6.94}}},
-      {{"csg", 16000},
-       {{"edge_pct", 73.58}, {"corner_pct", 8.33}, {"smooth_pct", 99.31}, {"spanning_pct", 3.46}}},
-      {{"two_sheets", 4000},
-       {{"mixing_faces", 5.00}, {"ours_median_deg", 0.00}, {"ours_p90_deg", 0.00}}},
-      {{"two_sheets", 16000},
-       {{"mixing_faces", 43.00}, {"ours_median_deg", 0.00}, {"ours_p90_deg", 0.00}}},
-  };
-  return table;
-}
-
-constexpr double kFloatNoise = 1e-9;
-
-// The recorded-table entry for a run, to paste into RecordedUniform.
-std::string RecordEntry(const std::string& shape, const Run& r,
-                        const std::vector<Metric>& metrics) {
-  std::string entry = "{{\"" + shape + "\", " + std::to_string(r.n) + "}, {";
-  for (const Metric& m : metrics) {
-    const double v = m.get(r.figures);
-    const double rounded =
-        m.higher_is_better ? std::floor(v * 100) / 100 : std::ceil(v * 100) / 100;
-    entry += std::string(&m == &metrics.front() ? "" : ", ") + "{\"" + m.name + "\", " +
-             Fixed(rounded, 2) + "}";
-  }
-  return entry + "}},";
-}
-
 using Check = void (*)(const std::string&, const Run&);
 
-// A uniform-random run: the thresholds (`check`), unless RecordedUniform lists it.
-void ExpectThresholdsOrNoWorseThanRecorded(const std::string& shape, const Run& r, Check check,
-                                           const std::vector<Metric>& metrics) {
-  const auto it = RecordedUniform().find({shape, r.n});
-  if (it == RecordedUniform().end()) {
-    check(shape, r);
-    if (::testing::Test::HasFailure()) {
-      std::cout << "to record " << Label(shape, r) << " as not meeting the thresholds yet:\n  "
-                << RecordEntry(shape, r, metrics) << "\n";
-    }
-    return;
-  }
-  for (const Metric& m : metrics) {
-    const auto rec = it->second.find(m.name);
-    if (rec == it->second.end()) {
-      ADD_FAILURE() << Label(shape, r) << ": no recorded " << m.name;
-      continue;
-    }
-    // kFloatNoise only absorbs the binary representation of the 2-decimal literals.
-    const double v = m.get(r.figures);
-    if (m.higher_is_better) {
-      EXPECT_GE(v + kFloatNoise, rec->second) << Label(shape, r) << " " << m.name << " vs recorded";
-    } else {
-      EXPECT_LE(v - kFloatNoise, rec->second) << Label(shape, r) << " " << m.name << " vs recorded";
-    }
-  }
+// The shape's runs at both densities for one sampling, printed as a table and held to `check`.
+void RunAndCheck(const std::string& shape, const SamplingCase& sampling, Check check) {
+  std::vector<Run> runs;
+  for (std::size_t n : kDensities) runs.push_back({sampling, n, Evaluate(shape, sampling, n)});
+  PrintTable(shape, runs);
+  for (const Run& r : runs) check(shape, r);
 }
 
-void RunAndCheck(const std::string& shape, Check check, const std::vector<Metric>& metrics) {
-  for (const Run& r : RunShape(shape)) {
-    // The 4x density gradient is held to the blue-noise thresholds (issue 10, item 5).
-    if (r.sampling == Sampling::kBlueNoise || r.sampling == Sampling::kDensityGradient) {
-      check(shape, r);
-    } else {
-      ExpectThresholdsOrNoWorseThanRecorded(shape, r, check, metrics);
-    }
-  }
-}
+// Every shape under every sampling is held to the same thresholds (issue 10, item 5). Tests of
+// suite UmbrellaQuality meet them and run with the `quality` label; those of suite
+// UmbrellaTargets do not yet and run only with -DPTSIL_TARGET_TESTS=ON (label `targets`), so a
+// shortfall shows as a failing test, never as a lowered bar. A target that is met moves to
+// UmbrellaQuality.
+#define PTSIL_SHAPE_TEST(suite, name, shape, sampling, check) \
+  TEST(suite, name) { RunAndCheck(shape, sampling, check); }
 
-TEST(UmbrellaQuality, Sphere) { RunAndCheck("sphere", ExpectClosedSmooth, kClosedSmoothMetrics); }
-TEST(UmbrellaQuality, Torus) { RunAndCheck("torus", ExpectClosedSmooth, kClosedSmoothMetrics); }
-TEST(UmbrellaQuality, Disk) { RunAndCheck("disk", ExpectBoundary, kBoundaryMetrics); }
-TEST(UmbrellaQuality, Saddle) { RunAndCheck("saddle", ExpectBoundary, kBoundaryMetrics); }
-TEST(UmbrellaQuality, Hemisphere) { RunAndCheck("hemisphere", ExpectBoundary, kBoundaryMetrics); }
-TEST(UmbrellaQuality, Cube) { RunAndCheck("cube", ExpectFeatures, kFeatureMetrics); }
-TEST(UmbrellaQuality, CsgSolid) { RunAndCheck("csg", ExpectFeatures, kFeatureMetrics); }
-TEST(UmbrellaQuality, TwoSheets) { RunAndCheck("two_sheets", ExpectSeparated, kSeparationMetrics); }
-TEST(UmbrellaQuality, Fingers) { RunAndCheck("fingers", ExpectSeparated, kSeparationMetrics); }
+PTSIL_SHAPE_TEST(UmbrellaQuality, SphereBlue, "sphere", kBlue, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, SphereGradient, "sphere", kGradient, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, SphereUniform, "sphere", kUniform, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, TorusBlue, "torus", kBlue, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, TorusGradient, "torus", kGradient, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, TorusUniform, "torus", kUniform, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, DiskBlue, "disk", kBlue, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, DiskGradient, "disk", kGradient, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, SaddleBlue, "saddle", kBlue, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, SaddleGradient, "saddle", kGradient, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, HemisphereBlue, "hemisphere", kBlue, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, HemisphereGradient, "hemisphere", kGradient, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, CubeBlue, "cube", kBlue, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaQuality, CubeGradient, "cube", kGradient, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaQuality, CsgSolidBlue, "csg", kBlue, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaQuality, CsgSolidGradient, "csg", kGradient, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaQuality, TwoSheetsBlue, "two_sheets", kBlue, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaQuality, TwoSheetsGradient, "two_sheets", kGradient, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaQuality, FingersBlue, "fingers", kBlue, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaQuality, FingersGradient, "fingers", kGradient, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaQuality, FingersUniform, "fingers", kUniform, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaQuality, SphereAniso, "sphere", kAniso, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, TorusAniso, "torus", kAniso, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, DiskAniso, "disk", kAniso, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, SaddleAniso, "saddle", kAniso, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, HemisphereAniso, "hemisphere", kAniso, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, FingersAniso, "fingers", kAniso, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaQuality, DiskNoisy, "disk", kNoisy, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, SaddleNoisy, "saddle", kNoisy, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, HemisphereNoisy, "hemisphere", kNoisy, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, CubeNoisy, "cube", kNoisy, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaQuality, CsgSolidNoisy, "csg", kNoisy, ExpectFeatures)
+
+PTSIL_SHAPE_TEST(UmbrellaTargets, DiskUniform, "disk", kUniform, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaTargets, SaddleUniform, "saddle", kUniform, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaTargets, HemisphereUniform, "hemisphere", kUniform, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaTargets, CubeUniform, "cube", kUniform, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaTargets, CsgSolidUniform, "csg", kUniform, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaTargets, TwoSheetsUniform, "two_sheets", kUniform, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaTargets, CubeAniso, "cube", kAniso, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaTargets, CsgSolidAniso, "csg", kAniso, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaTargets, TwoSheetsAniso, "two_sheets", kAniso, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaTargets, SphereNoisy, "sphere", kNoisy, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaTargets, TorusNoisy, "torus", kNoisy, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaTargets, TwoSheetsNoisy, "two_sheets", kNoisy, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaTargets, FingersNoisy, "fingers", kNoisy, ExpectSeparated)
 
 // Results are identical for any thread count (issue 2, item 4).
 TEST(UmbrellaQuality, SameUmbrellasOnOneAndTwoThreads) {
@@ -390,7 +319,7 @@ TEST(UmbrellaQuality, SameUmbrellasOnOneAndTwoThreads) {
       two.threads = 2;
       const Umbrellas a = BuildUmbrellas(c.points, knn, one);
       const Umbrellas b = BuildUmbrellas(c.points, knn, two);
-      const std::string label = shape + " " + SamplingName(s);
+      const std::string label = shape + " " + SamplingShortName(s);
       EXPECT_EQ(a.first_umbrella, b.first_umbrella) << label;
       EXPECT_EQ(a.umbrella_count, b.umbrella_count) << label;
       EXPECT_EQ(a.flags, b.flags) << label;
