@@ -45,7 +45,7 @@ constexpr int kCloseTooBig = 1009;       // a frame above the receive limit
 ///   offset 12      uint32      0 (reserved)
 ///   offset 16      float32[3n] x y z per point
 ///   offset 16+12n  float32[3n] nx ny nz per point: unit, unoriented normal of the main umbrella
-///                              (0 0 0 for a point without one)
+///                              (Umbrellas::normals; 0 0 0 for a point without one)
 ///   offset 16+24n  float32[n]  sharp-feature weight in [0, 1] (paper §5)
 ///   offset 16+28n  uint8[n]    flags: bit 0 trusted, bit 1 boundary, bit 2 multi-umbrella
 ///                              (sharp feature), as ExportChunk.flags

@@ -11,6 +11,7 @@
 #include "ptsil/error.h"
 #include "ptsil/gabriel.h"
 #include "ptsil/onering.h"
+#include "ptsil/osculating_jet.h"
 #include "ptsil/parallel.h"
 
 namespace ptsil {
@@ -1133,7 +1134,9 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                });
 
   std::vector<std::uint8_t> flags(n, 0);
-  std::vector<Eigen::Vector3f> normals(n, Eigen::Vector3f::Zero());
+  // Pass 1's estimates are spent: their memory takes the ring normals (fresh pages cost more than
+  // writing every entry).
+  std::vector<Eigen::Vector3f> normals = std::move(builder.estimate_);
   ParallelFor(n, options.threads, 4096, [&](std::size_t b, std::size_t e) {
     LocalUmbrellas l;
     for (std::size_t p = b; p < e; ++p) {
@@ -1147,15 +1150,19 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
       Load(s3, static_cast<PointId>(p), l);
       if (l.count >= 2) f |= kMultiUmbrella;
       if (l.count > 0 && HasConfirmedBoundary(s3, l)) f |= kBoundary;
-      if (l.count > 0)
-        normals[p] = RingNormal(points, static_cast<PointId>(p), l.rings[0]).cast<float>();
+      normals[p] = l.count > 0
+                       ? Eigen::Vector3f(
+                             RingNormal(points, static_cast<PointId>(p), l.rings[0]).cast<float>())
+                       : Eigen::Vector3f::Zero();
       flags[p] = f;
     }
   });
   MarkVoronoiBoundary(points, knn, s3, flags);
   Umbrellas result = std::move(s3.u);
   result.flags = std::move(flags);
-  result.normals = std::move(normals);
+  // The lenders' normals are spent: their memory takes the jet normals.
+  JetNormals(points, result, normals, options.omega, options.threads, &builder.lender_normal_);
+  result.normals = std::move(builder.lender_normal_);
   return result;
 }
 

@@ -287,6 +287,9 @@ PTSIL_SHAPE_TEST(UmbrellaQuality, SaddleNoisy, "saddle", kNoisy, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaQuality, HemisphereNoisy, "hemisphere", kNoisy, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaQuality, CubeNoisy, "cube", kNoisy, ExpectFeatures)
 PTSIL_SHAPE_TEST(UmbrellaQuality, CsgSolidNoisy, "csg", kNoisy, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaQuality, SphereNoisy, "sphere", kNoisy, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, TorusNoisy, "torus", kNoisy, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, FingersNoisy, "fingers", kNoisy, ExpectSeparated)
 
 PTSIL_SHAPE_TEST(UmbrellaTargets, DiskUniform, "disk", kUniform, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaTargets, SaddleUniform, "saddle", kUniform, ExpectBoundary)
@@ -297,10 +300,7 @@ PTSIL_SHAPE_TEST(UmbrellaTargets, TwoSheetsUniform, "two_sheets", kUniform, Expe
 PTSIL_SHAPE_TEST(UmbrellaTargets, CubeAniso, "cube", kAniso, ExpectFeatures)
 PTSIL_SHAPE_TEST(UmbrellaTargets, CsgSolidAniso, "csg", kAniso, ExpectFeatures)
 PTSIL_SHAPE_TEST(UmbrellaTargets, TwoSheetsAniso, "two_sheets", kAniso, ExpectSeparated)
-PTSIL_SHAPE_TEST(UmbrellaTargets, SphereNoisy, "sphere", kNoisy, ExpectClosedSmooth)
-PTSIL_SHAPE_TEST(UmbrellaTargets, TorusNoisy, "torus", kNoisy, ExpectClosedSmooth)
 PTSIL_SHAPE_TEST(UmbrellaTargets, TwoSheetsNoisy, "two_sheets", kNoisy, ExpectSeparated)
-PTSIL_SHAPE_TEST(UmbrellaTargets, FingersNoisy, "fingers", kNoisy, ExpectSeparated)
 
 // Results are identical for any thread count (issue 2, item 4).
 TEST(UmbrellaQuality, SameUmbrellasOnOneAndTwoThreads) {

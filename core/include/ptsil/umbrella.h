@@ -60,8 +60,11 @@ struct Umbrellas {
   std::vector<std::uint32_t> first_umbrella;  // index of the point's first (main) umbrella
   std::vector<std::uint8_t> umbrella_count;   // how many umbrellas (0..3)
   std::vector<std::uint8_t> flags;            // PointFlag bits
-  std::vector<Eigen::Vector3f> normals;       // unit unoriented normal of the main umbrella; zero
-                                              // when the point has no umbrella
+  std::vector<Eigen::Vector3f> normals;       // unit unoriented normal: the osculating jet's over
+                                              // the umbrella's two-ring for a point with one
+                                              // umbrella (JetNormals, osculating_jet.h), else the
+                                              // main umbrella's ring normal; zero when the point
+                                              // has no umbrella
   // Per umbrella.
   std::vector<std::uint32_t> ring_begin;  // size U+1
   std::vector<PointId> owner;             // size U
@@ -107,7 +110,7 @@ UmbrellaStats ComputeStats(const Umbrellas& umbrellas);
 /// BuildOnering's `estimates`), multi-umbrellas from trusted neighbours' normals (§4.4), and
 /// boundary consistency through reciprocal edges (§4.5), then single partial umbrellas filled from
 /// the points that hold p where the fan closes, and open ends bridged with the faces those points
-/// hold (pass 4, umbrella.cc). `knn` must have k ≥
+/// hold (pass 4, umbrella.cc); normals are then refined by JetNormals. `knn` must have k ≥
 /// options.k (only the first options.k neighbours are used). Results are identical for any
 /// thread count.
 Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const UmbrellaOptions& options,
