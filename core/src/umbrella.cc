@@ -630,7 +630,9 @@ class Builder {
   // - a single partial umbrella is filled from the points whose umbrellas hold p when their
   //   sorted fan closes with no angular gap over kFillGap (at a true boundary the points holding
   //   p lie on one side, leaving a gap near π; π/2 keeps the rims of uniform-random disks);
-  // - any umbrella's open end is bridged with faces the neighbours hold (BridgeFromFaces).
+  // - any umbrella's open end is bridged with faces the neighbours hold (BridgeFromFaces);
+  // - a single partial umbrella still open towards another patch is closed across the crease
+  //   (CloseCreaseGap).
   // Returns false when p keeps its umbrellas.
   static constexpr double kFillGap = kPi / 2;
   bool FillFromHolders(const Stage& s, PointId p, LocalUmbrellas& out) const {
@@ -648,7 +650,58 @@ class Builder {
         return true;
       }
     }
-    return BridgeFromFaces(s, p, out);
+    const bool bridged = BridgeFromFaces(s, p, out);
+    return CloseCreaseGap(p, out) || bridged;
+  }
+
+  // A single partial umbrella whose open slot faces, among Q_k(p), points with a single complete
+  // umbrella on a plane more than ω from p's, is closed by the sorted fan of its ring and the
+  // points of Q_k(p) in the slot. The surface goes on there, across a crease: samples seldom lie
+  // on a crease, and one that lies off it by a fraction of the spacing is too far from the other
+  // side's plane for an umbrella there (§4.4), while the ω filter and removal keep the faces
+  // across it out of its own. Beyond a true boundary there are no samples; samples beyond a rim
+  // that meet another surface (a T-junction of two parts) make the same picture as a crease, and
+  // are closed too.
+  // Points of the other patch it takes: one alone may be a sample whose own umbrella is askew
+  // (near the rims of close sheets under noise).
+  static constexpr int kCreaseWitnesses = 2;
+  bool CloseCreaseGap(PointId p, LocalUmbrellas& out) const {
+    if (out.count != 1) return false;
+    Onering& ring = out.rings[0];
+    if (ring.size < 2 || ring.NumFaces() != ring.size - 1) return false;  // one open slot
+    int slot = 0;
+    while (!ring.open[slot]) ++slot;
+    const Eigen::Vector3d normal = RingNormal(points_, p, ring);
+    const Eigen::Vector3d helper =
+        std::abs(normal.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+    const Eigen::Vector3d e1 = normal.cross(helper).normalized(), e2 = normal.cross(e1);
+    const Eigen::Vector3d& P = points_[p];
+    // Counter-clockwise angle from the slot's first vertex, in [0, 2π).
+    const Eigen::Vector3d d0 = points_[ring.ids[slot]] - P;
+    const double from = std::atan2(d0.dot(e2), d0.dot(e1));
+    auto angle = [&](PointId q) {
+      const Eigen::Vector3d d = points_[q] - P;
+      const double a = std::atan2(d.dot(e2), d.dot(e1)) - from;
+      return a < 0 ? a + 2 * kPi : a;
+    };
+    const double gap = angle(ring.ids[(slot + 1) % ring.size]);
+    PointId cands[kMaxRing];
+    int count = 0;
+    for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
+    const double cos_omega = std::cos(o_.omega);
+    int across = 0;
+    for (int i = 0; i < k_ && count < kMaxRing; ++i) {
+      const PointId q = knn_.Row(p)[i];
+      const double a = angle(q);
+      if (!(a > 0 && a < gap) || ring.Find(q) >= 0) continue;
+      cands[count++] = q;
+      across += lender_[q] && std::abs(lender_normal_[q].cast<double>().dot(normal)) < cos_omega;
+    }
+    if (across < kCreaseWitnesses) return false;
+    const Onering closed = SortedFan(points_, p, cands, count, normal);
+    if (!closed.IsComplete()) return false;
+    ring = closed;
+    return true;
   }
 
   // The adjacencies about p that the umbrellas holding p assert: a face (q, x, p) of an umbrella

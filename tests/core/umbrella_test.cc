@@ -1,5 +1,7 @@
 #include "ptsil/umbrella.h"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <random>
 #include <string>
@@ -274,6 +276,61 @@ TEST(UmbrellaTest, BoundaryFlagsFollowTheRimAndItsVoronoiNeighbours) {
   EXPECT_GE(found, truth * 85 / 100);
   EXPECT_LE(extra, truth * 7 / 100);
   EXPECT_GT(behind_rim, 0u);  // flagged through the Voronoi rule, without a boundary edge
+}
+
+// Uniform-random samples, `per_face` per triangle on average, of the faceted torus of TorusMesh
+// (R = 1, r = 0.4, nu × nv quads split in two): its facets meet at creases 360° / nv and 360° / nu
+// apart, and no sample lies on a crease.
+Points FacetedTorusSamples(int nu, int nv, int per_face, std::uint32_t seed) {
+  Points vertices;
+  std::vector<std::array<PointId, 3>> triangles;
+  for (int i = 0; i < nu; ++i) {
+    for (int j = 0; j < nv; ++j) {
+      const double a = 2 * kPi * i / nu, b = 2 * kPi * j / nv;
+      vertices.emplace_back((1 + 0.4 * std::cos(b)) * std::cos(a),
+                            (1 + 0.4 * std::cos(b)) * std::sin(a), 0.4 * std::sin(b));
+    }
+  }
+  for (int i = 0; i < nu; ++i) {
+    for (int j = 0; j < nv; ++j) {
+      const PointId a = i * nv + j, b = ((i + 1) % nu) * nv + j,
+                    c = ((i + 1) % nu) * nv + (j + 1) % nv, d = i * nv + (j + 1) % nv;
+      triangles.push_back({a, b, c});
+      triangles.push_back({a, c, d});
+    }
+  }
+  std::vector<double> cumulative;
+  double total = 0;
+  for (const auto& t : triangles) {
+    total += 0.5 * (vertices[t[1]] - vertices[t[0]]).cross(vertices[t[2]] - vertices[t[0]]).norm();
+    cumulative.push_back(total);
+  }
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> unit(0, 1);
+  Points pts;
+  for (std::size_t i = 0; i < per_face * triangles.size(); ++i) {
+    const std::size_t k =
+        std::lower_bound(cumulative.begin(), cumulative.end(), unit(rng) * total) -
+        cumulative.begin();
+    const auto& t = triangles[std::min(k, triangles.size() - 1)];
+    double a = unit(rng), b = unit(rng);
+    if (a + b > 1) a = 1 - a, b = 1 - b;
+    pts.push_back(vertices[t[0]] + a * (vertices[t[1]] - vertices[t[0]]) +
+                  b * (vertices[t[2]] - vertices[t[0]]));
+  }
+  return pts;
+}
+
+// Samples beside a crease, none on it (as a scan samples a coarse faceted part): the ω filter
+// keeps the other side out of their umbrellas and they lie too far from its plane for a second
+// umbrella there (§4.4), which left them open towards the crease, flagged as boundary (1.8 and
+// 2.4 % of these points). Pass 4 closes such an umbrella across the crease (CloseCreaseGap).
+TEST(UmbrellaTest, CreasesOfAFacetedClosedSurfaceSampledOffThemAreNoBoundary) {
+  for (const int nu : {12, 16}) {
+    const Points pts = FacetedTorusSamples(nu, 6, 10, 5);
+    const UmbrellaStats s = ComputeStats(Build(pts));
+    EXPECT_LE(s.boundary, pts.size() / 100) << "nu = " << nu;  // ≤ 1 %, the bound
+  }
 }
 
 }  // namespace
