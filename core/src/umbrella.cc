@@ -661,9 +661,8 @@ class Builder {
   // side's plane for an umbrella there (§4.4), while the ω filter and removal keep the faces
   // across it out of its own. Beyond a true boundary there are no samples; samples beyond a rim
   // that meet another surface (a T-junction of two parts) make the same picture as a crease, and
-  // are closed too.
-  // Points of the other patch it takes: one alone may be a sample whose own umbrella is askew
-  // (near the rims of close sheets under noise).
+  // are closed too. It takes kCreaseWitnesses points of the other patch: one alone may be a
+  // sample whose own umbrella is askew (near the rims of close sheets under noise).
   static constexpr int kCreaseWitnesses = 2;
   bool CloseCreaseGap(PointId p, LocalUmbrellas& out) const {
     if (out.count != 1) return false;
