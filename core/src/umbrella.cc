@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <atomic>
 #include <cmath>
+#include <limits>
 #include <mutex>
 #include <string>
 
@@ -651,7 +652,62 @@ class Builder {
       }
     }
     const bool bridged = BridgeFromFaces(s, p, out);
-    return CloseCreaseGap(p, out) || bridged;
+    const bool joined = JoinAcrossCrease(p, out);
+    return CloseCreaseGap(p, out) || joined || bridged;
+  }
+
+  // Two partial umbrellas of p on either side of a crease, whose open ends face each other across
+  // it, are joined by the face between those ends (appended to the first), so that they share a
+  // boundary vertex as §4.5 accepts. As for CloseCreaseGap, p lies beside the crease, and no
+  // sample on the crease starts both fans. The face must chamfer the crease: its normal lies
+  // within ω of the plane of the two umbrellas' normals (a face across a missing surface, such
+  // as the bottom of an open box at a corner of its rim, has its normal across that plane), and
+  // its new vertex lies in the first umbrella's angular gap. The nearest such end is taken.
+  bool JoinAcrossCrease(PointId p, LocalUmbrellas& out) const {
+    if (out.count < 2) return false;
+    const Eigen::Vector3d& P = points_[p];
+    const double sin_omega = std::sin(o_.omega);
+    bool changed = false;
+    for (int a = 0; a < out.count; ++a) {
+      Onering& ra = out.rings[a];
+      if (ra.IsComplete() || ra.size < 2 || ra.size >= kMaxRing) continue;
+      const PointId from = ra.ids[ra.size - 1];  // the slot after a's last vertex is open
+      if (!IsOpenEndOf(out, a, from)) continue;
+      const Eigen::Vector3d na = RingNormal(points_, p, ra);
+      const Eigen::Vector3d helper =
+          std::abs(na.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+      const Eigen::Vector3d e1 = na.cross(helper).normalized(), e2 = na.cross(e1);
+      auto angle = [&](PointId v) {
+        const Eigen::Vector3d d = points_[v] - P;
+        return std::atan2(d.dot(e2), d.dot(e1));
+      };
+      const double last = angle(from), gap = CounterClockwise(last, angle(ra.ids[0]));
+      PointId target = 0;
+      double nearest = std::numeric_limits<double>::infinity();
+      for (int b = 0; b < out.count; ++b) {
+        const Onering& rb = out.rings[b];
+        if (b == a || rb.IsComplete() || rb.size < 2) continue;
+        const Eigen::Vector3d axis = na.cross(RingNormal(points_, p, rb));
+        if (!(axis.squaredNorm() > 0)) continue;
+        for (const PointId v : {rb.ids[0], rb.ids[rb.size - 1]}) {
+          if (!IsOpenEndOf(out, b, v) || ra.Find(v) >= 0) continue;
+          if (!(CounterClockwise(last, angle(v)) < gap)) continue;
+          const Eigen::Vector3d face = (points_[from] - P).cross(points_[v] - P);
+          if (!(face.squaredNorm() > 0)) continue;
+          if (std::abs(face.normalized().dot(axis.normalized())) > sin_omega) continue;
+          const double d = (points_[v] - points_[from]).squaredNorm();
+          if (d < nearest) nearest = d, target = v;
+        }
+      }
+      if (!(nearest < std::numeric_limits<double>::infinity())) continue;
+      ra.ids[ra.size] = target;
+      ra.open[ra.size - 1] = 0;
+      ra.open[ra.size] = 1;
+      ++ra.size;
+      changed = true;
+    }
+    if (changed) Orient(out);
+    return changed;
   }
 
   // A single partial umbrella whose open slot faces, among Q_k(p), points with a single complete

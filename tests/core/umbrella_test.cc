@@ -5,6 +5,7 @@
 #include <cmath>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -323,13 +324,15 @@ Points FacetedTorusSamples(int nu, int nv, int per_face, std::uint32_t seed) {
 
 // Samples beside a crease, none on it (as a scan samples a coarse faceted part): the ω filter
 // keeps the other side out of their umbrellas and they lie too far from its plane for a second
-// umbrella there (§4.4), which left them open towards the crease, flagged as boundary (1.8 and
-// 2.4 % of these points). Pass 4 closes such an umbrella across the crease (CloseCreaseGap).
+// umbrella there (§4.4), which left them open towards the crease, flagged as boundary (1.8, 2.4
+// and 4.0 % of these points). Pass 4 closes a single such umbrella across the crease
+// (CloseCreaseGap: 0.6, 0.5, 2.0 %) and joins two that face each other across it
+// (JoinAcrossCrease: 0.5, 0, 0.5 %).
 TEST(UmbrellaTest, CreasesOfAFacetedClosedSurfaceSampledOffThemAreNoBoundary) {
-  for (const int nu : {12, 16}) {
-    const Points pts = FacetedTorusSamples(nu, 6, 10, 5);
+  for (const auto [nu, nv] : {std::pair{12, 6}, std::pair{16, 6}, std::pair{8, 8}}) {
+    const Points pts = FacetedTorusSamples(nu, nv, 10, 5);
     const UmbrellaStats s = ComputeStats(Build(pts));
-    EXPECT_LE(s.boundary, pts.size() / 100) << "nu = " << nu;  // ≤ 1 %, the bound
+    EXPECT_LE(s.boundary, pts.size() / 100) << nu << " x " << nv;  // ≤ 1 %, the bound
   }
 }
 
