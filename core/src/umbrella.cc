@@ -632,8 +632,9 @@ class Builder {
   //   sorted fan closes with no angular gap over kFillGap (at a true boundary the points holding
   //   p lie on one side, leaving a gap near π; π/2 keeps the rims of uniform-random disks);
   // - any umbrella's open end is bridged with faces the neighbours hold (BridgeFromFaces);
-  // - a single partial umbrella still open towards another patch is closed across the crease
-  //   (CloseCreaseGap).
+  // - two partial umbrellas whose open ends face each other across a crease are joined
+  //   (JoinAcrossCrease), and a single partial umbrella still open towards another patch is
+  //   closed across the crease (CloseCreaseGap).
   // Returns false when p keeps its umbrellas.
   static constexpr double kFillGap = kPi / 2;
   bool FillFromHolders(const Stage& s, PointId p, LocalUmbrellas& out) const {
