@@ -27,5 +27,12 @@ foreach(src ${PTSIL_SERVICE_TESTS})
     target_link_libraries(${target} PRIVATE Boost::headers ZLIB::ZLIB)
   endif()
   add_dependencies(${target} ptsil-client ptsil-server)
-  gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service TIMEOUT 300)
+  # The slow-consumer test reads the server's RSS, which other tests' load perturbs (with two busy
+  # cores beside it: a single step of 1.2-1.6 MB, flat before and after, while every view but 50
+  # was skipped), so it runs alone.
+  set(serial)
+  if(name STREQUAL "slow_consumer_test")
+    set(serial RUN_SERIAL TRUE)
+  endif()
+  gtest_discover_tests(${target} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS service TIMEOUT 300 ${serial})
 endforeach()
