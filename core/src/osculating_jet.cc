@@ -84,121 +84,40 @@ bool WellConditioned(const double (&l)[10][10], int n) {
   return lo > 1e-6 * hi;
 }
 
-// Adds u^i v^j (i + j ≤ 6) to mom and w u^i v^j (i + j ≤ 3) to wmom, written out so that the
-// compiler keeps everything in registers.
+// Adds u^i v^j (i + j ≤ 6) to mom and w u^i v^j (i + j ≤ 3) to wmom.
 inline void AddMoments(double u, double v, double w, double (&mom)[7][7], double (&wmom)[4][4]) {
-  const double u2 = u * u, u3 = u2 * u, u4 = u2 * u2, u5 = u4 * u, u6 = u3 * u3;
-  const double v2 = v * v, v3 = v2 * v, v4 = v2 * v2, v5 = v4 * v, v6 = v3 * v3;
-  mom[0][0] += 1;
-  mom[0][1] += v;
-  mom[0][2] += v2;
-  mom[0][3] += v3;
-  mom[0][4] += v4;
-  mom[0][5] += v5;
-  mom[0][6] += v6;
-  mom[1][0] += u;
-  mom[1][1] += u * v;
-  mom[1][2] += u * v2;
-  mom[1][3] += u * v3;
-  mom[1][4] += u * v4;
-  mom[1][5] += u * v5;
-  mom[2][0] += u2;
-  mom[2][1] += u2 * v;
-  mom[2][2] += u2 * v2;
-  mom[2][3] += u2 * v3;
-  mom[2][4] += u2 * v4;
-  mom[3][0] += u3;
-  mom[3][1] += u3 * v;
-  mom[3][2] += u3 * v2;
-  mom[3][3] += u3 * v3;
-  mom[4][0] += u4;
-  mom[4][1] += u4 * v;
-  mom[4][2] += u4 * v2;
-  mom[5][0] += u5;
-  mom[5][1] += u5 * v;
-  mom[6][0] += u6;
-  wmom[0][0] += w;
-  wmom[0][1] += w * v;
-  wmom[0][2] += w * v2;
-  wmom[0][3] += w * v3;
-  wmom[1][0] += w * u;
-  wmom[1][1] += w * u * v;
-  wmom[1][2] += w * u * v2;
-  wmom[2][0] += w * u2;
-  wmom[2][1] += w * u2 * v;
-  wmom[3][0] += w * u3;
+  double up[7], vp[7];
+  up[0] = vp[0] = 1;
+#pragma GCC unroll 7
+  for (int e = 1; e < 7; ++e) up[e] = up[e - 1] * u, vp[e] = vp[e - 1] * v;
+#pragma GCC unroll 7
+  for (int i = 0; i < 7; ++i) {
+#pragma GCC unroll 7
+    for (int j = 0; i + j < 7; ++j) mom[i][j] += up[i] * vp[j];
+  }
+#pragma GCC unroll 4
+  for (int i = 0; i < 4; ++i) {
+#pragma GCC unroll 4
+    for (int j = 0; i + j < 4; ++j) wmom[i][j] += w * up[i] * vp[j];
+  }
 }
 
+// Monomial k of the jet as (power of u, power of v): 1, u, v, u², uv, v², u³, u²v, uv², v³. The
+// quadric's six lead, so one Cholesky factor serves both fits.
+constexpr int kPowers[10][2] = {{0, 0}, {1, 0}, {0, 1}, {2, 0}, {1, 1},
+                                {0, 2}, {3, 0}, {2, 1}, {1, 2}, {0, 3}};
+
 // The lower triangle of the normal equations' matrix and their right-hand side for the first
-// `terms` (6 or 10) monomials 1, u, v, u², uv, v², u³, u²v, uv², v³, from the sums of AddMoments.
-inline void FillNormalEquations(const double (&mom)[7][7], const double (&wmom)[4][4], int terms,
-                                double (&l)[10][10], double (&rhs)[10]) {
-  rhs[0] = wmom[0][0];
-  l[0][0] = mom[0][0];
-  rhs[1] = wmom[1][0];
-  l[1][0] = mom[1][0];
-  l[1][1] = mom[2][0];
-  rhs[2] = wmom[0][1];
-  l[2][0] = mom[0][1];
-  l[2][1] = mom[1][1];
-  l[2][2] = mom[0][2];
-  rhs[3] = wmom[2][0];
-  l[3][0] = mom[2][0];
-  l[3][1] = mom[3][0];
-  l[3][2] = mom[2][1];
-  l[3][3] = mom[4][0];
-  rhs[4] = wmom[1][1];
-  l[4][0] = mom[1][1];
-  l[4][1] = mom[2][1];
-  l[4][2] = mom[1][2];
-  l[4][3] = mom[3][1];
-  l[4][4] = mom[2][2];
-  rhs[5] = wmom[0][2];
-  l[5][0] = mom[0][2];
-  l[5][1] = mom[1][2];
-  l[5][2] = mom[0][3];
-  l[5][3] = mom[2][2];
-  l[5][4] = mom[1][3];
-  l[5][5] = mom[0][4];
-  if (terms < 10) return;
-  rhs[6] = wmom[3][0];
-  l[6][0] = mom[3][0];
-  l[6][1] = mom[4][0];
-  l[6][2] = mom[3][1];
-  l[6][3] = mom[5][0];
-  l[6][4] = mom[4][1];
-  l[6][5] = mom[3][2];
-  l[6][6] = mom[6][0];
-  rhs[7] = wmom[2][1];
-  l[7][0] = mom[2][1];
-  l[7][1] = mom[3][1];
-  l[7][2] = mom[2][2];
-  l[7][3] = mom[4][1];
-  l[7][4] = mom[3][2];
-  l[7][5] = mom[2][3];
-  l[7][6] = mom[5][1];
-  l[7][7] = mom[4][2];
-  rhs[8] = wmom[1][2];
-  l[8][0] = mom[1][2];
-  l[8][1] = mom[2][2];
-  l[8][2] = mom[1][3];
-  l[8][3] = mom[3][2];
-  l[8][4] = mom[2][3];
-  l[8][5] = mom[1][4];
-  l[8][6] = mom[4][2];
-  l[8][7] = mom[3][3];
-  l[8][8] = mom[2][4];
-  rhs[9] = wmom[0][3];
-  l[9][0] = mom[0][3];
-  l[9][1] = mom[1][3];
-  l[9][2] = mom[0][4];
-  l[9][3] = mom[2][3];
-  l[9][4] = mom[1][4];
-  l[9][5] = mom[0][5];
-  l[9][6] = mom[3][3];
-  l[9][7] = mom[2][4];
-  l[9][8] = mom[1][5];
-  l[9][9] = mom[0][6];
+// `terms` (6 or 10) monomials, from the sums of AddMoments.
+void FillNormalEquations(const double (&mom)[7][7], const double (&wmom)[4][4], int terms,
+                         double (&l)[10][10], double (&rhs)[10]) {
+#pragma GCC unroll 10
+  for (int r = 0; r < terms; ++r) {
+    rhs[r] = wmom[kPowers[r][0]][kPowers[r][1]];
+#pragma GCC unroll 10
+    for (int c = 0; c <= r; ++c)
+      l[r][c] = mom[kPowers[r][0] + kPowers[c][0]][kPowers[r][1] + kPowers[c][1]];
+  }
 }
 
 // The jet's normal at p, or false when p keeps its ring normal.
@@ -222,8 +141,7 @@ bool JetNormal(const Points& points, PointId p, const PointId* s, int count,
   if (!(scale > 0)) return false;
   scale = 1 / std::sqrt(scale);
   // Normal equations of the cubic jet from the sums of u^i v^j (i + j ≤ 6) and of w u^i v^j
-  // (i + j ≤ 3). The monomials are ordered 1, u, v, u², uv, v², u³, u²v, uv², v³: the quadric's
-  // six lead, so one Cholesky factor serves both fits. p itself adds 1 to the constant's sum.
+  // (i + j ≤ 3), in the order of kPowers. p itself adds 1 to the constant's sum.
   double mom[7][7] = {};
   double wmom[4][4] = {};
   double ww = 0;

@@ -329,7 +329,7 @@ Points FacetedTorusSamples(int nu, int nv, int per_face, std::uint32_t seed) {
 // (CloseCreaseGap: 0.6, 0.5, 2.0 %) and joins two that face each other across it
 // (JoinAcrossCrease: 0.5, 0, 0.5 %).
 TEST(UmbrellaTest, CreasesOfAFacetedClosedSurfaceSampledOffThemAreNoBoundary) {
-  for (const auto [nu, nv] : {std::pair{12, 6}, std::pair{16, 6}, std::pair{8, 8}}) {
+  for (const auto& [nu, nv] : {std::pair{12, 6}, std::pair{16, 6}, std::pair{8, 8}}) {
     const Points pts = FacetedTorusSamples(nu, nv, 10, 5);
     const UmbrellaStats s = ComputeStats(Build(pts));
     EXPECT_LE(s.boundary, pts.size() / 100) << nu << " x " << nv;  // ≤ 1 %, the bound
