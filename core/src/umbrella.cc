@@ -25,6 +25,7 @@ constexpr std::size_t kGrain = 512;  // points per block of work, in spatial ord
 // changed no figure of the synthetic suite or the real meshes, only the time.
 constexpr int kRefineRounds = 1;
 constexpr double kRefineConverged = 0.99939082702;
+constexpr int kFillRounds = 2;  // rounds of pass 4 (BuildInSpatialOrder)
 
 // A point's umbrellas while a pass builds them.
 struct LocalUmbrellas {
@@ -99,10 +100,12 @@ bool HasOpenBoundary(const LocalUmbrellas& l) {
 // Runs `build(p, local)` for every point, in blocks of the spatial order, and stitches the
 // blocks' umbrellas in block order: the layout depends on the block size only, never on threads.
 // When `build` returns false the point keeps its umbrellas of `previous`, copied as they are.
+// The result is written into the arrays of `recycled` (a spent stage), whose pages are already
+// mapped: on this machine a first touch of fresh memory costs about 3.5 ms per MB.
 template <typename Build>
 Stage RunPass(const Points& points, const KnnGraph& knn, const Stage* previous, int threads,
               std::atomic<bool>& cancelled, const std::function<void(std::size_t)>& report,
-              Build&& build) {
+              Stage recycled, Build&& build) {
   const std::size_t n = points.size();
   const std::size_t blocks = (n + kGrain - 1) / kGrain;
   struct Block {
@@ -149,8 +152,13 @@ Stage RunPass(const Points& points, const KnnGraph& knn, const Stage* previous, 
   });
   if (cancelled) throw Error(ErrorCode::kCancelled, "umbrella construction cancelled");
 
-  Stage stage;
+  Stage stage = std::move(recycled);
   Umbrellas& u = stage.u;
+  u.owner.clear();
+  u.ring_begin.clear();
+  u.ring.clear();
+  u.open.clear();
+  stage.reference.clear();
   std::size_t total_umbrellas = 0, total_slots = 0;
   for (const Block& block : out) {
     total_umbrellas += block.owner.size();
@@ -654,7 +662,7 @@ class Builder {
     }
     const bool bridged = BridgeFromFaces(s, p, out);
     const bool joined = JoinAcrossCrease(p, out);
-    return CloseCreaseGap(p, out) || joined || bridged;
+    return CloseCreaseGap(s, p, out) || joined || bridged;
   }
 
   // Two partial umbrellas of p on either side of a crease, whose open ends face each other across
@@ -712,16 +720,17 @@ class Builder {
   }
 
   // A single partial umbrella whose open slot faces, among Q_k(p), points with a single complete
-  // umbrella on a plane more than ω from p's, is closed by the sorted fan of its ring and the
-  // points of Q_k(p) in the slot. The surface goes on there, across a crease: samples seldom lie
-  // on a crease, and one that lies off it by a fraction of the spacing is too far from the other
-  // side's plane for an umbrella there (§4.4), while the ω filter and removal keep the faces
-  // across it out of its own. Beyond a true boundary there are no samples; samples beyond a rim
-  // that meet another surface (a T-junction of two parts) make the same picture as a crease, and
-  // are closed too. It takes kCreaseWitnesses points of the other patch: one alone may be a
-  // sample whose own umbrella is askew (near the rims of close sheets under noise).
+  // umbrella (in `s`, the umbrellas as they stand) on a plane more than ω from p's, is closed by
+  // the sorted fan of its ring and the points of Q_k(p) in the slot. The surface goes on there,
+  // across a crease: samples seldom lie on a crease, and one that lies off it by a fraction of
+  // the spacing is too far from the other side's plane for an umbrella there (§4.4), while the ω
+  // filter and removal keep the faces across it out of its own. Beyond a true boundary there are no
+  // samples; samples beyond a rim that meet another surface (a T-junction of two parts) make the
+  // same picture as a crease, and are closed too. It takes kCreaseWitnesses points of the other
+  // patch: one alone may be a sample whose own umbrella is askew (near the rims of close sheets
+  // under noise).
   static constexpr int kCreaseWitnesses = 2;
-  bool CloseCreaseGap(PointId p, LocalUmbrellas& out) const {
+  bool CloseCreaseGap(const Stage& s, PointId p, LocalUmbrellas& out) const {
     if (out.count != 1) return false;
     Onering& ring = out.rings[0];
     if (ring.size < 2 || ring.NumFaces() != ring.size - 1) return false;  // one open slot
@@ -751,13 +760,24 @@ class Builder {
       const double a = angle(q);
       if (!(a > 0 && a < gap) || ring.Find(q) >= 0) continue;
       cands[count++] = q;
-      across += lender_[q] && std::abs(lender_normal_[q].cast<double>().dot(normal)) < cos_omega;
+      across += IsCompleteOnOtherPlane(s, q, normal, cos_omega);
     }
     if (across < kCreaseWitnesses) return false;
     const Onering closed = SortedFan(points_, p, cands, count, normal);
     if (!closed.IsComplete()) return false;
     ring = closed;
     return true;
+  }
+
+  // Whether q has a single complete umbrella in `s` whose ring normal is more than acos(cos_omega)
+  // from `normal`. Taken from the umbrellas as they stand, not pass 1's: beside a crease the other
+  // side's samples are often completed by pass 4 itself (hence its second round).
+  bool IsCompleteOnOtherPlane(const Stage& s, PointId q, const Eigen::Vector3d& normal,
+                              double cos_omega) const {
+    if (s.u.umbrella_count[q] != 1 || !s.u.IsComplete(s.u.first_umbrella[q])) return false;
+    LocalUmbrellas l;
+    Load(s, q, l);
+    return std::abs(RingNormal(points_, q, l.rings[0]).dot(normal)) < cos_omega;
   }
 
   // The adjacencies about p that the umbrellas holding p assert: a face (q, x, p) of an umbrella
@@ -1189,12 +1209,12 @@ void MarkVoronoiBoundary(const Points& points, const KnnGraph& knn, const Stage&
 Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                               const UmbrellaOptions& options, const ProgressFn& progress) {
   const std::size_t n = points.size();
-  // Progress over the five passes (1, 1b, 2, 3, 4), serialised; a false return cancels at the next
-  // block.
+  // Progress over the passes (1, 1b, 2, 3 and the rounds of 4), serialised; a false return
+  // cancels at the next block.
   std::atomic<bool> cancelled{false};
   std::mutex progress_mutex;
   std::size_t done = 0;
-  const double total = 5.0 * std::max<std::size_t>(n, 1);
+  const double total = (4.0 + kFillRounds) * std::max<std::size_t>(n, 1);
   auto report = [&](std::size_t count) {
     if (!progress) return;
     std::lock_guard<std::mutex> lock(progress_mutex);
@@ -1210,37 +1230,47 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
   builder.estimate_.assign(n, Eigen::Vector3f::Zero());
   builder.revisit_.assign(n, 0);
   builder.changed_.assign(n, 0);
-  Stage s1 = RunPass(points, knn, nullptr, options.threads, cancelled, report,
+  // Each pass reads the previous stage and writes into a spent one (RunPass's `recycled`).
+  Stage s1 = RunPass(points, knn, nullptr, options.threads, cancelled, report, Stage(),
                      [&](PointId p, LocalUmbrellas& l) { return builder.CreateOnering(p, l); });
   builder.BuildReverseKnn();
   builder.BuildReverseIndex(s1);
   builder.first_lender_ = builder.lender_;
-  s1 = RunPass(points, knn, &s1, options.threads, cancelled, report,
-               [&](PointId p, LocalUmbrellas& l) { return builder.Reconcile(s1, p, l); });
+  Stage spare = RunPass(points, knn, &s1, options.threads, cancelled, report, Stage(),
+                        [&](PointId p, LocalUmbrellas& l) { return builder.Reconcile(s1, p, l); });
+  std::swap(s1, spare);
   builder.rknn_ = std::vector<PointId>();
   builder.first_lender_ = std::vector<std::uint8_t>();
   builder.rknn_begin_ = std::vector<std::uint32_t>();
   Stage s2 =
-      RunPass(points, knn, &s1, options.threads, cancelled, report,
+      RunPass(points, knn, &s1, options.threads, cancelled, report, std::move(spare),
               [&](PointId p, LocalUmbrellas& l) { return builder.FindMultiUmbrellas(s1, p, l); });
-  s1 = Stage();
   builder.CountIncoming(s2);
-  Stage s3 = RunPass(points, knn, &s2, options.threads, cancelled, report,
+  Stage s3 = RunPass(points, knn, &s2, options.threads, cancelled, report, std::move(s1),
                      [&](PointId p, LocalUmbrellas& l) {
                        if (!builder.EnforceBoundaries(s2, p, l)) return false;
                        builder.changed_[p] = 1;
                        Builder::Orient(l);
                        return true;
                      });
-
-  s2 = Stage();
+  spare = std::move(s2);
+  // Pass 4 runs twice: its rules read the neighbours' umbrellas (their faces, the witnesses
+  // across a crease), and the first round completes many of those, above all beside creases. Who
+  // holds p (the reverse index) is taken from pass 3 in both rounds: rebuilding it for the second
+  // round cost 2 % more umbrella time and changed the mesh figures by a few tenths of a percent. A
+  // third round changed closed A 2.6 -> 2.5 % only.
   builder.BuildReverseIndex(s3);
-  s3 = RunPass(points, knn, &s3, options.threads, cancelled, report,
-               [&](PointId p, LocalUmbrellas& l) {
-                 if (!builder.FillFromHolders(s3, p, l)) return false;
-                 builder.changed_[p] = 1;
-                 return true;
-               });
+  for (int round = 0; round < kFillRounds; ++round) {
+    Stage next = RunPass(points, knn, &s3, options.threads, cancelled, report, std::move(spare),
+                         [&](PointId p, LocalUmbrellas& l) {
+                           if (!builder.FillFromHolders(s3, p, l)) return false;
+                           builder.changed_[p] = 1;
+                           return true;
+                         });
+    spare = std::move(s3);
+    s3 = std::move(next);
+  }
+  spare = Stage();
 
   std::vector<std::uint8_t> flags(n, 0);
   // Pass 1's estimates are spent: their memory takes the ring normals (fresh pages cost more than
