@@ -327,12 +327,21 @@ Points FacetedTorusSamples(int nu, int nv, int per_face, std::uint32_t seed) {
 // umbrella there (§4.4), which left them open towards the crease, flagged as boundary (1.8, 2.4
 // and 4.0 % of these points). Pass 4 closes a single such umbrella across the crease
 // (CloseCreaseGap: 0.6, 0.5, 2.0 %) and joins two that face each other across it
-// (JoinAcrossCrease: 0.5, 0, 0.5 %).
+// (JoinAcrossCrease: 0.5, 0, 0.5 %). On the last two tori, sampled 5 and 20 per face, the
+// witnesses across a crease are often completed by pass 4 itself: with the witnesses read from
+// pass 1 and one round of pass 4 they had 2.80 and 1.74 %, with the witnesses as they stand but
+// one round 2.00 and 0.97 %, with both rounds 0.80 and 0.69 %.
 TEST(UmbrellaTest, CreasesOfAFacetedClosedSurfaceSampledOffThemAreNoBoundary) {
-  for (const auto& [nu, nv] : {std::pair{12, 6}, std::pair{16, 6}, std::pair{8, 8}}) {
-    const Points pts = FacetedTorusSamples(nu, nv, 10, 5);
+  struct Case {
+    int nu, nv, per_face;
+    std::uint32_t seed;
+  };
+  for (const Case& c : {Case{12, 6, 10, 5}, Case{16, 6, 10, 5}, Case{8, 8, 10, 5},
+                        Case{10, 5, 5, 5}, Case{6, 6, 20, 6}}) {
+    const Points pts = FacetedTorusSamples(c.nu, c.nv, c.per_face, c.seed);
     const UmbrellaStats s = ComputeStats(Build(pts));
-    EXPECT_LE(s.boundary, pts.size() / 100) << nu << " x " << nv;  // ≤ 1 %, the bound
+    EXPECT_LE(s.boundary, pts.size() / 100)  // ≤ 1 %, the bound
+        << c.nu << " x " << c.nv << ", " << c.per_face << " per face, seed " << c.seed;
   }
 }
 
