@@ -8,6 +8,7 @@
 
 #include "ptsil/baselines.h"
 #include "ptsil/error.h"
+#include "ptsil/onering.h"
 #include "ptsil/parallel.h"
 
 namespace ptsil {
@@ -57,10 +58,8 @@ LocalRing NaiveRing(const Points& points, const KnnGraph& knn, PointId p, int k,
   const Eigen::Vector3d n = normal_f.cast<double>();
   if (n.squaredNorm() < 0.5) return out;
   // Tangent basis (u, w) with u × w = n, so increasing angle is counter-clockwise about n.
-  const Eigen::Vector3d helper =
-      std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-  const Eigen::Vector3d u = n.cross(helper).normalized();
-  const Eigen::Vector3d w = n.cross(u);
+  const TangentFrame frame(n);
+  const Eigen::Vector3d &u = frame.e1, &w = frame.e2;
   const PointId* row = knn.Row(p);
   double scale = 0;
   for (int i = 0; i < k; ++i) scale = std::max(scale, (points[row[i]] - points[p]).norm());

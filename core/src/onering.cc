@@ -46,11 +46,9 @@ class Fan {
       const Eigen::Vector3f* estimates = nullptr)
       : points_(points), p_(points[p]), normal_(normal), estimates_(estimates) {
     if (estimates_) own_estimate_ = estimates_[p].cast<double>();
-    // An orthonormal frame (e1, e2, normal) for the counter-clockwise order.
-    const Eigen::Vector3d helper =
-        std::abs(normal.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-    e1_ = normal.cross(helper).normalized();
-    e2_ = normal.cross(e1_);
+    const TangentFrame frame(normal);  // for the counter-clockwise order
+    e1_ = frame.e1;
+    e2_ = frame.e2;
   }
 
   // Sorts the candidates by angle; of candidates in the same direction only the nearest stays.
@@ -301,6 +299,13 @@ int Onering::Find(PointId id) const {
   for (int j = 0; j < size; ++j)
     if (ids[j] == id) return j;
   return -1;
+}
+
+TangentFrame::TangentFrame(const Eigen::Vector3d& n) {
+  const Eigen::Vector3d helper =
+      std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+  e1 = n.cross(helper).normalized();
+  e2 = n.cross(e1);
 }
 
 double Circumradius(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {

@@ -60,9 +60,8 @@ Eigen::Vector3d RingNormal(const Points& points, PointId p, const Onering& ring)
 // `normal` (the ring is in counter-clockwise order about it).
 double MaxAngularGap(const Points& points, PointId p, const Onering& ring,
                      const Eigen::Vector3d& normal) {
-  const Eigen::Vector3d helper =
-      std::abs(normal.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-  const Eigen::Vector3d e1 = normal.cross(helper).normalized(), e2 = normal.cross(e1);
+  const TangentFrame frame(normal);
+  const Eigen::Vector3d &e1 = frame.e1, &e2 = frame.e2;
   double largest = 0;
   for (int j = 0; j < ring.size; ++j) {
     const Eigen::Vector3d a = points[ring.ids[j]] - points[p];
@@ -671,7 +670,8 @@ class Builder {
   // sample on the crease starts both fans. The face must chamfer the crease: its normal lies
   // within ω of the plane of the two umbrellas' normals (a face across a missing surface, such
   // as the bottom of an open box at a corner of its rim, has its normal across that plane), and
-  // its new vertex lies in the first umbrella's angular gap. The nearest such end is taken.
+  // its new vertex lies in the first umbrella's angular gap about the bisector of the two
+  // normals. The nearest such end is taken.
   bool JoinAcrossCrease(PointId p, LocalUmbrellas& out) const {
     if (out.count < 2) return false;
     const Eigen::Vector3d& P = points_[p];
@@ -683,21 +683,23 @@ class Builder {
       const PointId from = ra.ids[ra.size - 1];  // the slot after a's last vertex is open
       if (!IsOpenEndOf(out, a, from)) continue;
       const Eigen::Vector3d na = RingNormal(points_, p, ra);
-      const Eigen::Vector3d helper =
-          std::abs(na.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-      const Eigen::Vector3d e1 = na.cross(helper).normalized(), e2 = na.cross(e1);
-      auto angle = [&](PointId v) {
-        const Eigen::Vector3d d = points_[v] - P;
-        return std::atan2(d.dot(e2), d.dot(e1));
-      };
-      const double last = angle(from), gap = CounterClockwise(last, angle(ra.ids[0]));
       PointId target = 0;
       double nearest = std::numeric_limits<double>::infinity();
       for (int b = 0; b < out.count; ++b) {
         const Onering& rb = out.rings[b];
         if (b == a || rb.IsComplete() || rb.size < 2) continue;
-        const Eigen::Vector3d axis = na.cross(RingNormal(points_, p, rb));
+        const Eigen::Vector3d nb = RingNormal(points_, p, rb);
+        const Eigen::Vector3d axis = na.cross(nb);
         if (!(axis.squaredNorm() > 0)) continue;
+        // Angles about the bisector of the two normals: projected on a's own plane, the other
+        // side of a sharp crease can fold over a's fan and its open end seem to lie inside it.
+        if (!((na + nb).squaredNorm() > 0)) continue;
+        const TangentFrame frame((na + nb).normalized());
+        auto angle = [&](PointId v) {
+          const Eigen::Vector3d d = points_[v] - P;
+          return std::atan2(d.dot(frame.e2), d.dot(frame.e1));
+        };
+        const double last = angle(from), gap = CounterClockwise(last, angle(ra.ids[0]));
         for (const PointId v : {rb.ids[0], rb.ids[rb.size - 1]}) {
           if (!IsOpenEndOf(out, b, v) || ra.Find(v) >= 0) continue;
           if (!(CounterClockwise(last, angle(v)) < gap)) continue;
@@ -737,9 +739,8 @@ class Builder {
     int slot = 0;
     while (!ring.open[slot]) ++slot;
     const Eigen::Vector3d normal = RingNormal(points_, p, ring);
-    const Eigen::Vector3d helper =
-        std::abs(normal.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-    const Eigen::Vector3d e1 = normal.cross(helper).normalized(), e2 = normal.cross(e1);
+    const TangentFrame frame(normal);
+    const Eigen::Vector3d &e1 = frame.e1, &e2 = frame.e2;
     const Eigen::Vector3d& P = points_[p];
     // Counter-clockwise angle from the slot's first vertex, in [0, 2π).
     const Eigen::Vector3d d0 = points_[ring.ids[slot]] - P;
@@ -924,11 +925,9 @@ class Builder {
     b.from = side == 0 ? r.ids[r.size - 1] : r.ids[0];
     b.adj = &adj;
     b.p = points_[p];
-    const Eigen::Vector3d normal = RingNormal(points_, p, r);
-    const Eigen::Vector3d helper =
-        std::abs(normal.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-    b.e1 = normal.cross(helper).normalized();
-    b.e2 = normal.cross(b.e1);
+    const TangentFrame frame(RingNormal(points_, p, r));
+    b.e1 = frame.e1;
+    b.e2 = frame.e2;
     b.last_angle = Angle(b, r.ids[r.size - 1]);
     b.gap = CounterClockwise(b.last_angle, Angle(b, r.ids[0]));
     b.best = &bridge;

@@ -73,6 +73,14 @@ Onering KeepLargestFan(const PointId* ids, const std::uint8_t* open, int m,
 Onering SortedFan(const Points& points, PointId p, const PointId* candidates, int count,
                   const Eigen::Vector3d& normal);
 
+/// A right-handed orthonormal basis (e1, e2) of the plane with unit normal n (e1 × e2 = n): the
+/// angle atan2(d·e2, d·e1) of a direction d grows counter-clockwise about n, the order rings keep.
+/// The same n always gives the same basis.
+struct TangentFrame {
+  explicit TangentFrame(const Eigen::Vector3d& n);
+  Eigen::Vector3d e1, e2;
+};
+
 /// Circumradius of the triangle (a, b, c); infinity when degenerate.
 double Circumradius(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c);
 
