@@ -671,7 +671,9 @@ class Builder {
   // within ω of the plane of the two umbrellas' normals (a face across a missing surface, such
   // as the bottom of an open box at a corner of its rim, has its normal across that plane), and
   // its new vertex lies in the first umbrella's angular gap about the bisector of the two
-  // normals. The nearest such end is taken.
+  // normals. The nearest such end is taken. Where the fans overlap instead, an open end of the
+  // second lying inside the first's last face, that end replaces the first's own (femur A: 56 of
+  // 372 spurious boundary points, man A 56 of 605).
   bool JoinAcrossCrease(PointId p, LocalUmbrellas& out) const {
     if (out.count < 2) return false;
     const Eigen::Vector3d& P = points_[p];
@@ -683,8 +685,8 @@ class Builder {
       const PointId from = ra.ids[ra.size - 1];  // the slot after a's last vertex is open
       if (!IsOpenEndOf(out, a, from)) continue;
       const Eigen::Vector3d na = RingNormal(points_, p, ra);
-      PointId target = 0;
-      double nearest = std::numeric_limits<double>::infinity();
+      PointId target = 0, inside = 0;
+      double nearest = std::numeric_limits<double>::infinity(), nearest_inside = nearest;
       for (int b = 0; b < out.count; ++b) {
         const Onering& rb = out.rings[b];
         if (b == a || rb.IsComplete() || rb.size < 2) continue;
@@ -700,9 +702,19 @@ class Builder {
           return std::atan2(d.dot(frame.e2), d.dot(frame.e1));
         };
         const double last = angle(from), gap = CounterClockwise(last, angle(ra.ids[0]));
+        // The angle of a's last face at p, for ends of b that lie inside it.
+        const double last_face = CounterClockwise(angle(ra.ids[ra.size - 2]), last);
         for (const PointId v : {rb.ids[0], rb.ids[rb.size - 1]}) {
           if (!IsOpenEndOf(out, b, v) || ra.Find(v) >= 0) continue;
-          if (!(CounterClockwise(last, angle(v)) < gap)) continue;
+          const double ccw = CounterClockwise(last, angle(v));
+          if (!(ccw < gap)) {
+            // v lies inside a's last face: the two fans overlap past each other's open ends.
+            if (ra.size >= 3 && 2 * kPi - ccw < last_face) {
+              const double d = (points_[v] - points_[from]).squaredNorm();
+              if (d < nearest_inside) nearest_inside = d, inside = v;
+            }
+            continue;
+          }
           const Eigen::Vector3d face = (points_[from] - P).cross(points_[v] - P);
           if (!(face.squaredNorm() > 0)) continue;
           if (std::abs(face.normalized().dot(axis.normalized())) > sin_omega) continue;
@@ -710,7 +722,14 @@ class Builder {
           if (d < nearest) nearest = d, target = v;
         }
       }
-      if (!(nearest < std::numeric_limits<double>::infinity())) continue;
+      if (!(nearest < std::numeric_limits<double>::infinity())) {
+        // Overlapping fans: a ends at b's end instead of its own, and the two share it.
+        if (nearest_inside < std::numeric_limits<double>::infinity()) {
+          ra.ids[ra.size - 1] = inside;
+          changed = true;
+        }
+        continue;
+      }
       ra.ids[ra.size] = target;
       ra.open[ra.size - 1] = 0;
       ra.open[ra.size] = 1;
