@@ -634,14 +634,15 @@ class Builder {
   // that the neighbours' own umbrellas close. On coarse or anisotropic sampling (mesh vertices)
   // the ω filter and triangle removal leave wedges open at p that its neighbours close on their
   // side, and such boundaries are reciprocated among neighbours as badly off as p, so pass 3
-  // keeps them. Two ways, tried in turn:
+  // keeps them. The ways, tried in turn:
   // - a single partial umbrella is filled from the points whose umbrellas hold p when their
   //   sorted fan closes with no angular gap over kFillGap (at a true boundary the points holding
   //   p lie on one side, leaving a gap near π; π/2 keeps the rims of uniform-random disks);
   // - any umbrella's open end is bridged with faces the neighbours hold (BridgeFromFaces);
   // - two partial umbrellas whose open ends face each other across a crease are joined
-  //   (JoinAcrossCrease), and a single partial umbrella still open towards another patch is
-  //   closed across the crease (CloseCreaseGap).
+  //   (JoinAcrossCrease), two that split one coarse patch are merged (MergeSplitPatch), and a
+  //   single partial umbrella still open towards another patch is closed across the crease
+  //   (CloseCreaseGap).
   // Returns false when p keeps its umbrellas.
   static constexpr double kFillGap = kPi / 2;
   bool FillFromHolders(const Stage& s, PointId p, LocalUmbrellas& out) const {
@@ -661,7 +662,34 @@ class Builder {
     }
     const bool bridged = BridgeFromFaces(s, p, out);
     const bool joined = JoinAcrossCrease(p, out);
-    return CloseCreaseGap(s, p, out) || joined || bridged;
+    const bool merged = MergeSplitPatch(p, out);
+    return CloseCreaseGap(s, p, out) || joined || bridged || merged;
+  }
+
+  // Two partial umbrellas of p whose planes lie within 2ω of each other and that share at most
+  // one boundary vertex are one patch of a coarsely sampled curved surface that the ω filter
+  // split (mesh vertices of coarse organic models: femur A had 161 such spurious boundary
+  // points after the joins). When the sorted fan of their vertices about the bisector of their
+  // normals closes (no angular gap over π), it replaces them. A crease sharper than 2ω keeps its
+  // umbrellas; 2ω bounds coarse curvature in IsHeld (onering.cc) too.
+  bool MergeSplitPatch(PointId p, LocalUmbrellas& out) const {
+    if (out.count != 2) return false;
+    const Onering &r0 = out.rings[0], &r1 = out.rings[1];
+    if (r0.IsComplete() || r1.IsComplete() || r0.size < 2 || r1.size < 2) return false;
+    if (IsEnd(r1, r0.ids[0]) && IsEnd(r1, r0.ids[r0.size - 1])) return false;
+    const Eigen::Vector3d n0 = RingNormal(points_, p, r0), n1 = RingNormal(points_, p, r1);
+    if (!(n0.dot(n1) > std::cos(2 * o_.omega))) return false;
+    const Eigen::Vector3d bisector = (n0 + n1).normalized();
+    PointId cands[kMaxRing];
+    int count = 0;
+    for (int j = 0; j < r0.size; ++j) cands[count++] = r0.ids[j];
+    for (int j = 0; j < r1.size && count < kMaxRing; ++j)
+      if (r0.Find(r1.ids[j]) < 0) cands[count++] = r1.ids[j];
+    const Onering fan = SortedFan(points_, p, cands, count, bisector);
+    if (!fan.IsComplete()) return false;
+    out.count = 1;
+    out.rings[0] = fan;
+    return true;
   }
 
   // Two partial umbrellas of p on either side of a crease, whose open ends face each other across

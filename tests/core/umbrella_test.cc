@@ -327,17 +327,19 @@ Points FacetedTorusSamples(int nu, int nv, int per_face, std::uint32_t seed) {
 // umbrella there (§4.4), which left them open towards the crease, flagged as boundary (1.8, 2.4
 // and 4.0 % of these points). Pass 4 closes a single such umbrella across the crease
 // (CloseCreaseGap: 0.6, 0.5, 2.0 %) and joins two that face each other across it
-// (JoinAcrossCrease: 0.5, 0, 0.5 %). On the last two tori, sampled 5 and 20 per face, the
+// (JoinAcrossCrease: 0.5, 0, 0.5 %). On the 10 × 5 and 6 × 6 tori, sampled 5 and 20 per face, the
 // witnesses across a crease are often completed by pass 4 itself: with the witnesses read from
 // pass 1 and one round of pass 4 they had 2.80 and 1.74 %, with the witnesses as they stand but
-// one round 2.00 and 0.97 %, with both rounds 0.80 and 0.69 %.
+// one round 2.00 and 0.97 %, with both rounds 0.80 and 0.69 %. On the 16 × 6 torus sampled 5
+// per face, points beside its creases (22.5° and 60°) got two partial umbrellas that split one
+// patch (1.15 % flagged) until MergeSplitPatch (0.42 %).
 TEST(UmbrellaTest, CreasesOfAFacetedClosedSurfaceSampledOffThemAreNoBoundary) {
   struct Case {
     int nu, nv, per_face;
     std::uint32_t seed;
   };
   for (const Case& c : {Case{12, 6, 10, 5}, Case{16, 6, 10, 5}, Case{8, 8, 10, 5},
-                        Case{10, 5, 5, 5}, Case{6, 6, 20, 6}}) {
+                        Case{10, 5, 5, 5}, Case{6, 6, 20, 6}, Case{16, 6, 5, 5}}) {
     const Points pts = FacetedTorusSamples(c.nu, c.nv, c.per_face, c.seed);
     const UmbrellaStats s = ComputeStats(Build(pts));
     EXPECT_LE(s.boundary, pts.size() / 100)  // ≤ 1 %, the bound
