@@ -768,16 +768,18 @@ class Builder {
     return changed;
   }
 
-  // A single partial umbrella whose open slot faces, among Q_k(p), points with a single complete
-  // umbrella (in `s`, the umbrellas as they stand) on a plane more than ω from p's, is closed by
-  // the sorted fan of its ring and the points of Q_k(p) in the slot. The surface goes on there,
-  // across a crease: samples seldom lie on a crease, and one that lies off it by a fraction of
-  // the spacing is too far from the other side's plane for an umbrella there (§4.4), while the ω
-  // filter and removal keep the faces across it out of its own. Beyond a true boundary there are no
-  // samples; samples beyond a rim that meet another surface (a T-junction of two parts) make the
-  // same picture as a crease, and are closed too. It takes kCreaseWitnesses points of the other
-  // patch: one alone may be a sample whose own umbrella is askew (near the rims of close sheets
-  // under noise).
+  // A single partial umbrella whose open slot faces, among Q_k(p), points whose umbrellas (in
+  // `s`, the umbrellas as they stand) lie on planes more than ω from p's, is closed by the sorted
+  // fan of its ring and the points of Q_k(p) in the slot. The surface goes on there, across a
+  // crease: samples seldom lie on a crease, and one that lies off it by a fraction of the spacing
+  // is too far from the other side's plane for an umbrella there (§4.4), while the ω filter and
+  // removal keep the faces across it out of its own. Beyond a true boundary there are no samples;
+  // samples beyond a rim that meet another surface (a T-junction of two parts) make the same
+  // picture as a crease, and are closed too. It takes kCreaseWitnesses points of the other patch,
+  // one of them with a single complete umbrella: one alone may be a sample whose own umbrella is
+  // askew (near the rims of close sheets under noise). The others may be partial: on the vertices
+  // of coarse meshes the far side of a crease is often a crease point too (man A: 463 -> 337
+  // spurious boundary points when they count).
   static constexpr int kCreaseWitnesses = 2;
   bool CloseCreaseGap(const Stage& s, PointId p, LocalUmbrellas& out) const {
     if (out.count != 1) return false;
@@ -802,30 +804,43 @@ class Builder {
     int count = 0;
     for (int j = 0; j < ring.size; ++j) cands[count++] = ring.ids[j];
     const double cos_omega = std::cos(o_.omega);
-    int across = 0;
+    int complete = 0, partial = 0;  // witnesses of the other patch, by kind
     for (int i = 0; i < k_ && count < kMaxRing; ++i) {
       const PointId q = knn_.Row(p)[i];
       const double a = angle(q);
       if (!(a > 0 && a < gap) || ring.Find(q) >= 0) continue;
       cands[count++] = q;
-      across += IsCompleteOnOtherPlane(s, q, normal, cos_omega);
+      switch (Across(s, q, normal, cos_omega)) {
+        case Witness::kComplete:
+          ++complete;
+          break;
+        case Witness::kPartial:
+          ++partial;
+          break;
+        case Witness::kNone:
+          break;
+      }
     }
-    if (across < kCreaseWitnesses) return false;
+    if (complete == 0 || complete + partial < kCreaseWitnesses) return false;
     const Onering closed = SortedFan(points_, p, cands, count, normal);
     if (!closed.IsComplete()) return false;
     ring = closed;
     return true;
   }
 
-  // Whether q has a single complete umbrella in `s` whose ring normal is more than acos(cos_omega)
-  // from `normal`. Taken from the umbrellas as they stand, not pass 1's: beside a crease the other
-  // side's samples are often completed by pass 4 itself (hence its second round).
-  bool IsCompleteOnOtherPlane(const Stage& s, PointId q, const Eigen::Vector3d& normal,
-                              double cos_omega) const {
-    if (s.u.umbrella_count[q] != 1 || !s.u.IsComplete(s.u.first_umbrella[q])) return false;
+  // Whether q's umbrellas in `s` all lie on planes more than acos(cos_omega) from `normal`: as a
+  // single complete umbrella, or otherwise. Taken from the umbrellas as they stand, not pass 1's:
+  // beside a crease the other side's samples are often completed by pass 4 itself (hence its
+  // second round).
+  enum class Witness { kNone, kPartial, kComplete };
+  Witness Across(const Stage& s, PointId q, const Eigen::Vector3d& normal, double cos_omega) const {
+    if (s.u.umbrella_count[q] == 0) return Witness::kNone;
     LocalUmbrellas l;
     Load(s, q, l);
-    return std::abs(RingNormal(points_, q, l.rings[0]).dot(normal)) < cos_omega;
+    for (int a = 0; a < l.count; ++a)
+      if (!(std::abs(RingNormal(points_, q, l.rings[a]).dot(normal)) < cos_omega))
+        return Witness::kNone;
+    return l.count == 1 && l.rings[0].IsComplete() ? Witness::kComplete : Witness::kPartial;
   }
 
   // The adjacencies about p that the umbrellas holding p assert: a face (q, x, p) of an umbrella
