@@ -266,10 +266,24 @@ void PrintFacts(const std::vector<Job>& jobs, const Flags& flags) {
 }
 
 void PrintDiag(const std::vector<Job>& jobs, CloudKind kind, const Flags& flags) {
-  Table table(std::string("SGS umbrellas per point, cloud ") + CloudName(kind),
-              {"mesh", "n", "no umbrella", "multi-umbrella", "untrusted", "boundary",
-               "smooth: 1 complete %", "crease: ≥ 2 umbrellas %", "bnd missed on small holes",
-               "umbrellas s"});
+  const bool vertices = kind == CloudKind::kVertices;
+  std::vector<std::string> header = {"mesh",
+                                     "n",
+                                     "no umbrella",
+                                     "multi-umbrella",
+                                     "untrusted",
+                                     "boundary",
+                                     "smooth: 1 complete %",
+                                     "crease: ≥ 2 umbrellas %",
+                                     "bnd missed on small holes",
+                                     "umbrellas s"};
+  if (vertices) {
+    // The rings against the mesh's 1-rings (CompareRings, mesh_quality.h).
+    for (const char* h : {"mesh-ring vertices held % SGS / naive", "rings = mesh's % SGS / naive",
+                          "SGS lost: not in Q_k / ω filter / later"})
+      header.push_back(h);
+  }
+  Table table(std::string("SGS umbrellas per point, cloud ") + CloudName(kind), header);
   for (const Job& job : jobs) {
     if (!job.error.empty()) continue;
     for (const CloudQuality& q : job.result.clouds) {
@@ -277,15 +291,26 @@ void PrintDiag(const std::vector<Job>& jobs, CloudKind kind, const Flags& flags)
       auto pct = [](std::size_t a, std::size_t b) {
         return b > 0 ? Fixed(100.0 * a / b, 2) : std::string("-");
       };
-      table.AddRow(
-          {job.result.name, std::to_string(q.points), std::to_string(q.stats.without_umbrella),
-           std::to_string(q.stats.multi_umbrella), std::to_string(q.points - q.stats.trusted),
-           std::to_string(q.stats.boundary), pct(q.smooth_one_complete, q.smooth),
-           pct(q.crease_multi, q.true_crease),
-           kind == CloudKind::kVertices
-               ? std::to_string(q.missed_small_holes) + " of " + std::to_string(q.boundary.missed)
-               : std::string("-"),
-           Fixed(q.umbrella_seconds, 3)});
+      std::vector<std::string> row = {job.result.name,
+                                      std::to_string(q.points),
+                                      std::to_string(q.stats.without_umbrella),
+                                      std::to_string(q.stats.multi_umbrella),
+                                      std::to_string(q.points - q.stats.trusted),
+                                      std::to_string(q.stats.boundary),
+                                      pct(q.smooth_one_complete, q.smooth),
+                                      pct(q.crease_multi, q.true_crease),
+                                      vertices ? std::to_string(q.missed_small_holes) + " of " +
+                                                     std::to_string(q.boundary.missed)
+                                               : std::string("-"),
+                                      Fixed(q.umbrella_seconds, 3)};
+      if (vertices) {
+        const RingAgreement &s = q.rings_sgs, &v = q.rings_naive;
+        row.push_back(pct(s.held, s.mesh) + " / " + pct(v.held, v.mesh));
+        row.push_back(pct(s.equal, q.points) + " / " + pct(v.equal, q.points));
+        row.push_back(std::to_string(s.not_in_knn) + " / " + std::to_string(s.filtered) + " / " +
+                      std::to_string(s.mesh - s.held - s.not_in_knn - s.filtered));
+      }
+      table.AddRow(row);
     }
   }
   Print(table, flags.markdown);

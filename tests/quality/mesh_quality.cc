@@ -9,8 +9,10 @@
 
 #include "ptsil/baselines.h"
 #include "ptsil/features.h"
+#include "ptsil/gabriel.h"
 #include "ptsil/knn.h"
 #include "ptsil/naive_umbrella.h"
+#include "ptsil/onering.h"
 #include "ptsil/sgs.h"
 #include "ptsil/threshold.h"
 
@@ -131,6 +133,53 @@ SetCounts CompareSets(const PointGraph& graph, const std::vector<std::uint8_t>& 
   return c;
 }
 
+RingAgreement CompareRings(const CloudTruth& cloud, const KnnGraph& knn, const Umbrellas& umbrellas,
+                           const UmbrellaOptions& options) {
+  RingAgreement r;
+  const PointGraph& mesh = cloud.one_ring;
+  const int k = std::min(options.k, knn.k);
+  std::vector<PointId> ring, kept(std::max(k, 1));
+  for (PointId p = 0; p < umbrellas.num_points(); ++p) {
+    ring.clear();
+    const std::size_t u0 = umbrellas.first_umbrella[p];
+    for (std::size_t u = u0; u < u0 + umbrellas.umbrella_count[p]; ++u) {
+      for (std::uint32_t j = umbrellas.ring_begin[u]; j < umbrellas.ring_begin[u + 1]; ++j)
+        ring.push_back(umbrellas.ring[j]);
+    }
+    std::sort(ring.begin(), ring.end());
+    ring.erase(std::unique(ring.begin(), ring.end()), ring.end());
+    const PointId* begin = mesh.adjacent.data() + mesh.begin[p];
+    const PointId* end = mesh.adjacent.data() + mesh.begin[p + 1];
+    r.mesh += end - begin;
+    r.ring += ring.size();
+    std::size_t held = 0;
+    for (const PointId* q = begin; q != end; ++q)
+      held += std::binary_search(ring.begin(), ring.end(), *q);
+    r.held += held;
+    r.equal += held == ring.size() && held == static_cast<std::size_t>(end - begin);
+    if (held == static_cast<std::size_t>(end - begin)) continue;
+    // The lost ones: which step lost them.
+    const PointId* row = knn.Row(p);
+    const Eigen::Vector3d normal = umbrellas.normals[p].cast<double>();
+    int num_kept = 0;
+    if (normal.squaredNorm() > 0) {
+      const GabrielTriangle tg = CanonicalGabrielTriangle(cloud.points, p, row, k);
+      num_kept =
+          FilterNeighbours(cloud.points, p, row, k, normal, tg.circumradius, options, kept.data());
+    }
+    for (const PointId* q = begin; q != end; ++q) {
+      if (std::binary_search(ring.begin(), ring.end(), *q)) continue;
+      if (std::find(row, row + k, *q) == row + k) {
+        ++r.not_in_knn;
+      } else if (normal.squaredNorm() > 0 &&
+                 std::find(kept.begin(), kept.begin() + num_kept, *q) == kept.begin() + num_kept) {
+        ++r.filtered;
+      }
+    }
+  }
+  return r;
+}
+
 double RocAuc(const std::vector<float>& scores, const std::vector<std::uint8_t>& positive) {
   std::vector<float> score = scores;  // a NaN score ranks lowest (and keeps the sort well-defined)
   for (float& s : score) {
@@ -223,6 +272,8 @@ CloudQuality MeasureCloud(const MeshTruth& truth, const CloudTruth& cloud,
   if (cloud.kind == CloudKind::kVertices) {
     for (PointId i = 0; i < q.points; ++i)
       q.missed_small_holes += cloud.boundary[i] && !detected[i] && truth.small_hole[i];
+    q.rings_sgs = CompareRings(cloud, knn, umbrellas, uo);
+    q.rings_naive = CompareRings(cloud, knn, naive, uo);
   }
   q.normal_sgs = MedianNormalError(cloud, umbrellas.normals);
   q.normal_pca = MedianNormalError(cloud, pca.normals);

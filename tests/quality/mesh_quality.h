@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 
 #include "mesh_truth.h"
+#include "ptsil/knn.h"
 #include "ptsil/umbrella.h"
 #include "support.h"
 
@@ -47,6 +48,25 @@ double RocAuc(const std::vector<float>& score, const std::vector<std::uint8_t>& 
 /// The default thresholding grid: t = 0.01, 0.02, ..., 0.50.
 std::vector<double> DefaultThresholds();
 
+/// Cloud A: the umbrellas' rings against the mesh's 1-rings (`cloud.one_ring`), summed over the
+/// points; a ring vertex counts once per point whatever its umbrellas. Where a mesh neighbour is
+/// lost, the step that lost it: not among the k nearest neighbours, or beyond the ω filter
+/// (FilterNeighbours, onering.h) against the point's final normal, or (the rest: mesh − held −
+/// not_in_knn − filtered) dropped by the rest of the construction (flips, removal, the boundary
+/// tests, the later passes) or by a point without umbrella.
+struct RingAgreement {
+  std::size_t mesh = 0;        // mesh 1-ring vertices
+  std::size_t ring = 0;        // ring vertices
+  std::size_t held = 0;        // mesh 1-ring vertices the rings hold
+  std::size_t equal = 0;       // points whose ring vertices are exactly their mesh 1-ring
+  std::size_t not_in_knn = 0;  // lost mesh neighbours not among the k nearest
+  std::size_t filtered = 0;    // lost ones the ω filter drops against the point's normal
+};
+/// Counts RingAgreement for `umbrellas` on `cloud` with the kNN graph and options they were built
+/// with (only the first options.k neighbours count).
+RingAgreement CompareRings(const CloudTruth& cloud, const KnnGraph& knn, const Umbrellas& umbrellas,
+                           const UmbrellaOptions& options);
+
 /// What MeasureCloud runs.
 struct HarnessOptions {
   UmbrellaOptions umbrella;  // the SGS umbrellas; umbrella.k is also the naive and PCA k
@@ -70,11 +90,12 @@ struct CloudQuality {
                                     // without crease points
   // Diagnostics of the SGS umbrellas.
   UmbrellaStats stats;
-  std::size_t smooth_one_complete = 0;  // smooth points with exactly one complete umbrella
-  std::size_t crease_multi = 0;         // crease points with two or more umbrellas
-  std::size_t missed_small_holes = 0;   // cloud A: missed boundary points on small holes
-  double seconds = 0;                   // wall time of MeasureCloud
-  double umbrella_seconds = 0;          // of BuildUmbrellas alone
+  std::size_t smooth_one_complete = 0;   // smooth points with exactly one complete umbrella
+  std::size_t crease_multi = 0;          // crease points with two or more umbrellas
+  std::size_t missed_small_holes = 0;    // cloud A: missed boundary points on small holes
+  RingAgreement rings_sgs, rings_naive;  // cloud A: both umbrellas' rings against the mesh's
+  double seconds = 0;                    // wall time of MeasureCloud
+  double umbrella_seconds = 0;           // of BuildUmbrellas alone
 };
 
 /// A mesh's facts and its clouds' measurements.

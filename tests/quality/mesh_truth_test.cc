@@ -20,6 +20,7 @@
 #include "mesh_quality.h"
 #include "mesh_truth.h"
 #include "ptsil/error.h"
+#include "ptsil/knn.h"
 #include "ptsil/naive_umbrella.h"
 
 namespace ptsil::quality {
@@ -376,6 +377,53 @@ TEST(MeshQuality, SgsOfTheMeshOwnOneRingsMatchesTheContourGeneratorExactly) {
     EXPECT_DOUBLE_EQ(ExactPrf(c).f1, 1.0);
     EXPECT_DOUBLE_EQ(TolerantPrf(c).f1, 1.0);
   }
+}
+
+TEST(MeshQuality, CompareRingsAgainstTheMeshOneRings) {
+  const MeshTruth t = AnalyzeMesh(TorusTriMesh(40, 16, false));
+  const CloudTruth a = VerticesCloud(t);
+  // With k = 4, some of the 6 mesh neighbours of every vertex lie outside Q_k.
+  constexpr int kK = 4;
+  KnnOptions ko;
+  ko.k = kK;
+  const KnnGraph knn = ComputeKnn(a.points, ko);
+  UmbrellaOptions uo;
+  uo.k = kK;
+  const std::size_t n = a.points.size();
+  // The mesh's own umbrellas hold exactly the mesh 1-rings.
+  const RingAgreement own =
+      CompareRings(a, knn, UmbrellasFromMesh(t.mesh.vertices, t.mesh.triangles), uo);
+  EXPECT_EQ(own.mesh, a.one_ring.adjacent.size());
+  EXPECT_EQ(own.held, own.mesh);
+  EXPECT_EQ(own.ring, own.mesh);
+  EXPECT_EQ(own.equal, n);
+  EXPECT_EQ(own.not_in_knn + own.filtered, 0u);
+  // No umbrellas at all: every mesh neighbour is lost, those outside Q_k (counted here by brute
+  // force) as not in kNN, the others (no normal to filter against) by the construction.
+  Umbrellas none;
+  none.first_umbrella.assign(n, 0);
+  none.umbrella_count.assign(n, 0);
+  none.flags.assign(n, 0);
+  none.normals.assign(n, Eigen::Vector3f::Zero());
+  none.ring_begin = {0};
+  std::size_t outside = 0;
+  for (PointId p = 0; p < n; ++p) {
+    std::vector<std::pair<double, PointId>> by_distance;
+    for (PointId q = 0; q < n; ++q)
+      if (q != p) by_distance.push_back({(a.points[q] - a.points[p]).squaredNorm(), q});
+    std::sort(by_distance.begin(), by_distance.end());
+    for (std::uint32_t i = a.one_ring.begin[p]; i < a.one_ring.begin[p + 1]; ++i) {
+      const PointId q = a.one_ring.adjacent[i];
+      bool near = false;
+      for (int j = 0; j < kK; ++j) near |= by_distance[j].second == q;
+      outside += !near;
+    }
+  }
+  const RingAgreement lost = CompareRings(a, knn, none, uo);
+  EXPECT_EQ(lost.mesh, own.mesh);
+  EXPECT_EQ(lost.held + lost.ring + lost.equal + lost.filtered, 0u);
+  EXPECT_EQ(lost.not_in_knn, outside);
+  EXPECT_GE(outside, 2 * n);
 }
 
 TEST(MeshQuality, CompareSetsCountsExactAndOneRingMatches) {
