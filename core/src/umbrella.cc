@@ -668,10 +668,11 @@ class Builder {
 
   // Two partial umbrellas of p whose planes lie within 2ω of each other and that share at most
   // one boundary vertex are one patch of a coarsely sampled curved surface that the ω filter
-  // split (mesh vertices of coarse organic models: femur A had 161 such spurious boundary
-  // points after the joins). When the sorted fan of their vertices about the bisector of their
-  // normals closes (no angular gap over π), it replaces them. A crease sharper than 2ω keeps its
-  // umbrellas; 2ω bounds coarse curvature in IsHeld (onering.cc) too.
+  // split (mesh vertices of coarse organic models: femur A still had 161 spurious boundary
+  // points with two or more umbrellas after the joins). When the sorted fan of their vertices
+  // about the bisector of their normals closes (no angular gap over π), it replaces them. A
+  // crease sharper than 2ω keeps its umbrellas; 2ω bounds coarse curvature in IsHeld
+  // (onering.cc) too.
   bool MergeSplitPatch(PointId p, LocalUmbrellas& out) const {
     if (out.count != 2) return false;
     const Onering &r0 = out.rings[0], &r1 = out.rings[1];
