@@ -28,11 +28,16 @@ inline std::string Slurp(const std::string& path) {
   return s.str();
 }
 
-/// Starts ptsil-server with `args`, stderr and stdout into `log`.
-inline pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
+/// Starts ptsil-server with `args`, stderr and stdout into `log`. With `huge_pages` false the
+/// server runs with transparent huge pages disabled (PR_SET_THP_DISABLE, kept across exec), for
+/// tests that read its RSS: khugepaged collapses the ranges the kNN graph marked MADV_HUGEPAGE
+/// at any time, and one that is no longer fully resident grows RSS by up to 2 MiB at once.
+inline pid_t Spawn(const std::vector<std::string>& args, const std::string& log,
+                   bool huge_pages = true) {
   const pid_t pid = ::fork();
   if (pid == 0) {
     ::prctl(PR_SET_PDEATHSIG, SIGKILL);  // never outlive a test that crashed
+    if (!huge_pages) ::prctl(PR_SET_THP_DISABLE, 1, 0, 0, 0);
     const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     ::dup2(fd, 1);
     ::dup2(fd, 2);

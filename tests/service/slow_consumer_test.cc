@@ -60,9 +60,10 @@ TEST(SlowConsumerTest, ServerSkipsViewsInsteadOfQueueingAndDeltasStayExact) {
   TempDir dir("slow");
   const std::string log = dir.path() + "/server.log";
   ServerProcess server;
+  // Without transparent huge pages, so that the RSS below measures allocations only (Spawn).
   server.pid = Spawn({"--listen", "127.0.0.1:0", "--data-dir", dir.path() + "/data", "--threads",
                       "2", "--log-level", "info"},
-                     log);
+                     log, /*huge_pages=*/false);
   const int port = LoggedPort(log);
   ASSERT_GT(port, 0) << Slurp(log);
   const std::string target = "127.0.0.1:" + std::to_string(port);
