@@ -301,13 +301,6 @@ int Onering::Find(PointId id) const {
   return -1;
 }
 
-TangentFrame::TangentFrame(const Eigen::Vector3d& n) {
-  const Eigen::Vector3d helper =
-      std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
-  e1 = n.cross(helper).normalized();
-  e2 = n.cross(e1);
-}
-
 double Circumradius(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& c) {
   const Eigen::Vector3d ab = b - a, ac = c - a;
   const double cross = ab.cross(ac).norm();

@@ -61,12 +61,11 @@ Eigen::Vector3d RingNormal(const Points& points, PointId p, const Onering& ring)
 double MaxAngularGap(const Points& points, PointId p, const Onering& ring,
                      const Eigen::Vector3d& normal) {
   const TangentFrame frame(normal);
-  const Eigen::Vector3d &e1 = frame.e1, &e2 = frame.e2;
   double largest = 0;
   for (int j = 0; j < ring.size; ++j) {
     const Eigen::Vector3d a = points[ring.ids[j]] - points[p];
     const Eigen::Vector3d b = points[ring.ids[(j + 1) % ring.size]] - points[p];
-    double gap = std::atan2(b.dot(e2), b.dot(e1)) - std::atan2(a.dot(e2), a.dot(e1));
+    double gap = frame.Angle(b) - frame.Angle(a);
     if (gap <= 0) gap += 2 * kPi;
     largest = std::max(largest, gap);
   }
@@ -726,10 +725,7 @@ class Builder {
         // side of a sharp crease can fold over a's fan and its open end seem to lie inside it.
         if (!((na + nb).squaredNorm() > 0)) continue;
         const TangentFrame frame((na + nb).normalized());
-        auto angle = [&](PointId v) {
-          const Eigen::Vector3d d = points_[v] - P;
-          return std::atan2(d.dot(frame.e2), d.dot(frame.e1));
-        };
+        auto angle = [&](PointId v) { return frame.Angle(points_[v] - P); };
         const double last = angle(from), gap = CounterClockwise(last, angle(ra.ids[0]));
         // The angle of a's last face at p, for ends of b that lie inside it.
         const double last_face = CounterClockwise(angle(ra.ids[ra.size - 2]), last);
@@ -790,14 +786,11 @@ class Builder {
     while (!ring.open[slot]) ++slot;
     const Eigen::Vector3d normal = RingNormal(points_, p, ring);
     const TangentFrame frame(normal);
-    const Eigen::Vector3d &e1 = frame.e1, &e2 = frame.e2;
     const Eigen::Vector3d& P = points_[p];
     // Counter-clockwise angle from the slot's first vertex, in [0, 2π).
-    const Eigen::Vector3d d0 = points_[ring.ids[slot]] - P;
-    const double from = std::atan2(d0.dot(e2), d0.dot(e1));
+    const double from = frame.Angle(points_[ring.ids[slot]] - P);
     auto angle = [&](PointId q) {
-      const Eigen::Vector3d d = points_[q] - P;
-      const double a = std::atan2(d.dot(e2), d.dot(e1)) - from;
+      const double a = frame.Angle(points_[q] - P) - from;
       return a < 0 ? a + 2 * kPi : a;
     };
     const double gap = angle(ring.ids[(slot + 1) % ring.size]);
@@ -944,8 +937,9 @@ class Builder {
     bool single;
     PointId from;
     const Adjacency* adj;
-    Eigen::Vector3d p, e1, e2;  // p and a's plane (e1, e2)
-    double last_angle, gap;     // a's gap: counter-clockwise from its last vertex, this wide
+    Eigen::Vector3d p;
+    TangentFrame frame{Eigen::Vector3d::UnitZ()};  // a's plane
+    double last_angle, gap;  // a's gap: counter-clockwise from its last vertex, this wide
     PointId path[kMaxBridge];
     Bridge* best;
     int steps = 0;  // adjacencies examined so far, at most kMaxBridgeSteps
@@ -965,10 +959,7 @@ class Builder {
     }
     return false;
   }
-  double Angle(const BridgeSearch& b, PointId v) const {
-    const Eigen::Vector3d d = points_[v] - b.p;
-    return std::atan2(d.dot(b.e2), d.dot(b.e1));
-  }
+  double Angle(const BridgeSearch& b, PointId v) const { return b.frame.Angle(points_[v] - b.p); }
   static double CounterClockwise(double from, double to) {
     double g = to - from;
     while (g <= 0) g += 2 * kPi;
@@ -988,9 +979,7 @@ class Builder {
     b.from = side == 0 ? r.ids[r.size - 1] : r.ids[0];
     b.adj = &adj;
     b.p = points_[p];
-    const TangentFrame frame(RingNormal(points_, p, r));
-    b.e1 = frame.e1;
-    b.e2 = frame.e2;
+    b.frame = TangentFrame(RingNormal(points_, p, r));
     b.last_angle = Angle(b, r.ids[r.size - 1]);
     b.gap = CounterClockwise(b.last_angle, Angle(b, r.ids[0]));
     b.best = &bridge;

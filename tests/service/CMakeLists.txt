@@ -27,9 +27,9 @@ foreach(src ${PTSIL_SERVICE_TESTS})
     target_link_libraries(${target} PRIVATE Boost::headers ZLIB::ZLIB)
   endif()
   add_dependencies(${target} ptsil-client ptsil-server)
-  # The slow-consumer test reads the server's RSS, which other tests' load perturbs (with two busy
-  # cores beside it: a single step of 1.2-1.6 MB, flat before and after, while every view but 50
-  # was skipped), so it runs alone.
+  # The slow-consumer test reads the server's RSS, so it runs alone. The single 1.2-1.6 MB step
+  # once blamed on other tests' load came back with it alone; its likely cause, huge-page
+  # collapses, is switched off for that server (Spawn, process_util.h).
   set(serial)
   if(name STREQUAL "slow_consumer_test")
     set(serial RUN_SERIAL TRUE)

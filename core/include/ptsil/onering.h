@@ -1,8 +1,10 @@
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 #include "ptsil/cloud.h"
 #include "ptsil/umbrella.h"
@@ -74,10 +76,17 @@ Onering SortedFan(const Points& points, PointId p, const PointId* candidates, in
                   const Eigen::Vector3d& normal);
 
 /// A right-handed orthonormal basis (e1, e2) of the plane with unit normal n (e1 × e2 = n): the
-/// angle atan2(d·e2, d·e1) of a direction d grows counter-clockwise about n, the order rings keep.
-/// The same n always gives the same basis.
+/// angle of a direction grows counter-clockwise about n, the order rings keep. The same n always
+/// gives the same basis.
 struct TangentFrame {
-  explicit TangentFrame(const Eigen::Vector3d& n);
+  explicit TangentFrame(const Eigen::Vector3d& n) {
+    const Eigen::Vector3d helper =
+        std::abs(n.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY();
+    e1 = n.cross(helper).normalized();
+    e2 = n.cross(e1);
+  }
+  /// The angle of direction d projected on the plane, in (−π, π].
+  double Angle(const Eigen::Vector3d& d) const { return std::atan2(d.dot(e2), d.dot(e1)); }
   Eigen::Vector3d e1, e2;
 };
 
