@@ -72,6 +72,20 @@ double MaxAngularGap(const Points& points, PointId p, const Onering& ring,
   return largest;
 }
 
+// Whether every face of `ring` has its normal within acos(cos_omega) of `normal`: the ring lies
+// on one plane, not across a crease or a strongly curved patch.
+bool IsFlatFan(const Points& points, PointId p, const Onering& ring, const Eigen::Vector3d& normal,
+               double cos_omega) {
+  const Eigen::Vector3d& P = points[p];
+  for (int j = 0; j < ring.size; ++j) {
+    if (ring.open[j]) continue;
+    const Eigen::Vector3d c =
+        (points[ring.ids[j]] - P).cross(points[ring.ids[(j + 1) % ring.size]] - P);
+    if (std::abs(c.dot(normal)) <= cos_omega * c.norm()) return false;
+  }
+  return true;
+}
+
 // Boundary vertices of a partial ring: its first and last vertex (the open slot is last).
 bool IsEnd(const Onering& r, PointId v) {
   return !r.IsComplete() && r.size >= 2 && (r.ids[0] == v || r.ids[r.size - 1] == v);
@@ -242,6 +256,7 @@ class Builder {
     estimate_[p] = ring_normal.cast<float>();
     revisit_[p] = removed || !ring.IsComplete();
     if (ring.empty()) return true;
+    flat_[p] = IsFlatFan(points_, p, ring, ring_normal, std::cos(o_.omega));
     out.rings[out.count++] = ring;
     // Points with a single complete umbrella lend their normal in pass 2 (§4.4).
     if (ring.IsComplete()) {
@@ -363,6 +378,24 @@ class Builder {
     return true;
   }
 
+  // Whether `ring`, built on the plane of a neighbour's partial fan, may join p's umbrellas `l`:
+  // together they leave no open boundary, and none of its vertices beyond l is a lender. A lender
+  // lies inside a smooth sheet, never on a narrow face, so a fan down to it is a wall between two
+  // sheets: a rim above another sheet (§4.5) looks like a low step otherwise (on the uniform two
+  // sheets at n = 4000 their rims' missed samples went 7.0 -> 9.7 % without this test, 7.9 % with).
+  // A partial fan as the only umbrella never closes p, so this rule adds none to a bare point.
+  bool ClosesOnPartialPlane(const LocalUmbrellas& l, const Onering& ring) const {
+    LocalUmbrellas joined = l;
+    joined.rings[joined.count++] = ring;
+    if (HasOpenBoundary(joined)) return false;
+    for (int j = 0; j < ring.size; ++j) {
+      bool known = false;
+      for (int a = 0; a < l.count && !known; ++a) known = l.rings[a].Find(ring.ids[j]) >= 0;
+      if (!known && lender_[ring.ids[j]]) return false;
+    }
+    return true;
+  }
+
   // Pass 2, FindMultiumbrellas (Figure 5 lines 19–30, §4.4): partial umbrellas on the normals of
   // the closest trustworthy neighbours, for points with an open boundary or no umbrella.
   bool FindMultiUmbrellas(const Stage& s1, PointId p, LocalUmbrellas& out) {
@@ -392,10 +425,26 @@ class Builder {
         }
         pick = i;
       }
+      // No lender offers a new plane: a trusted neighbour whose pass-1 ring, partial, lies flat
+      // on one plane lends that ring's normal (kept below only if it closes p). On a face
+      // narrower than about two spacings (a thin blade's side, a low step) no sample has a
+      // complete umbrella, so only such partial fans know the face's plane.
+      const bool from_lender = pick >= 0;
+      for (int i = 0; i < k_ && pick < 0; ++i) {
+        const PointId q = nbrs[i];
+        if (tried[i] || lender_[q] || !flat_[q]) continue;
+        const Eigen::Vector3d n = estimate_[q].cast<double>();
+        bool covered = false;
+        for (int a = 0; a < out.count && !covered; ++a)
+          covered = std::abs(n.dot(actual[a])) > cos_omega;
+        tried[i] = true;
+        if (!covered) pick = i;
+      }
       if (pick < 0) break;
       tried[pick] = true;
       const PointId t = nbrs[pick];
-      const Eigen::Vector3d normal = lender_normal_[t].cast<double>();
+      const Eigen::Vector3d normal =
+          (from_lender ? lender_normal_[t] : estimate_[t]).cast<double>();
       const double r_tg = r_tg_[p] > 0 ? r_tg_[p] : r_tg_[t];
       PointId cands[kMaxRing];
       int count = FilterNeighbours(points_, p, nbrs, k_, normal, r_tg, o_, cands);
@@ -418,6 +467,7 @@ class Builder {
       }
       Onering ring = BuildOnering(points_, p, cands, kept, normal, r_tg, o_);
       if (ring.empty()) continue;
+      if (!from_lender && !ClosesOnPartialPlane(out, ring)) continue;
       if (ring.IsComplete() && out.count > 0) {
         // A complete umbrella among partial ones: kept only if it is not the smallest (§4.4).
         int fewest = ring.size;
@@ -1071,6 +1121,7 @@ class Builder {
   std::vector<Eigen::Vector3f> lender_normal_;  // ... and this is its normal
   std::vector<Eigen::Vector3f> estimate_;       // pass 1's normal of every trusted point
   std::vector<std::uint8_t> revisit_;           // pass 1b builds the point's ring again
+  std::vector<std::uint8_t> flat_;  // pass 1's ring has every face within ω of estimate_ (a plane)
   std::vector<std::uint8_t> first_lender_;  // lender_ as pass 1 left it (pass 1b changes lender_)
   std::vector<std::uint32_t> rknn_begin_;   // reverse kNN of pass 1b (BuildReverseKnn)
   std::vector<PointId> rknn_;
@@ -1280,6 +1331,7 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
   builder.lender_normal_.assign(n, Eigen::Vector3f::Zero());
   builder.estimate_.assign(n, Eigen::Vector3f::Zero());
   builder.revisit_.assign(n, 0);
+  builder.flat_.assign(n, 0);
   builder.changed_.assign(n, 0);
   // Each pass reads the previous stage and writes into a spent one (RunPass's `recycled`).
   Stage s1 = RunPass(points, knn, nullptr, options.threads, cancelled, report, Stage(),

@@ -347,5 +347,41 @@ TEST(UmbrellaTest, CreasesOfAFacetedClosedSurfaceSampledOffThemAreNoBoundary) {
   }
 }
 
+// A staircase whose risers are one sample spacing high, sampled on a jittered grid (spacing h):
+// every riser is a strip between two crease rows with no sample inside, so no sample has a
+// complete umbrella on a riser's plane to lend it in pass 2 (§4.4). The crease samples at a
+// riser's foot were left with one partial umbrella on the tread, open towards the riser: 143 of
+// the 1890 samples away from the sheet's rim (7.6 %) were flagged boundary. Pass 2 now takes the
+// plane of a neighbour's flat partial fan, here a crease sample's fan on the riser, when the
+// umbrella built on it closes the point (ClosesOnPartialPlane): none is flagged.
+TEST(UmbrellaTest, ARiserOneSpacingHighIsNoBoundary) {
+  const double h = 0.02, tread = 0.3;
+  const int steps = 3;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> jitter(-0.15 * h, 0.15 * h);
+  Points pts;
+  for (int row = 0; row * h <= 1 + 1e-9; ++row) {
+    const double y = row * h;
+    for (int s = 0; s < steps; ++s) {
+      const double x0 = s * tread, z = s * h;
+      for (int i = 0; x0 + i * h < x0 + tread - 1e-9; ++i)
+        pts.emplace_back(x0 + i * h + jitter(rng), y + jitter(rng), z);
+      pts.emplace_back(x0 + tread, y + jitter(rng), z);  // the riser's foot, a crease sample
+    }
+  }
+  const Umbrellas u = Build(pts);
+  std::size_t inside = 0, flagged = 0;
+  for (PointId p = 0; p < pts.size(); ++p) {
+    const Eigen::Vector3d& x = pts[p];
+    if (x.y() < 2.5 * h || x.y() > 1 - 2.5 * h || x.x() < 2.5 * h ||
+        x.x() > steps * tread - 2.5 * h)
+      continue;  // the sheet's rim, a true boundary
+    ++inside;
+    flagged += (u.flags[p] & kBoundary) != 0;
+  }
+  ASSERT_GT(inside, 1500u);
+  EXPECT_LE(flagged, inside / 100) << flagged << " of " << inside;
+}
+
 }  // namespace
 }  // namespace ptsil
