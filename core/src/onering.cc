@@ -16,6 +16,9 @@ namespace {
 // comparison of a gap with a half turn are those of the angle itself, at a fraction of atan2's
 // cost (atan2 was a sixth of the construction's instructions).
 constexpr double kTurn = 4, kHalfTurn = 2;
+// cos(π − 1e-6): a slot whose vertices lie on a straight line through p, up to rounding, holds
+// a zero-area face. Its projected gap is a half turn, which the gap test may round either way.
+constexpr double kCosStraightAngle = -1 + 5e-13;
 
 // The pseudo-angle of direction (x, y): y / (|x| + |y|) along each quadrant, in [0, 4).
 double PseudoAngle(double y, double x) {
@@ -437,7 +440,10 @@ Onering SortedFan(const Points& points, PointId p, const PointId* candidates, in
                   const Eigen::Vector3d& normal) {
   Fan fan(points, p, normal);
   fan.Init(candidates, count);
-  for (int j = 0; j < fan.size(); ++j) fan.open_[j] = fan.size() < 2 || fan.Gap(j) > kHalfTurn;
+  for (int j = 0; j < fan.size(); ++j) {
+    fan.open_[j] =
+        fan.size() < 2 || fan.Gap(j) > kHalfTurn || fan.AngleAtPExceeds(j, kCosStraightAngle);
+  }
   return KeepLargestFan(fan.ids_, fan.open_, fan.size(), normal);
 }
 

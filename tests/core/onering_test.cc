@@ -93,6 +93,27 @@ TEST(OneringTest, HalfPlaneGivesOnePartialFanEndingInItsOpenSlot) {
   EXPECT_FALSE(ring.IsBoundaryVertex(4));
 }
 
+// The fills of §4.5 sort candidates without the φ test. Where p lies on the segment between two
+// of them, as on a straight rim whose samples are exactly collinear (mesh vertices along a
+// straight border), the slot between them is a half turn in any projection, which rounding
+// closed either way: a zero-area face across the rim (4 of mushroom's 64 rim vertices were
+// missed so). It is open, in the plane and on a tilted reference normal.
+TEST(OneringTest, SortedFanKeepsAStraightRimOpen) {
+  const Points pts = {Eigen::Vector3d::Zero(), {0.7, 0, 0},    {0.5, 0.6, 0},
+                      {-0.1, 0.9, 0},          {-0.6, 0.4, 0}, {-1.3, 0, 0}};
+  const std::vector<PointId> cands = AllBut0(pts);
+  for (const Eigen::Vector3d& normal :
+       {Eigen::Vector3d(Eigen::Vector3d::UnitZ()), Eigen::Vector3d(0.3, -0.2, 1).normalized(),
+        Eigen::Vector3d(-0.1, 0.25, 1).normalized()}) {
+    const Onering ring = SortedFan(pts, 0, cands.data(), static_cast<int>(cands.size()), normal);
+    ASSERT_EQ(ring.size, 5) << normal.transpose();
+    EXPECT_FALSE(ring.IsComplete()) << normal.transpose();
+    EXPECT_EQ(ring.NumFaces(), 4) << normal.transpose();
+    EXPECT_EQ(ring.ids[0], 1u);  // the rim's two samples end the fan
+    EXPECT_EQ(ring.ids[4], 5u);
+  }
+}
+
 TEST(OneringTest, LargeCircumradiusOpensAndEnlargesTheBoundary) {
   // A fan over a quarter disc of radius 1 plus one far sample: its triangles are huge compared
   // with r_tG, so the far sample is dropped (boundary enlargement, Figure 9d).

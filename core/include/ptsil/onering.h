@@ -69,9 +69,11 @@ Onering BuildOnering(const Points& points, PointId p, const PointId* candidates,
 Onering KeepLargestFan(const PointId* ids, const std::uint8_t* open, int m,
                        const Eigen::Vector3d& normal);
 
-/// The candidates sorted counter-clockwise about `normal`, open only at angular gaps over π: no
-/// removal, flips, concave or circumradius tests. Used by the boundary-consistency pass (§4.5),
-/// which fills spurious boundaries with reciprocal edges where the φ and γ assumptions fail.
+/// The candidates sorted counter-clockwise about `normal`, open only at angular gaps over π and
+/// where p lies on the segment between two consecutive candidates (a zero-area face, as on a
+/// straight rim sampled exactly): no removal, flips, concave or circumradius tests. Used by the
+/// boundary-consistency pass (§4.5), which fills spurious boundaries with reciprocal edges where
+/// the φ and γ assumptions fail.
 Onering SortedFan(const Points& points, PointId p, const PointId* candidates, int count,
                   const Eigen::Vector3d& normal);
 
