@@ -378,6 +378,48 @@ class Builder {
     return true;
   }
 
+  // Whether umbrella a has the face (p, u, w), either way round.
+  static bool HasFace(const Onering& a, PointId u, PointId w) {
+    const int i = a.Find(u);
+    if (i < 0) return false;
+    const int next = (i + 1) % a.size, prev = (i + a.size - 1) % a.size;
+    return (!a.open[i] && a.ids[next] == w) || (!a.open[prev] && a.ids[prev] == w);
+  }
+
+  // Whether umbrellas a and b have a face in common.
+  static bool SharesFace(const Onering& a, const Onering& b) {
+    for (int j = 0; j < b.size; ++j)
+      if (!b.open[j] && HasFace(a, b.ids[j], b.ids[(j + 1) % b.size])) return true;
+    return false;
+  }
+
+  // Whether `ring`, a candidate umbrella of p, folds back over an umbrella a of l: it has one of
+  // a's faces again, or all its vertices are a's and it adds no surface. The one exception is a
+  // single face between a's two ends across a slot narrower than a half turn (a face across a
+  // crease); over a wider slot that triangle covers a's own faces, reversed. After Orient such a
+  // pair puts p on the silhouette from nearly every eye and closes p's boundary from the wrong
+  // side (on the uniform cube and CSG solid, n = 4000, seeds 1 and 2, 17 points had two
+  // umbrellas on the same vertices).
+  bool FoldsBack(PointId p, const LocalUmbrellas& l, const Onering& ring) const {
+    for (int a = 0; a < l.count; ++a) {
+      const Onering& r = l.rings[a];
+      if (SharesFace(r, ring)) return true;
+      bool inside = true;
+      for (int j = 0; j < ring.size && inside; ++j) inside = r.Find(ring.ids[j]) >= 0;
+      if (!inside) continue;
+      const bool across_slot = ring.size == 2 && !r.IsComplete() && r.size > 2 &&
+                               IsEnd(r, ring.ids[0]) && IsEnd(r, ring.ids[1]);
+      if (!across_slot) return true;
+      const TangentFrame frame(r.normal);
+      const Eigen::Vector3d& P = points_[p];
+      double slot =
+          frame.Angle(points_[r.ids[0]] - P) - frame.Angle(points_[r.ids[r.size - 1]] - P);
+      if (slot <= 0) slot += 2 * kPi;
+      if (slot >= kPi) return true;
+    }
+    return false;
+  }
+
   // Whether `ring`, built on the plane of a neighbour's partial fan, may join p's umbrellas `l`:
   // together they leave no open boundary, and none of its vertices beyond l is a lender. A lender
   // lies inside a smooth sheet, never on a narrow face, so a fan down to it is a wall between two
@@ -467,6 +509,7 @@ class Builder {
       }
       Onering ring = BuildOnering(points_, p, cands, kept, normal, r_tg, o_);
       if (ring.empty()) continue;
+      if (FoldsBack(p, out, ring)) continue;
       if (!from_lender && !ClosesOnPartialPlane(out, ring)) continue;
       if (ring.IsComplete() && out.count > 0) {
         // A complete umbrella among partial ones: kept only if it is not the smallest (§4.4).
@@ -999,14 +1042,8 @@ class Builder {
   static constexpr int kMaxBridgeSteps = 4096;
   // Whether some umbrella of l has the face (p, x, y).
   static bool HasFace(const LocalUmbrellas& l, PointId x, PointId y) {
-    for (int u = 0; u < l.count; ++u) {
-      const Onering& r = l.rings[u];
-      for (int j = 0; j < r.size; ++j) {
-        const PointId next = r.ids[(j + 1) % r.size];
-        if (!r.open[j] && ((r.ids[j] == x && next == y) || (r.ids[j] == y && next == x)))
-          return true;
-      }
-    }
+    for (int u = 0; u < l.count; ++u)
+      if (HasFace(l.rings[u], x, y)) return true;
     return false;
   }
   double Angle(const BridgeSearch& b, PointId v) const { return b.frame.Angle(points_[v] - b.p); }

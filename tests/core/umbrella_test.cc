@@ -383,5 +383,39 @@ TEST(UmbrellaTest, ARiserOneSpacingHighIsNoBoundary) {
   EXPECT_LE(flagged, inside / 100) << flagged << " of " << inside;
 }
 
+// Two umbrellas of one point on the same vertices are the same triangles twice: after Orient one
+// is reversed, so the point shows a front- and a back-facing face from nearly every eye, and the
+// pair hides whatever boundary the point has. Pass 2 built such pairs where a lender's plane
+// gave back a face p already had, or only p's own vertices (17 points on the uniform-random cube
+// and CSG solid at n = 4000, seeds 1 and 2); it no longer does (FoldsBack).
+TEST(UmbrellaTest, NoPointHasTwoUmbrellasOnTheSameVertices) {
+  for (const char* shape : {"cube", "csg"}) {
+    for (std::uint64_t seed : {1, 2}) {
+      SyntheticOptions o;
+      o.n = 4000;
+      o.sampling = Sampling::kUniform;
+      o.seed = seed;
+      const SyntheticCloud c = MakeShape(shape, o);
+      const Umbrellas u = Build(c.points);
+      std::size_t twice = 0;
+      for (PointId p = 0; p < c.points.size(); ++p) {
+        const std::size_t first = u.first_umbrella[p], count = u.umbrella_count[p];
+        for (std::size_t a = first; a < first + count; ++a) {
+          for (std::size_t b = a + 1; b < first + count; ++b) {
+            std::vector<PointId> va(u.ring.begin() + u.ring_begin[a],
+                                    u.ring.begin() + u.ring_begin[a + 1]);
+            std::vector<PointId> vb(u.ring.begin() + u.ring_begin[b],
+                                    u.ring.begin() + u.ring_begin[b + 1]);
+            std::sort(va.begin(), va.end());
+            std::sort(vb.begin(), vb.end());
+            twice += va == vb;
+          }
+        }
+      }
+      EXPECT_EQ(twice, 0u) << shape << ", seed " << seed;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace ptsil
