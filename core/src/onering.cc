@@ -19,6 +19,8 @@ constexpr double kTurn = 4, kHalfTurn = 2;
 // cos(π − 1e-6): a slot whose vertices lie on a straight line through p, up to rounding, holds
 // a zero-area face. Its projected gap is a half turn, which the gap test may round either way.
 constexpr double kCosStraightAngle = -1 + 5e-13;
+// A cosine no angle's is below: DelaunayFlips never opens a merged face as concave with it.
+constexpr double kNeverConcave = -2;
 
 // The pseudo-angle of direction (x, y): y / (|x| + |y|) along each quadrant, in [0, 4).
 double PseudoAngle(double y, double x) {
@@ -445,6 +447,18 @@ Onering SortedFan(const Points& points, PointId p, const PointId* candidates, in
         fan.size() < 2 || fan.Gap(j) > kHalfTurn || fan.AngleAtPExceeds(j, kCosStraightAngle);
   }
   return KeepLargestFan(fan.ids_, fan.open_, fan.size(), normal);
+}
+
+Onering FlipToDelaunay(const Points& points, PointId p, const Onering& ring) {
+  if (ring.size < 4) return ring;
+  Fan fan(points, p, ring.normal);
+  fan.Init(ring.ids, ring.size);
+  if (fan.size() != ring.size) return ring;
+  if (!ring.IsComplete()) {
+    for (int j = 0; j < fan.size(); ++j) fan.open_[j] = fan.ids_[j] == ring.ids[ring.size - 1];
+  }
+  DelaunayFlips(fan, kNeverConcave);
+  return KeepLargestFan(fan.ids_, fan.open_, fan.size(), ring.normal);
 }
 
 }  // namespace ptsil

@@ -669,7 +669,7 @@ class Builder {
     PointId cands[kMaxRing];
     const int count = RingAndHolders(p, ring, cands);
     Onering filled = SortedFan(points_, p, cands, count, ring.normal);
-    if (filled.NumFaces() >= ring.NumFaces()) ring = filled;
+    if (filled.NumFaces() >= ring.NumFaces()) ring = FlipToDelaunay(points_, p, filled);
     return true;
   }
 
@@ -748,7 +748,7 @@ class Builder {
       const Eigen::Vector3d normal = RingNormal(points_, p, ring);
       const Onering filled = SortedFan(points_, p, cands, count, normal);
       if (filled.IsComplete() && MaxAngularGap(points_, p, filled, normal) <= kFillGap) {
-        ring = filled;
+        ring = FlipToDelaunay(points_, p, filled);
         return true;
       }
     }
@@ -781,7 +781,7 @@ class Builder {
     const Onering fan = SortedFan(points_, p, cands, count, bisector);
     if (!fan.IsComplete()) return false;
     out.count = 1;
-    out.rings[0] = fan;
+    out.rings[0] = FlipToDelaunay(points_, p, fan);
     return true;
   }
 
@@ -911,7 +911,7 @@ class Builder {
     if (complete == 0 || complete + partial < kCreaseWitnesses) return false;
     const Onering closed = SortedFan(points_, p, cands, count, normal);
     if (!closed.IsComplete()) return false;
-    ring = closed;
+    ring = FlipToDelaunay(points_, p, closed);
     return true;
   }
 

@@ -72,6 +72,62 @@ TEST(OneringTest, FlipsReachTheDelaunayOneRingOnAPlane) {
   }
 }
 
+// The fills sort every candidate into one fan (SortedFan); FlipToDelaunay then flips it to the
+// Delaunay one-ring, here on a plane against the brute force, and on a half plane it keeps the
+// open slot and its two ends. On a curved patch (a paraboloid), sorted about a normal 27° off the
+// surface's as a fill sorts about a partial ring's, the star's slivers between a near and a far
+// neighbour face away from the surface in nearly every trial; the flipped fan's faces never do.
+TEST(OneringTest, FlipToDelaunayTurnsASortedStarIntoTheDelaunayOneRing) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> jitter(-0.35, 0.35);
+  int sorted_with_reversed_face = 0;
+  for (int trial = 0; trial < 100; ++trial) {
+    Points pts = {Eigen::Vector3d::Zero()};
+    for (int i = -2; i <= 2; ++i)
+      for (int j = -2; j <= 2; ++j)
+        if (i != 0 || j != 0) pts.emplace_back(i + jitter(rng), j + jitter(rng), 0.0);
+    const std::vector<PointId> all = AllBut0(pts);
+    const Onering star =
+        SortedFan(pts, 0, all.data(), static_cast<int>(all.size()), Eigen::Vector3d::UnitZ());
+    ASSERT_TRUE(star.IsComplete()) << trial;
+    const Onering ring = FlipToDelaunay(pts, 0, star);
+    ASSERT_TRUE(ring.IsComplete()) << trial;
+    EXPECT_EQ(std::set<PointId>(ring.ids, ring.ids + ring.size), DelaunayNeighbours(pts)) << trial;
+
+    // The half plane y >= 0: the fan stays open between its two ends.
+    std::vector<PointId> upper;
+    for (PointId q : all)
+      if (pts[q].y() >= 0) upper.push_back(q);
+    const Onering half_star =
+        SortedFan(pts, 0, upper.data(), static_cast<int>(upper.size()), Eigen::Vector3d::UnitZ());
+    ASSERT_FALSE(half_star.IsComplete()) << trial;
+    const Onering half = FlipToDelaunay(pts, 0, half_star);
+    ASSERT_FALSE(half.IsComplete()) << trial;
+    EXPECT_EQ(half.ids[0], half_star.ids[0]) << trial;
+    EXPECT_EQ(half.ids[half.size - 1], half_star.ids[half_star.size - 1]) << trial;
+    EXPECT_EQ(half.open[half.size - 1], 1) << trial;
+
+    // The same points lifted onto z = 0.4 (x² + y²).
+    Points curved = pts;
+    for (Eigen::Vector3d& x : curved) x.z() = 0.4 * x.head<2>().squaredNorm();
+    const Onering curved_star = SortedFan(curved, 0, all.data(), static_cast<int>(all.size()),
+                                          Eigen::Vector3d(0.5, 0, 1).normalized());
+    const Onering curved_ring = FlipToDelaunay(curved, 0, curved_star);
+    auto reversed_faces = [&](const Onering& r) {
+      int reversed = 0;
+      for (int j = 0; j < r.size; ++j) {
+        if (r.open[j]) continue;
+        const Eigen::Vector3d n = curved[r.ids[j]].cross(curved[r.ids[(j + 1) % r.size]]);
+        reversed += n.z() < 0;
+      }
+      return reversed;
+    };
+    sorted_with_reversed_face += reversed_faces(curved_star) > 0;
+    EXPECT_EQ(reversed_faces(curved_ring), 0) << trial;
+  }
+  EXPECT_GT(sorted_with_reversed_face, 50);  // the case the flips are for does occur
+}
+
 TEST(OneringTest, HalfPlaneGivesOnePartialFanEndingInItsOpenSlot) {
   Points pts = {Eigen::Vector3d::Zero()};
   for (int i = 0; i <= 8; ++i) {

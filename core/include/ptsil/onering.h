@@ -77,6 +77,13 @@ Onering KeepLargestFan(const PointId* ids, const std::uint8_t* open, int m,
 Onering SortedFan(const Points& points, PointId p, const PointId* candidates, int count,
                   const Eigen::Vector3d& normal);
 
+/// `ring` after the extrinsic Delaunay flips of §4.2, which open nothing: a vertex leaves when the
+/// angles opposite its edge to p sum to more than π. The fills of passes 3 and 4 sort all their
+/// candidates into one fan, whose slivers between a near and a far point in similar directions
+/// can face away from the others: from nearly every eye such a point showed a front- and a
+/// back-facing face. Its open slot, if any, stays where it was.
+Onering FlipToDelaunay(const Points& points, PointId p, const Onering& ring);
+
 /// A right-handed orthonormal basis (e1, e2) of the plane with unit normal n (e1 × e2 = n): the
 /// angle of a direction grows counter-clockwise about n, the order rings keep. The same n always
 /// gives the same basis.
