@@ -47,17 +47,22 @@ std::set<PointId> DelaunayNeighbours(const Points& pts) {
   return result;
 }
 
+// p at the origin inside a jittered 5x5 grid in the plane z = 0: a well-spread neighbourhood.
+Points JitteredGrid(std::mt19937& rng) {
+  std::uniform_real_distribution<double> jitter(-0.35, 0.35);
+  Points pts = {Eigen::Vector3d::Zero()};
+  for (int i = -2; i <= 2; ++i)
+    for (int j = -2; j <= 2; ++j)
+      if (i != 0 || j != 0) pts.emplace_back(i + jitter(rng), j + jitter(rng), 0.0);
+  return pts;
+}
+
 TEST(OneringTest, FlipsReachTheDelaunayOneRingOnAPlane) {
   std::mt19937 rng(11);
-  std::uniform_real_distribution<double> jitter(-0.35, 0.35);
   UmbrellaOptions o;
   o.gamma = 1e6;  // no circumradius boundaries: this test is about the flips
   for (int trial = 0; trial < 100; ++trial) {
-    // p at the origin inside a jittered 5x5 grid: a well-spread planar neighbourhood.
-    Points pts = {Eigen::Vector3d::Zero()};
-    for (int i = -2; i <= 2; ++i)
-      for (int j = -2; j <= 2; ++j)
-        if (i != 0 || j != 0) pts.emplace_back(i + jitter(rng), j + jitter(rng), 0.0);
+    const Points pts = JitteredGrid(rng);
     const std::vector<PointId> cands = AllBut0(pts);
     const Onering ring = BuildOnering(pts, 0, cands.data(), static_cast<int>(cands.size()),
                                       Eigen::Vector3d::UnitZ(), 1.0, o);
@@ -79,13 +84,9 @@ TEST(OneringTest, FlipsReachTheDelaunayOneRingOnAPlane) {
 // neighbour face away from the surface in nearly every trial; the flipped fan's faces never do.
 TEST(OneringTest, FlipToDelaunayTurnsASortedStarIntoTheDelaunayOneRing) {
   std::mt19937 rng(17);
-  std::uniform_real_distribution<double> jitter(-0.35, 0.35);
   int sorted_with_reversed_face = 0;
   for (int trial = 0; trial < 100; ++trial) {
-    Points pts = {Eigen::Vector3d::Zero()};
-    for (int i = -2; i <= 2; ++i)
-      for (int j = -2; j <= 2; ++j)
-        if (i != 0 || j != 0) pts.emplace_back(i + jitter(rng), j + jitter(rng), 0.0);
+    const Points pts = JitteredGrid(rng);
     const std::vector<PointId> all = AllBut0(pts);
     const Onering star =
         SortedFan(pts, 0, all.data(), static_cast<int>(all.size()), Eigen::Vector3d::UnitZ());
