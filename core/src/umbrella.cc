@@ -378,6 +378,13 @@ class Builder {
     return true;
   }
 
+  // Whether some umbrella of l holds v.
+  static bool Holds(const LocalUmbrellas& l, PointId v) {
+    for (int a = 0; a < l.count; ++a)
+      if (l.rings[a].Find(v) >= 0) return true;
+    return false;
+  }
+
   // Whether umbrella a has the face (p, u, w), either way round.
   static bool HasFace(const Onering& a, PointId u, PointId w) {
     const int i = a.Find(u);
@@ -412,10 +419,9 @@ class Builder {
       if (!across_slot) return true;
       const TangentFrame frame(r.normal);
       const Eigen::Vector3d& P = points_[p];
-      double slot =
-          frame.Angle(points_[r.ids[0]] - P) - frame.Angle(points_[r.ids[r.size - 1]] - P);
-      if (slot <= 0) slot += 2 * kPi;
-      if (slot >= kPi) return true;
+      if (CounterClockwise(frame.Angle(points_[r.ids[r.size - 1]] - P),
+                           frame.Angle(points_[r.ids[0]] - P)) >= kPi)
+        return true;
     }
     return false;
   }
@@ -430,12 +436,28 @@ class Builder {
     LocalUmbrellas joined = l;
     joined.rings[joined.count++] = ring;
     if (HasOpenBoundary(joined)) return false;
-    for (int j = 0; j < ring.size; ++j) {
-      bool known = false;
-      for (int a = 0; a < l.count && !known; ++a) known = l.rings[a].Find(ring.ids[j]) >= 0;
-      if (!known && lender_[ring.ids[j]]) return false;
-    }
+    for (int j = 0; j < ring.size; ++j)
+      if (lender_[ring.ids[j]] && !Holds(l, ring.ids[j])) return false;
     return true;
+  }
+
+  // The closest neighbour of p, not yet `tried`, whose normal no umbrella of p (the faces'
+  // normals `actual`) covers: among the lenders and their normals, or among the points whose
+  // pass-1 ring is partial but flat and its normal. Marks every neighbour it looks at as tried.
+  int ClosestUncovered(PointId p, const Eigen::Vector3d* actual, int count, bool lenders,
+                       bool* tried) const {
+    const PointId* nbrs = knn_.Row(p);
+    const double cos_omega = std::cos(o_.omega);
+    for (int i = 0; i < k_; ++i) {
+      const PointId q = nbrs[i];
+      if (tried[i] || (lender_[q] != 0) != lenders || (!lenders && !flat_[q])) continue;
+      tried[i] = true;
+      const Eigen::Vector3d n = (lenders ? lender_normal_[q] : estimate_[q]).cast<double>();
+      bool covered = false;
+      for (int a = 0; a < count && !covered; ++a) covered = std::abs(n.dot(actual[a])) > cos_omega;
+      if (!covered) return i;
+    }
+    return -1;
   }
 
   // Pass 2, FindMultiumbrellas (Figure 5 lines 19–30, §4.4): partial umbrellas on the normals of
@@ -445,7 +467,7 @@ class Builder {
     Load(s1, p, out);
     const PointId* nbrs = knn_.Row(p);
     const Eigen::Vector3d& P = points_[p];
-    const double sin_omega = std::sin(o_.omega), cos_omega = std::cos(o_.omega);
+    const double sin_omega = std::sin(o_.omega);
     bool tried[kMaxRing] = {};
     // The normals the existing umbrellas' faces actually have (a reference normal can be tilted
     // when t_G spans two sheets).
@@ -453,37 +475,14 @@ class Builder {
     for (int a = 0; a < out.count; ++a) actual[a] = RingNormal(points_, p, out.rings[a]);
     while (out.count < kMaxUmbrellas) {
       if (out.count > 0 && !HasOpenBoundary(out)) break;
-      // The closest trustworthy neighbour whose normal no existing umbrella already covers.
-      int pick = -1;
-      for (int i = 0; i < k_ && pick < 0; ++i) {
-        if (tried[i] || !lender_[nbrs[i]]) continue;
-        const Eigen::Vector3d n = lender_normal_[nbrs[i]].cast<double>();
-        bool covered = false;
-        for (int a = 0; a < out.count && !covered; ++a)
-          covered = std::abs(n.dot(actual[a])) > cos_omega;
-        if (covered) {
-          tried[i] = true;
-          continue;
-        }
-        pick = i;
-      }
+      int pick = ClosestUncovered(p, actual, out.count, true, tried);
       // No lender offers a new plane: a trusted neighbour whose pass-1 ring, partial, lies flat
       // on one plane lends that ring's normal (kept below only if it closes p). On a face
       // narrower than about two spacings (a thin blade's side, a low step) no sample has a
       // complete umbrella, so only such partial fans know the face's plane.
       const bool from_lender = pick >= 0;
-      for (int i = 0; i < k_ && pick < 0; ++i) {
-        const PointId q = nbrs[i];
-        if (tried[i] || lender_[q] || !flat_[q]) continue;
-        const Eigen::Vector3d n = estimate_[q].cast<double>();
-        bool covered = false;
-        for (int a = 0; a < out.count && !covered; ++a)
-          covered = std::abs(n.dot(actual[a])) > cos_omega;
-        tried[i] = true;
-        if (!covered) pick = i;
-      }
+      if (!from_lender) pick = ClosestUncovered(p, actual, out.count, false, tried);
       if (pick < 0) break;
-      tried[pick] = true;
       const PointId t = nbrs[pick];
       const Eigen::Vector3d normal =
           (from_lender ? lender_normal_[t] : estimate_[t]).cast<double>();
@@ -1112,9 +1111,7 @@ class Builder {
         continue;
       }
       if (depth == kMaxBridge || std::find(b.path, b.path + depth, w) != b.path + depth) continue;
-      bool held = false;
-      for (int u = 0; u < l.count && !held; ++u) held = l.rings[u].Find(w) >= 0;
-      if (held) continue;
+      if (Holds(l, w)) continue;
       if (!b.single && !(CounterClockwise(b.last_angle, Angle(b, w)) < b.gap)) continue;
       b.path[depth] = w;
       Walk(b, p, w, turned + step, depth + 1);
