@@ -26,6 +26,11 @@ constexpr std::size_t kGrain = 512;  // points per block of work, in spatial ord
 constexpr int kRefineRounds = 1;
 constexpr double kRefineConverged = 0.99939082702;
 constexpr int kFillRounds = 2;  // rounds of pass 4 (BuildInSpatialOrder)
+// Pass 5 (InsertHiddenNeighbours): a sample sees a rim edge under an angle over π/2 when the
+// cosine is below −kGabrielSlack, so that cocircular samples (mesh vertices on a grid) are not
+// decided by rounding.
+constexpr double kGabrielSlack = 1e-9;
+constexpr PointId kNoPoint = std::numeric_limits<PointId>::max();
 
 // A point's umbrellas while a pass builds them.
 struct LocalUmbrellas {
@@ -198,6 +203,102 @@ Stage RunPass(const Points& points, const KnnGraph& knn, const Stage* previous, 
     stage.reference.insert(stage.reference.end(), block.reference.begin(), block.reference.end());
     block = Block();
   }
+  return stage;
+}
+
+// RunPass for a pass that changes few points and keeps every point's number of umbrellas:
+// `build(p, local)` returns true when it changed p's umbrellas (as `local` then holds them). Only
+// the changed points are kept aside; the result takes over `previous`'s per-point and
+// per-umbrella arrays (leaving it spent) and copies its slots in runs into the arrays of `recycled`
+// (a spent stage).
+template <typename Build>
+Stage RunSparsePass(const Points& points, Stage& previous, int threads,
+                    std::atomic<bool>& cancelled, const std::function<void(std::size_t)>& report,
+                    Stage recycled, Build&& build) {
+  const std::size_t n = points.size();
+  const std::size_t blocks = (n + kGrain - 1) / kGrain;
+  struct Block {
+    std::vector<PointId> changed;      // in id order
+    std::vector<std::uint32_t> sizes;  // per umbrella of the changed points
+    std::vector<PointId> ring;
+    std::vector<std::uint8_t> open;
+  };
+  std::vector<Block> out(blocks);
+  ParallelFor(blocks, threads, 1, [&](std::size_t b0, std::size_t b1) {
+    LocalUmbrellas local;
+    for (std::size_t b = b0; b < b1; ++b) {
+      if (cancelled.load(std::memory_order_relaxed)) return;
+      Block& block = out[b];
+      const std::size_t end = std::min(n, (b + 1) * kGrain);
+      for (std::size_t p = b * kGrain; p < end; ++p) {
+        local.count = 0;
+        if (!build(static_cast<PointId>(p), local)) continue;
+        if (local.count != previous.u.umbrella_count[p])
+          throw Error(ErrorCode::kInternal,
+                      "umbrellas: a sparse pass changed a point's umbrella count");
+        block.changed.push_back(static_cast<PointId>(p));
+        for (int a = 0; a < local.count; ++a) {
+          const Onering& r = local.rings[a];
+          block.sizes.push_back(r.size);
+          block.ring.insert(block.ring.end(), r.ids, r.ids + r.size);
+          block.open.insert(block.open.end(), r.open, r.open + r.size);
+        }
+      }
+      report(end - b * kGrain);
+    }
+  });
+  if (cancelled) throw Error(ErrorCode::kCancelled, "umbrella construction cancelled");
+
+  Stage stage = std::move(recycled);
+  Umbrellas &u = stage.u, &old = previous.u;
+  u.ring_begin.clear();
+  u.ring.clear();
+  u.open.clear();
+  std::size_t total_slots = old.ring.size();
+  for (const Block& block : out) {
+    for (std::size_t i = 0, a = 0; i < block.changed.size(); ++i) {
+      const std::uint32_t first = old.first_umbrella[block.changed[i]];
+      for (std::uint32_t c = 0; c < old.umbrella_count[block.changed[i]]; ++c, ++a) {
+        total_slots += block.sizes[a];
+        total_slots -= old.ring_begin[first + c + 1] - old.ring_begin[first + c];
+      }
+    }
+  }
+  u.ring_begin.reserve(old.ring_begin.size());
+  u.ring.reserve(total_slots);
+  u.open.reserve(total_slots);
+  u.ring_begin.push_back(0);
+  std::uint32_t next_umbrella = 0;  // the first umbrella not yet copied
+  auto copy_until = [&](std::uint32_t end_umbrella) {
+    const std::uint32_t from = old.ring_begin[next_umbrella], to = old.ring_begin[end_umbrella];
+    const std::int64_t shift = static_cast<std::int64_t>(u.ring.size()) - from;
+    for (std::uint32_t a = next_umbrella; a < end_umbrella; ++a)
+      u.ring_begin.push_back(static_cast<std::uint32_t>(old.ring_begin[a + 1] + shift));
+    u.ring.insert(u.ring.end(), old.ring.begin() + from, old.ring.begin() + to);
+    u.open.insert(u.open.end(), old.open.begin() + from, old.open.begin() + to);
+    next_umbrella = end_umbrella;
+  };
+  for (Block& block : out) {
+    std::size_t a = 0, slot = 0;
+    for (const PointId p : block.changed) {
+      copy_until(old.first_umbrella[p]);
+      for (std::uint32_t c = 0; c < old.umbrella_count[p]; ++c, ++a) {
+        u.ring.insert(u.ring.end(), block.ring.begin() + slot,
+                      block.ring.begin() + slot + block.sizes[a]);
+        u.open.insert(u.open.end(), block.open.begin() + slot,
+                      block.open.begin() + slot + block.sizes[a]);
+        slot += block.sizes[a];
+        u.ring_begin.push_back(static_cast<std::uint32_t>(u.ring.size()));
+      }
+      next_umbrella += old.umbrella_count[p];
+    }
+    block = Block();
+  }
+  copy_until(static_cast<std::uint32_t>(old.num_umbrellas()));
+  u.first_umbrella = std::move(old.first_umbrella);
+  u.umbrella_count = std::move(old.umbrella_count);
+  u.owner = std::move(old.owner);
+  stage.reference = std::move(previous.reference);
   return stage;
 }
 
@@ -755,6 +856,115 @@ class Builder {
     const bool joined = JoinAcrossCrease(p, out);
     const bool merged = MergeSplitPatch(p, out);
     return CloseCreaseGap(s, p, out) || joined || bridged || merged;
+  }
+
+  // Pass 5 (ours; reciprocity as in §4.5): the rim edge (a, b) of each face (p, a, b) is a
+  // Gabriel edge among the samples that reciprocate p. A sample q of Q_k(p) whose umbrellas hold p,
+  // that no umbrella of p holds, that lies in the face's sector about p and sees a and b under an
+  // angle over π/2, lies between a and b in p's one-ring: it is inserted there, the one seeing the
+  // rim under the widest angle first. Such samples rise steeply from p's plane beside a crease or
+  // on a coarsely sampled curved patch, so the ω filter dropped them, while their own umbrellas
+  // hold p; p's ring then skipped the faces across the crease, and p left the silhouette where
+  // the crease is the contour (cloud B of femur: SGS recall 0.561 against naive's 0.631). Without
+  // the reciprocity, samples of a close sheet qualify too (fingers, two sheets). Open slots stay
+  // open: boundaries do not change. Who holds p is read from the umbrellas as pass 4 left them.
+  bool InsertHiddenNeighbours(const Stage& s, PointId p, LocalUmbrellas& out) const {
+    auto slots = [&](PointId x) {
+      const std::uint32_t first = s.u.first_umbrella[x];
+      return std::make_pair(s.u.ring.begin() + s.u.ring_begin[first],
+                            s.u.ring.begin() + s.u.ring_begin[first + s.u.umbrella_count[x]]);
+    };
+    const auto [own_begin, own_end] = slots(p);
+    if (own_begin == own_end) return false;
+    // The rim edges' diametral balls (centre, squared radius): a sample sees a rim edge under an
+    // angle over π/2 only from inside its ball, and every ball lies within √2 times the farthest
+    // ring vertex's distance of p. These rule out nearly every sample before its umbrellas are
+    // read.
+    Eigen::Vector3d centre[kMaxUmbrellas * kMaxRing];
+    double radius2[kMaxUmbrellas * kMaxRing];
+    int balls = 0;
+    const Eigen::Vector3d& P = points_[p];
+    double reach2 = 0;
+    const std::uint32_t first = s.u.first_umbrella[p];
+    for (std::uint32_t a = first; a < first + s.u.umbrella_count[p]; ++a) {
+      const std::uint32_t b = s.u.ring_begin[a], m = s.u.ring_begin[a + 1] - b;
+      for (std::uint32_t j = 0; j < m; ++j) {
+        const Eigen::Vector3d& A = points_[s.u.ring[b + j]];
+        reach2 = std::max(reach2, 2 * (A - P).squaredNorm());
+        if (s.u.open[b + j]) continue;
+        const Eigen::Vector3d& B = points_[s.u.ring[b + (j + 1) % m]];
+        centre[balls] = 0.5 * (A + B);
+        radius2[balls++] = 0.25 * (A - B).squaredNorm();
+      }
+    }
+    auto in_a_ball = [&](const Eigen::Vector3d& q) {
+      for (int i = 0; i < balls; ++i)
+        if ((q - centre[i]).squaredNorm() < radius2[i]) return true;
+      return false;
+    };
+    // The candidates: reciprocating samples not yet in a ring. Each insertion makes new rim
+    // edges, so once one sample qualifies against the present ones, all are candidates.
+    const PointId* nbrs = knn_.Row(p);
+    const double coincident2 =
+        (points_[nbrs[k_ - 1]] - P).squaredNorm() * kCoincidentFraction * kCoincidentFraction;
+    auto candidate = [&](PointId q, double d2) {
+      if (d2 <= coincident2 || std::find(own_begin, own_end, q) != own_end) return false;
+      const auto [held_begin, held_end] = slots(q);
+      return std::find(held_begin, held_end, p) != held_end;
+    };
+    bool any = false;
+    for (int i = 0; i < k_ && !any; ++i) {
+      const double d2 = (points_[nbrs[i]] - P).squaredNorm();
+      if (d2 >= reach2) break;  // the row is sorted by distance
+      any = in_a_ball(points_[nbrs[i]]) && candidate(nbrs[i], d2);
+    }
+    if (!any) return false;
+    PointId cands[kMaxRing];
+    int num_cands = 0;
+    for (int i = 0; i < k_; ++i)
+      if (candidate(nbrs[i], (points_[nbrs[i]] - P).squaredNorm())) cands[num_cands++] = nbrs[i];
+    Load(s, p, out);
+    bool inserted = false;
+    for (int a = 0; a < out.count; ++a) {
+      Onering& ring = out.rings[a];
+      while (ring.size < kMaxRing) {
+        const TangentFrame frame(RingNormal(points_, p, ring));
+        int best_slot = -1, best_cand = -1;
+        double best_cos = -kGabrielSlack;  // cos of the angle a-q-b: below 0 means over π/2
+        for (int j = 0; j < ring.size; ++j) {
+          if (ring.open[j]) continue;
+          const Eigen::Vector3d& A = points_[ring.ids[j]];
+          const Eigen::Vector3d& B = points_[ring.ids[(j + 1) % ring.size]];
+          const double from = frame.Angle(A - P);
+          double span = frame.Angle(B - P) - from;
+          if (span <= 0) span += 2 * kPi;
+          for (int c = 0; c < num_cands; ++c) {
+            if (cands[c] == kNoPoint) continue;
+            const Eigen::Vector3d& Q = points_[cands[c]];
+            const Eigen::Vector3d qa = A - Q, qb = B - Q;
+            const double cos_aqb = qa.dot(qb) / std::sqrt(qa.squaredNorm() * qb.squaredNorm());
+            if (!(cos_aqb < best_cos)) continue;
+            double at = frame.Angle(Q - P) - from;
+            if (at <= 0) at += 2 * kPi;
+            if (!(at < span)) continue;
+            best_cos = cos_aqb;
+            best_slot = j;
+            best_cand = c;
+          }
+        }
+        if (best_slot < 0) break;
+        for (int j = ring.size; j > best_slot + 1; --j) {
+          ring.ids[j] = ring.ids[j - 1];
+          ring.open[j] = ring.open[j - 1];
+        }
+        ring.ids[best_slot + 1] = cands[best_cand];
+        ring.open[best_slot + 1] = 0;
+        ++ring.size;
+        cands[best_cand] = kNoPoint;
+        inserted = true;
+      }
+    }
+    return inserted;
   }
 
   // Two partial umbrellas of p whose planes lie within 2ω of each other and that share at most
@@ -1345,12 +1555,12 @@ void MarkVoronoiBoundary(const Points& points, const KnnGraph& knn, const Stage&
 Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                               const UmbrellaOptions& options, const ProgressFn& progress) {
   const std::size_t n = points.size();
-  // Progress over the passes (1, 1b, 2, 3 and the rounds of 4), serialised; a false return
+  // Progress over the passes (1, 1b, 2, 3, the rounds of 4 and 5), serialised; a false return
   // cancels at the next block.
   std::atomic<bool> cancelled{false};
   std::mutex progress_mutex;
   std::size_t done = 0;
-  const double total = (4.0 + kFillRounds) * std::max<std::size_t>(n, 1);
+  const double total = (5.0 + kFillRounds) * std::max<std::size_t>(n, 1);
   auto report = [&](std::size_t count) {
     if (!progress) return;
     std::lock_guard<std::mutex> lock(progress_mutex);
@@ -1404,6 +1614,17 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                            builder.changed_[p] = 1;
                            return true;
                          });
+    spare = std::move(s3);
+    s3 = std::move(next);
+  }
+  // Pass 5 changes a few points in a thousand (uniform torus, n = 10^6: 632 slots inserted).
+  {
+    Stage next = RunSparsePass(points, s3, options.threads, cancelled, report, std::move(spare),
+                               [&](PointId p, LocalUmbrellas& l) {
+                                 if (!builder.InsertHiddenNeighbours(s3, p, l)) return false;
+                                 builder.changed_[p] = 1;
+                                 return true;
+                               });
     spare = std::move(s3);
     s3 = std::move(next);
   }

@@ -13,6 +13,7 @@
 
 #include "ptsil/error.h"
 #include "ptsil/knn.h"
+#include "ptsil/onering.h"
 #include "ptsil/sgs.h"
 #include "ptsil/synthetic.h"
 
@@ -413,6 +414,75 @@ TEST(UmbrellaTest, NoPointHasTwoUmbrellasOnTheSameVertices) {
         }
       }
       EXPECT_EQ(twice, 0u) << shape << ", seed " << seed;
+    }
+  }
+}
+
+// Faces (p, a, b) of the umbrellas whose rim edge a–b a sample q of Q_k(p) sees under an angle
+// over π/2, where q's umbrellas hold p, no umbrella of p holds q, and q lies in the face's sector
+// about the umbrella's angle-weighted normal: brute force over every face, neighbour and umbrella.
+std::size_t FacesHidingAReciprocalSample(const Points& pts, const KnnGraph& knn,
+                                         const Umbrellas& u) {
+  std::vector<std::vector<PointId>> holders(pts.size()), rings(pts.size());
+  for (std::size_t a = 0; a < u.num_umbrellas(); ++a) {
+    for (std::uint32_t j = u.ring_begin[a]; j < u.ring_begin[a + 1]; ++j) {
+      holders[u.ring[j]].push_back(u.owner[a]);
+      rings[u.owner[a]].push_back(u.ring[j]);
+    }
+  }
+  auto has = [](const std::vector<PointId>& v, PointId x) {
+    return std::find(v.begin(), v.end(), x) != v.end();
+  };
+  std::size_t faces = 0;
+  for (PointId p = 0; p < pts.size(); ++p) {
+    for (std::size_t a = u.first_umbrella[p]; a < u.first_umbrella[p] + u.umbrella_count[p]; ++a) {
+      const std::uint32_t b = u.ring_begin[a], m = u.ring_begin[a + 1] - b;
+      auto vertex = [&](std::uint32_t j) { return pts[u.ring[b + j % m]] - pts[p]; };
+      Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+      for (std::uint32_t j = 0; j < m; ++j) {
+        if (u.open[b + j]) continue;
+        const Eigen::Vector3d c = vertex(j).cross(vertex(j + 1));
+        normal += std::atan2(c.norm(), vertex(j).dot(vertex(j + 1))) * c.normalized();
+      }
+      if (normal.isZero()) continue;
+      const TangentFrame frame(normal.normalized());
+      for (std::uint32_t j = 0; j < m; ++j) {
+        if (u.open[b + j]) continue;
+        const double from = frame.Angle(vertex(j));
+        double span = frame.Angle(vertex(j + 1)) - from;
+        if (span <= 0) span += 2 * kPi;
+        for (int i = 0; i < knn.k; ++i) {
+          const PointId q = knn.Row(p)[i];
+          const Eigen::Vector3d d = pts[q] - pts[p];
+          if (d.isZero() || has(rings[p], q) || !has(holders[p], q)) continue;
+          const Eigen::Vector3d qa = vertex(j) - d, qb = vertex(j + 1) - d;
+          if (!(qa.dot(qb) < -1e-9 * qa.norm() * qb.norm())) continue;
+          double at = frame.Angle(d) - from;
+          if (at <= 0) at += 2 * kPi;
+          if (at < span) {
+            ++faces;
+            break;
+          }
+        }
+      }
+    }
+  }
+  return faces;
+}
+
+TEST(UmbrellaTest, NoFaceRimHidesASampleThatHoldsThePoint) {
+  // Without pass 5: 116, 4 and 35 such faces on the cube, 134, 12 and 53 on the CSG solid.
+  for (const char* shape : {"cube", "csg"}) {
+    for (Sampling sampling : {Sampling::kUniform, Sampling::kBlueNoise, Sampling::kAnisotropic}) {
+      SyntheticOptions o;
+      o.n = 4000;
+      o.sampling = sampling;
+      o.seed = 2;
+      const SyntheticCloud c = MakeShape(shape, o);
+      const KnnGraph knn = ComputeKnn(c.points, KnnOptions{});
+      const Umbrellas u = BuildUmbrellas(c.points, knn, UmbrellaOptions{});
+      EXPECT_EQ(FacesHidingAReciprocalSample(c.points, knn, u), 0u)
+          << shape << ", sampling " << static_cast<int>(sampling);
     }
   }
 }

@@ -110,8 +110,10 @@ UmbrellaStats ComputeStats(const Umbrellas& umbrellas);
 /// BuildOnering's `estimates`), multi-umbrellas from trusted neighbours' normals (§4.4), and
 /// boundary consistency through reciprocal edges (§4.5), then single partial umbrellas filled from
 /// the points that hold p where the fan closes, open ends bridged with the faces those points
-/// hold, and umbrellas open across a crease closed or joined there (pass 4, umbrella.cc); normals
-/// are then refined by JetNormals. `knn` must have k ≥
+/// hold, and umbrellas open across a crease closed or joined there (pass 4, umbrella.cc); then
+/// the samples that hold p but that p's ring skips, seen from a face's rim edge under an angle over
+/// π/2, are inserted there (pass 5, umbrella.cc); normals are then refined by JetNormals.
+/// `knn` must have k ≥
 /// options.k (only the first options.k neighbours are used). Results are identical for any
 /// thread count.
 Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const UmbrellaOptions& options,
