@@ -31,6 +31,7 @@ constexpr int kFillRounds = 2;  // rounds of pass 4 (BuildInSpatialOrder)
 // decided by rounding.
 constexpr double kGabrielSlack = 1e-9;
 constexpr PointId kNoPoint = std::numeric_limits<PointId>::max();
+constexpr std::size_t kSlotSlack = 32;  // RunPass reserves 1/kSlotSlack more slots than it writes
 
 // A point's umbrellas while a pass builds them.
 struct LocalUmbrellas {
@@ -185,8 +186,10 @@ Stage RunPass(const Points& points, const KnnGraph& knn, const Stage* previous, 
   u.umbrella_count.assign(n, 0);
   u.owner.reserve(total_umbrellas);
   u.ring_begin.reserve(total_umbrellas + 1);
-  u.ring.reserve(total_slots);
-  u.open.reserve(total_slots);
+  // Slack for pass 5, which adds slots to these arrays in place (RunSparsePass): reserved pages
+  // cost nothing until touched, a reallocation costs first touches.
+  u.ring.reserve(total_slots + total_slots / kSlotSlack);
+  u.open.reserve(total_slots + total_slots / kSlotSlack);
   stage.reference.reserve(total_umbrellas);
   u.ring_begin.push_back(0);
   for (Block& block : out) {
@@ -206,15 +209,14 @@ Stage RunPass(const Points& points, const KnnGraph& knn, const Stage* previous, 
   return stage;
 }
 
-// RunPass for a pass that changes few points and keeps every point's number of umbrellas:
-// `build(p, local)` returns true when it changed p's umbrellas (as `local` then holds them). Only
-// the changed points are kept aside; the result takes over `previous`'s per-point and
-// per-umbrella arrays (leaving it spent) and copies its slots in runs into the arrays of `recycled`
-// (a spent stage).
+// RunPass for a pass that changes few points, keeps every point's number of umbrellas and never
+// shrinks a ring: `build(p, local)` returns true when it changed p's umbrellas (as `local` then
+// holds them). Only the changed points are kept aside; then `stage` is updated in place, its
+// slots moved towards the end from the last changed umbrella down (RunPass leaves slack in the
+// arrays, so that this touches no fresh memory).
 template <typename Build>
-Stage RunSparsePass(const Points& points, Stage& previous, int threads,
-                    std::atomic<bool>& cancelled, const std::function<void(std::size_t)>& report,
-                    Stage recycled, Build&& build) {
+void RunSparsePass(const Points& points, Stage& stage, int threads, std::atomic<bool>& cancelled,
+                   const std::function<void(std::size_t)>& report, Build&& build) {
   const std::size_t n = points.size();
   const std::size_t blocks = (n + kGrain - 1) / kGrain;
   struct Block {
@@ -223,6 +225,7 @@ Stage RunSparsePass(const Points& points, Stage& previous, int threads,
     std::vector<PointId> ring;
     std::vector<std::uint8_t> open;
   };
+  Umbrellas& u = stage.u;
   std::vector<Block> out(blocks);
   ParallelFor(blocks, threads, 1, [&](std::size_t b0, std::size_t b1) {
     LocalUmbrellas local;
@@ -233,9 +236,14 @@ Stage RunSparsePass(const Points& points, Stage& previous, int threads,
       for (std::size_t p = b * kGrain; p < end; ++p) {
         local.count = 0;
         if (!build(static_cast<PointId>(p), local)) continue;
-        if (local.count != previous.u.umbrella_count[p])
+        const std::uint32_t first = u.first_umbrella[p];
+        bool grows = local.count == u.umbrella_count[p];
+        for (int a = 0; a < local.count && grows; ++a)
+          grows = local.rings[a].size >=
+                  static_cast<int>(u.ring_begin[first + a + 1] - u.ring_begin[first + a]);
+        if (!grows)
           throw Error(ErrorCode::kInternal,
-                      "umbrellas: a sparse pass changed a point's umbrella count");
+                      "umbrellas: a sparse pass changed a point's umbrella count or shrank a ring");
         block.changed.push_back(static_cast<PointId>(p));
         for (int a = 0; a < local.count; ++a) {
           const Onering& r = local.rings[a];
@@ -249,57 +257,60 @@ Stage RunSparsePass(const Points& points, Stage& previous, int threads,
   });
   if (cancelled) throw Error(ErrorCode::kCancelled, "umbrella construction cancelled");
 
-  Stage stage = std::move(recycled);
-  Umbrellas &u = stage.u, &old = previous.u;
-  u.ring_begin.clear();
-  u.ring.clear();
-  u.open.clear();
-  std::size_t total_slots = old.ring.size();
+  // Slots added in all: the shift of the last umbrella's slots.
+  std::size_t shift = 0;
   for (const Block& block : out) {
-    for (std::size_t i = 0, a = 0; i < block.changed.size(); ++i) {
-      const std::uint32_t first = old.first_umbrella[block.changed[i]];
-      for (std::uint32_t c = 0; c < old.umbrella_count[block.changed[i]]; ++c, ++a) {
-        total_slots += block.sizes[a];
-        total_slots -= old.ring_begin[first + c + 1] - old.ring_begin[first + c];
-      }
+    std::size_t a = 0;
+    for (const PointId p : block.changed) {
+      const std::uint32_t first = u.first_umbrella[p];
+      for (std::uint32_t c = 0; c < u.umbrella_count[p]; ++c, ++a)
+        shift += block.sizes[a] - (u.ring_begin[first + c + 1] - u.ring_begin[first + c]);
     }
   }
-  u.ring_begin.reserve(old.ring_begin.size());
-  u.ring.reserve(total_slots);
-  u.open.reserve(total_slots);
-  u.ring_begin.push_back(0);
-  std::uint32_t next_umbrella = 0;  // the first umbrella not yet copied
-  auto copy_until = [&](std::uint32_t end_umbrella) {
-    const std::uint32_t from = old.ring_begin[next_umbrella], to = old.ring_begin[end_umbrella];
-    const std::int64_t shift = static_cast<std::int64_t>(u.ring.size()) - from;
-    for (std::uint32_t a = next_umbrella; a < end_umbrella; ++a)
-      u.ring_begin.push_back(static_cast<std::uint32_t>(old.ring_begin[a + 1] + shift));
-    u.ring.insert(u.ring.end(), old.ring.begin() + from, old.ring.begin() + to);
-    u.open.insert(u.open.end(), old.open.begin() + from, old.open.begin() + to);
-    next_umbrella = end_umbrella;
+  const std::size_t old_slots = u.ring.size();
+  u.ring.resize(old_slots + shift);
+  u.open.resize(old_slots + shift);
+  // From the last umbrella down: a run of unchanged umbrellas moves by the slots added before it;
+  // a changed umbrella is written from its block.
+  std::uint32_t run_end =
+      static_cast<std::uint32_t>(u.num_umbrellas());  // umbrellas not yet placed
+  std::size_t run_end_slot = old_slots;               // old slot index where that run ends
+  auto move_run = [&](std::uint32_t run_begin) {
+    if (shift == 0) return;  // the run stays where it is
+    const std::size_t from = u.ring_begin[run_begin];
+    std::copy_backward(u.ring.begin() + from, u.ring.begin() + run_end_slot,
+                       u.ring.begin() + run_end_slot + shift);
+    std::copy_backward(u.open.begin() + from, u.open.begin() + run_end_slot,
+                       u.open.begin() + run_end_slot + shift);
+    for (std::uint32_t a = run_begin + 1; a <= run_end; ++a)
+      u.ring_begin[a] = static_cast<std::uint32_t>(u.ring_begin[a] + shift);
   };
-  for (Block& block : out) {
-    std::size_t a = 0, slot = 0;
-    for (const PointId p : block.changed) {
-      copy_until(old.first_umbrella[p]);
-      for (std::uint32_t c = 0; c < old.umbrella_count[p]; ++c, ++a) {
-        u.ring.insert(u.ring.end(), block.ring.begin() + slot,
-                      block.ring.begin() + slot + block.sizes[a]);
-        u.open.insert(u.open.end(), block.open.begin() + slot,
-                      block.open.begin() + slot + block.sizes[a]);
-        slot += block.sizes[a];
-        u.ring_begin.push_back(static_cast<std::uint32_t>(u.ring.size()));
+  for (std::size_t b = out.size(); b-- > 0;) {
+    Block& block = out[b];
+    std::size_t a = block.sizes.size(), slot = block.ring.size();
+    for (std::size_t i = block.changed.size(); i-- > 0;) {
+      const PointId p = block.changed[i];
+      const std::uint32_t first = u.first_umbrella[p], count = u.umbrella_count[p];
+      move_run(first + count);
+      for (std::uint32_t c = count; c-- > 0;) {
+        --a;
+        const std::uint32_t old_begin = u.ring_begin[first + c];
+        const std::uint32_t old_size = u.ring_begin[first + c + 1] - old_begin;
+        slot -= block.sizes[a];
+        shift -= block.sizes[a] - old_size;
+        const std::size_t to = old_begin + shift;
+        std::copy(block.ring.begin() + slot, block.ring.begin() + slot + block.sizes[a],
+                  u.ring.begin() + to);
+        std::copy(block.open.begin() + slot, block.open.begin() + slot + block.sizes[a],
+                  u.open.begin() + to);
+        u.ring_begin[first + c + 1] = static_cast<std::uint32_t>(to + block.sizes[a]);
       }
-      next_umbrella += old.umbrella_count[p];
+      run_end = first;
+      run_end_slot = u.ring_begin[first];
     }
     block = Block();
   }
-  copy_until(static_cast<std::uint32_t>(old.num_umbrellas()));
-  u.first_umbrella = std::move(old.first_umbrella);
-  u.umbrella_count = std::move(old.umbrella_count);
-  u.owner = std::move(old.owner);
-  stage.reference = std::move(previous.reference);
-  return stage;
+  move_run(0);
 }
 
 // Copies point p's umbrellas from a stage into a LocalUmbrellas.
@@ -1618,16 +1629,11 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
     s3 = std::move(next);
   }
   // Pass 5 changes a few points in a thousand (uniform torus, n = 10^6: 632 slots inserted).
-  {
-    Stage next = RunSparsePass(points, s3, options.threads, cancelled, report, std::move(spare),
-                               [&](PointId p, LocalUmbrellas& l) {
-                                 if (!builder.InsertHiddenNeighbours(s3, p, l)) return false;
-                                 builder.changed_[p] = 1;
-                                 return true;
-                               });
-    spare = std::move(s3);
-    s3 = std::move(next);
-  }
+  RunSparsePass(points, s3, options.threads, cancelled, report, [&](PointId p, LocalUmbrellas& l) {
+    if (!builder.InsertHiddenNeighbours(s3, p, l)) return false;
+    builder.changed_[p] = 1;
+    return true;
+  });
   spare = Stage();
 
   std::vector<std::uint8_t> flags(n, 0);
