@@ -442,7 +442,8 @@ std::size_t FacesHidingAReciprocalSample(const Points& pts, const KnnGraph& knn,
       for (std::uint32_t j = 0; j < m; ++j) {
         if (u.open[b + j]) continue;
         const Eigen::Vector3d c = vertex(j).cross(vertex(j + 1));
-        normal += std::atan2(c.norm(), vertex(j).dot(vertex(j + 1))) * c.normalized();
+        if (c.norm() > 0)
+          normal += std::atan2(c.norm(), vertex(j).dot(vertex(j + 1))) * c.normalized();
       }
       if (normal.isZero()) continue;
       const TangentFrame frame(normal.normalized());
