@@ -885,7 +885,8 @@ class Builder {
       return std::make_pair(s.u.ring.begin() + s.u.ring_begin[first],
                             s.u.ring.begin() + s.u.ring_begin[first + s.u.umbrella_count[x]]);
     };
-    const auto [own_begin, own_end] = slots(p);
+    // Plain variables: lambdas cannot capture structured bindings in C++17.
+    const auto own_begin = slots(p).first, own_end = slots(p).second;
     if (own_begin == own_end) return false;
     // The rim edges' diametral balls (centre, squared radius): a sample sees a rim edge under an
     // angle over π/2 only from inside its ball, and every ball lies within √2 times the farthest
