@@ -224,6 +224,7 @@ void RunSparsePass(const Points& points, Stage& stage, int threads, std::atomic<
     std::vector<std::uint32_t> sizes;  // per umbrella of the changed points
     std::vector<PointId> ring;
     std::vector<std::uint8_t> open;
+    std::size_t added = 0;  // slots the changed points gained
   };
   Umbrellas& u = stage.u;
   std::vector<Block> out(blocks);
@@ -238,9 +239,11 @@ void RunSparsePass(const Points& points, Stage& stage, int threads, std::atomic<
         if (!build(static_cast<PointId>(p), local)) continue;
         const std::uint32_t first = u.first_umbrella[p];
         bool grows = local.count == u.umbrella_count[p];
-        for (int a = 0; a < local.count && grows; ++a)
-          grows = local.rings[a].size >=
-                  static_cast<int>(u.ring_begin[first + a + 1] - u.ring_begin[first + a]);
+        for (int a = 0; a < local.count && grows; ++a) {
+          const std::uint32_t old_size = u.ring_begin[first + a + 1] - u.ring_begin[first + a];
+          grows = local.rings[a].size >= static_cast<int>(old_size);
+          if (grows) block.added += local.rings[a].size - old_size;
+        }
         if (!grows)
           throw Error(ErrorCode::kInternal,
                       "umbrellas: a sparse pass changed a point's umbrella count or shrank a ring");
@@ -259,14 +262,7 @@ void RunSparsePass(const Points& points, Stage& stage, int threads, std::atomic<
 
   // Slots added in all: the shift of the last umbrella's slots.
   std::size_t shift = 0;
-  for (const Block& block : out) {
-    std::size_t a = 0;
-    for (const PointId p : block.changed) {
-      const std::uint32_t first = u.first_umbrella[p];
-      for (std::uint32_t c = 0; c < u.umbrella_count[p]; ++c, ++a)
-        shift += block.sizes[a] - (u.ring_begin[first + c + 1] - u.ring_begin[first + c]);
-    }
-  }
+  for (const Block& block : out) shift += block.added;
   const std::size_t old_slots = u.ring.size();
   u.ring.resize(old_slots + shift);
   u.open.resize(old_slots + shift);
@@ -886,7 +882,8 @@ class Builder {
                             s.u.ring.begin() + s.u.ring_begin[first + s.u.umbrella_count[x]]);
     };
     // Plain variables: lambdas cannot capture structured bindings in C++17.
-    const auto own_begin = slots(p).first, own_end = slots(p).second;
+    const auto own = slots(p);
+    const auto own_begin = own.first, own_end = own.second;
     if (own_begin == own_end) return false;
     // The rim edges' diametral balls (centre, squared radius): a sample sees a rim edge under an
     // angle over π/2 only from inside its ball, and every ball lies within √2 times the farthest
@@ -948,17 +945,14 @@ class Builder {
           const Eigen::Vector3d& A = points_[ring.ids[j]];
           const Eigen::Vector3d& B = points_[ring.ids[(j + 1) % ring.size]];
           const double from = frame.Angle(A - P);
-          double span = frame.Angle(B - P) - from;
-          if (span <= 0) span += 2 * kPi;
+          const double span = CounterClockwise(from, frame.Angle(B - P));
           for (int c = 0; c < num_cands; ++c) {
             if (cands[c] == kNoPoint) continue;
             const Eigen::Vector3d& Q = points_[cands[c]];
             const Eigen::Vector3d qa = A - Q, qb = B - Q;
             const double cos_aqb = qa.dot(qb) / std::sqrt(qa.squaredNorm() * qb.squaredNorm());
             if (!(cos_aqb < best_cos)) continue;
-            double at = frame.Angle(Q - P) - from;
-            if (at <= 0) at += 2 * kPi;
-            if (!(at < span)) continue;
+            if (!(CounterClockwise(from, frame.Angle(Q - P)) < span)) continue;
             best_cos = cos_aqb;
             best_slot = j;
             best_cand = c;
