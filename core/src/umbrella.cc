@@ -31,6 +31,7 @@ constexpr int kFillRounds = 2;  // rounds of pass 4 (BuildInSpatialOrder)
 // decided by rounding.
 constexpr double kGabrielSlack = 1e-9;
 constexpr PointId kNoPoint = std::numeric_limits<PointId>::max();
+constexpr int kFinRounds = 3;           // rounds of passes 6 and 5 on a point (BuildInSpatialOrder)
 constexpr std::size_t kSlotSlack = 32;  // RunPass reserves 1/kSlotSlack more slots than it writes
 
 // A point's umbrellas while a pass builds them.
@@ -90,6 +91,16 @@ bool IsFlatFan(const Points& points, PointId p, const Onering& ring, const Eigen
     if (std::abs(c.dot(normal)) <= cos_omega * c.norm()) return false;
   }
   return true;
+}
+
+// Whether the face (p, p + a, p + b) is a fin (pass 6): narrower than ω at p, and standing on the
+// plane of the unit `normal` at more than π/2 − ω (|cos| of its tilt below sin ω).
+bool IsFin(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& normal,
+           double cos_omega, double sin_omega) {
+  const Eigen::Vector3d f = a.cross(b);
+  const double len = f.norm();
+  return len > 0 && std::abs(f.dot(normal)) < sin_omega * len &&
+         a.dot(b) > cos_omega * std::sqrt(a.squaredNorm() * b.squaredNorm());
 }
 
 // Boundary vertices of a partial ring: its first and last vertex (the open slot is last).
@@ -209,11 +220,13 @@ Stage RunPass(const Points& points, const KnnGraph& knn, const Stage* previous, 
   return stage;
 }
 
-// RunPass for a pass that changes few points, keeps every point's number of umbrellas and never
-// shrinks a ring: `build(p, local)` returns true when it changed p's umbrellas (as `local` then
-// holds them). Only the changed points are kept aside; then `stage` is updated in place, its
-// slots moved towards the end from the last changed umbrella down (RunPass leaves slack in the
-// arrays, so that this touches no fresh memory).
+// RunPass for a pass that changes few points and keeps every point's number of umbrellas:
+// `build(p, local)` returns true when it changed p's umbrellas (as `local` then holds them). Only
+// the changed points are kept aside; then `stage` is updated in place: the unchanged runs of
+// umbrellas between changed ones move by the slots gained or lost before them, those moving
+// towards the start first and in order, then those moving towards the end from the last down, so
+// that no run is overwritten before it has moved (RunPass leaves slack in the arrays for growth,
+// so that this touches no fresh memory).
 template <typename Build>
 void RunSparsePass(const Points& points, Stage& stage, int threads, std::atomic<bool>& cancelled,
                    const std::function<void(std::size_t)>& report, Build&& build) {
@@ -224,7 +237,6 @@ void RunSparsePass(const Points& points, Stage& stage, int threads, std::atomic<
     std::vector<std::uint32_t> sizes;  // per umbrella of the changed points
     std::vector<PointId> ring;
     std::vector<std::uint8_t> open;
-    std::size_t added = 0;  // slots the changed points gained
   };
   Umbrellas& u = stage.u;
   std::vector<Block> out(blocks);
@@ -237,16 +249,9 @@ void RunSparsePass(const Points& points, Stage& stage, int threads, std::atomic<
       for (std::size_t p = b * kGrain; p < end; ++p) {
         local.count = 0;
         if (!build(static_cast<PointId>(p), local)) continue;
-        const std::uint32_t first = u.first_umbrella[p];
-        bool grows = local.count == u.umbrella_count[p];
-        for (int a = 0; a < local.count && grows; ++a) {
-          const std::uint32_t old_size = u.ring_begin[first + a + 1] - u.ring_begin[first + a];
-          grows = local.rings[a].size >= static_cast<int>(old_size);
-          if (grows) block.added += local.rings[a].size - old_size;
-        }
-        if (!grows)
+        if (local.count != static_cast<int>(u.umbrella_count[p]))
           throw Error(ErrorCode::kInternal,
-                      "umbrellas: a sparse pass changed a point's umbrella count or shrank a ring");
+                      "umbrellas: a sparse pass changed a point's number of umbrellas");
         block.changed.push_back(static_cast<PointId>(p));
         for (int a = 0; a < local.count; ++a) {
           const Onering& r = local.rings[a];
@@ -260,53 +265,71 @@ void RunSparsePass(const Points& points, Stage& stage, int threads, std::atomic<
   });
   if (cancelled) throw Error(ErrorCode::kCancelled, "umbrella construction cancelled");
 
-  // Slots added in all: the shift of the last umbrella's slots.
-  std::size_t shift = 0;
-  for (const Block& block : out) shift += block.added;
-  const std::size_t old_slots = u.ring.size();
-  u.ring.resize(old_slots + shift);
-  u.open.resize(old_slots + shift);
-  // From the last umbrella down: a run of unchanged umbrellas moves by the slots added before it;
-  // a changed umbrella is written from its block.
-  std::uint32_t run_end =
-      static_cast<std::uint32_t>(u.num_umbrellas());  // umbrellas not yet placed
-  std::size_t run_end_slot = old_slots;               // old slot index where that run ends
-  auto move_run = [&](std::uint32_t run_begin) {
-    if (shift == 0) return;  // the run stays where it is
-    const std::size_t from = u.ring_begin[run_begin];
-    std::copy_backward(u.ring.begin() + from, u.ring.begin() + run_end_slot,
-                       u.ring.begin() + run_end_slot + shift);
-    std::copy_backward(u.open.begin() + from, u.open.begin() + run_end_slot,
-                       u.open.begin() + run_end_slot + shift);
-    for (std::uint32_t a = run_begin + 1; a <= run_end; ++a)
-      u.ring_begin[a] = static_cast<std::uint32_t>(u.ring_begin[a] + shift);
+  // The changed umbrellas in order, and shift[i]: the slots gained before the run of unchanged
+  // umbrellas that ends at change i (run i; the last run ends with the last umbrella).
+  struct Change {
+    std::uint32_t umbrella, size;
+    const Block* block;
+    std::size_t slot;  // in the block's arrays
   };
-  for (std::size_t b = out.size(); b-- > 0;) {
-    Block& block = out[b];
-    std::size_t a = block.sizes.size(), slot = block.ring.size();
-    for (std::size_t i = block.changed.size(); i-- > 0;) {
-      const PointId p = block.changed[i];
-      const std::uint32_t first = u.first_umbrella[p], count = u.umbrella_count[p];
-      move_run(first + count);
-      for (std::uint32_t c = count; c-- > 0;) {
-        --a;
-        const std::uint32_t old_begin = u.ring_begin[first + c];
-        const std::uint32_t old_size = u.ring_begin[first + c + 1] - old_begin;
-        slot -= block.sizes[a];
-        shift -= block.sizes[a] - old_size;
-        const std::size_t to = old_begin + shift;
-        std::copy(block.ring.begin() + slot, block.ring.begin() + slot + block.sizes[a],
-                  u.ring.begin() + to);
-        std::copy(block.open.begin() + slot, block.open.begin() + slot + block.sizes[a],
-                  u.open.begin() + to);
-        u.ring_begin[first + c + 1] = static_cast<std::uint32_t>(to + block.sizes[a]);
+  std::vector<Change> changes;
+  for (const Block& block : out) {
+    std::size_t a = 0, slot = 0;
+    for (const PointId p : block.changed) {
+      for (std::uint32_t c = 0; c < u.umbrella_count[p]; ++c, ++a) {
+        changes.push_back({u.first_umbrella[p] + c, block.sizes[a], &block, slot});
+        slot += block.sizes[a];
       }
-      run_end = first;
-      run_end_slot = u.ring_begin[first];
     }
-    block = Block();
   }
-  move_run(0);
+  if (changes.empty()) return;
+  std::vector<std::ptrdiff_t> shift(changes.size() + 1, 0);
+  for (std::size_t i = 0; i < changes.size(); ++i) {
+    const std::uint32_t a = changes[i].umbrella;
+    shift[i + 1] = shift[i] + static_cast<std::ptrdiff_t>(changes[i].size) -
+                   static_cast<std::ptrdiff_t>(u.ring_begin[a + 1] - u.ring_begin[a]);
+  }
+  const std::uint32_t num_umbrellas = static_cast<std::uint32_t>(u.num_umbrellas());
+  auto run_slots = [&](std::size_t i) {  // old slot range of run i
+    const std::uint32_t begin = i == 0 ? 0 : changes[i - 1].umbrella + 1;
+    const std::uint32_t end = i < changes.size() ? changes[i].umbrella : num_umbrellas;
+    return std::make_pair(std::size_t{u.ring_begin[begin]},
+                          std::size_t{u.ring_begin[std::max(begin, end)]});
+  };
+  const std::size_t old_slots = u.ring.size();
+  const std::size_t new_slots = old_slots + shift.back();
+  if (new_slots > old_slots) {
+    u.ring.resize(new_slots);
+    u.open.resize(new_slots);
+  }
+  for (std::size_t i = 0; i <= changes.size(); ++i) {
+    if (shift[i] >= 0) continue;
+    const auto [from, to] = run_slots(i);
+    std::copy(u.ring.begin() + from, u.ring.begin() + to, u.ring.begin() + (from + shift[i]));
+    std::copy(u.open.begin() + from, u.open.begin() + to, u.open.begin() + (from + shift[i]));
+  }
+  for (std::size_t i = changes.size() + 1; i-- > 0;) {
+    if (shift[i] <= 0) continue;
+    const auto [from, to] = run_slots(i);
+    std::copy_backward(u.ring.begin() + from, u.ring.begin() + to,
+                       u.ring.begin() + (to + shift[i]));
+    std::copy_backward(u.open.begin() + from, u.open.begin() + to,
+                       u.open.begin() + (to + shift[i]));
+  }
+  for (std::size_t i = 0; i < changes.size(); ++i) {
+    const Change& c = changes[i];
+    const std::size_t to = u.ring_begin[c.umbrella] + shift[i];
+    std::copy_n(c.block->ring.begin() + c.slot, c.size, u.ring.begin() + to);
+    std::copy_n(c.block->open.begin() + c.slot, c.size, u.open.begin() + to);
+  }
+  // ring_begin[a] moves by the slots gained before umbrella a.
+  std::size_t next = 0;
+  for (std::uint32_t a = 1; a <= num_umbrellas; ++a) {
+    while (next < changes.size() && changes[next].umbrella < a) ++next;
+    u.ring_begin[a] = static_cast<std::uint32_t>(u.ring_begin[a] + shift[next]);
+  }
+  u.ring.resize(new_slots);
+  u.open.resize(new_slots);
 }
 
 // Copies point p's umbrellas from a stage into a LocalUmbrellas.
@@ -874,17 +897,21 @@ class Builder {
   // hold p; p's ring then skipped the faces across the crease, and p left the silhouette where
   // the crease is the contour (cloud B of femur: SGS recall 0.561 against naive's 0.631). Without
   // the reciprocity, samples of a close sheet qualify too (fingers, two sheets). Open slots stay
-  // open: boundaries do not change. Who holds p is read from the umbrellas as pass 4 left them.
+  // open: boundaries do not change. Who holds p is read from the umbrellas as pass 4 left them. A
+  // sample whose insertion would make a fin (pass 6) stays out.
+  // `out` holds p's umbrellas; who holds p is read from `s`.
   bool InsertHiddenNeighbours(const Stage& s, PointId p, LocalUmbrellas& out) const {
-    auto slots = [&](PointId x) {
-      const std::uint32_t first = s.u.first_umbrella[x];
-      return std::make_pair(s.u.ring.begin() + s.u.ring_begin[first],
-                            s.u.ring.begin() + s.u.ring_begin[first + s.u.umbrella_count[x]]);
+    auto held = [&](PointId q) {  // whether q's umbrellas in `s` hold p
+      const std::uint32_t first = s.u.first_umbrella[q];
+      const auto begin = s.u.ring.begin() + s.u.ring_begin[first];
+      const auto end = s.u.ring.begin() + s.u.ring_begin[first + s.u.umbrella_count[q]];
+      return std::find(begin, end, p) != end;
     };
-    // Plain variables: lambdas cannot capture structured bindings in C++17.
-    const auto own = slots(p);
-    const auto own_begin = own.first, own_end = own.second;
-    if (own_begin == own_end) return false;
+    auto own = [&](PointId q) {
+      for (int a = 0; a < out.count; ++a)
+        if (out.rings[a].Find(q) >= 0) return true;
+      return false;
+    };
     // The rim edges' diametral balls (centre, squared radius): a sample sees a rim edge under an
     // angle over π/2 only from inside its ball, and every ball lies within √2 times the farthest
     // ring vertex's distance of p. These rule out nearly every sample before its umbrellas are
@@ -894,18 +921,18 @@ class Builder {
     int balls = 0;
     const Eigen::Vector3d& P = points_[p];
     double reach2 = 0;
-    const std::uint32_t first = s.u.first_umbrella[p];
-    for (std::uint32_t a = first; a < first + s.u.umbrella_count[p]; ++a) {
-      const std::uint32_t b = s.u.ring_begin[a], m = s.u.ring_begin[a + 1] - b;
-      for (std::uint32_t j = 0; j < m; ++j) {
-        const Eigen::Vector3d& A = points_[s.u.ring[b + j]];
+    for (int a = 0; a < out.count; ++a) {
+      const Onering& ring = out.rings[a];
+      for (int j = 0; j < ring.size; ++j) {
+        const Eigen::Vector3d& A = points_[ring.ids[j]];
         reach2 = std::max(reach2, 2 * (A - P).squaredNorm());
-        if (s.u.open[b + j]) continue;
-        const Eigen::Vector3d& B = points_[s.u.ring[b + (j + 1) % m]];
+        if (ring.open[j]) continue;
+        const Eigen::Vector3d& B = points_[ring.ids[(j + 1) % ring.size]];
         centre[balls] = 0.5 * (A + B);
         radius2[balls++] = 0.25 * (A - B).squaredNorm();
       }
     }
+    if (balls == 0) return false;
     auto in_a_ball = [&](const Eigen::Vector3d& q) {
       for (int i = 0; i < balls; ++i)
         if ((q - centre[i]).squaredNorm() < radius2[i]) return true;
@@ -916,11 +943,7 @@ class Builder {
     const PointId* nbrs = knn_.Row(p);
     const double coincident2 =
         (points_[nbrs[k_ - 1]] - P).squaredNorm() * kCoincidentFraction * kCoincidentFraction;
-    auto candidate = [&](PointId q, double d2) {
-      if (d2 <= coincident2 || std::find(own_begin, own_end, q) != own_end) return false;
-      const auto [held_begin, held_end] = slots(q);
-      return std::find(held_begin, held_end, p) != held_end;
-    };
+    auto candidate = [&](PointId q, double d2) { return d2 > coincident2 && !own(q) && held(q); };
     bool any = false;
     for (int i = 0; i < k_ && !any; ++i) {
       const double d2 = (points_[nbrs[i]] - P).squaredNorm();
@@ -932,12 +955,13 @@ class Builder {
     int num_cands = 0;
     for (int i = 0; i < k_; ++i)
       if (candidate(nbrs[i], (points_[nbrs[i]] - P).squaredNorm())) cands[num_cands++] = nbrs[i];
-    Load(s, p, out);
+    const double cos_omega = std::cos(o_.omega), sin_omega = std::sin(o_.omega);
     bool inserted = false;
     for (int a = 0; a < out.count; ++a) {
       Onering& ring = out.rings[a];
       while (ring.size < kMaxRing) {
-        const TangentFrame frame(RingNormal(points_, p, ring));
+        const Eigen::Vector3d normal = RingNormal(points_, p, ring);
+        const TangentFrame frame(normal);
         int best_slot = -1, best_cand = -1;
         double best_cos = -kGabrielSlack;  // cos of the angle a-q-b: below 0 means over π/2
         for (int j = 0; j < ring.size; ++j) {
@@ -953,6 +977,10 @@ class Builder {
             const double cos_aqb = qa.dot(qb) / std::sqrt(qa.squaredNorm() * qb.squaredNorm());
             if (!(cos_aqb < best_cos)) continue;
             if (!(CounterClockwise(from, frame.Angle(Q - P)) < span)) continue;
+            // Pass 6 would remove it again.
+            if (IsFin(A - P, Q - P, normal, cos_omega, sin_omega) ||
+                IsFin(Q - P, B - P, normal, cos_omega, sin_omega))
+              continue;
             best_cos = cos_aqb;
             best_slot = j;
             best_cand = c;
@@ -971,6 +999,65 @@ class Builder {
       }
     }
     return inserted;
+  }
+
+  // Pass 6 (ours, an extension of §4.2's triangle removal): a fin is a face narrower than ω at p
+  // that stands on the ring's plane at more than π/2 − ω: its two rim vertices lie in nearly one
+  // direction from p, the farther one above or below the nearer. On mesh vertices a strip curved
+  // across (a fillet, a fold of skin) is sampled finely across and coarsely along, and the ω
+  // filter keeps two or three rows of it; §4.2's removal keeps such a face when the merged face
+  // would fail as well (fins stack). A fin stands across the surface, so its facing follows the
+  // side of its own plane the eye is on, and p straddled from most views (couplingdown A, the
+  // vertices of a CAD part: exact SGS F1 0.413 without this pass, 0.489 with it). The farther
+  // vertex leaves, the steepest fin first, judged against the
+  // ring normal of what is left, while the ring keeps more than three vertices; a vertex on a
+  // boundary stays (the nearer one leaves instead, or neither), so no boundary changes. Wider
+  // steep faces stay: beside a sharp crease they join the two sides, and the silhouette crosses
+  // them there.
+  bool RemoveFins(PointId p, LocalUmbrellas& l) const {
+    const Eigen::Vector3d& P = points_[p];
+    const double sin_omega = std::sin(o_.omega), cos_omega = std::cos(o_.omega);
+    bool removed = false;
+    for (int u = 0; u < l.count; ++u) {
+      Onering& ring = l.rings[u];
+      // Most rings have no face narrower than ω: they skip the ring normal's arctangents.
+      bool narrow = false;
+      for (int j = 0; j < ring.size && !narrow; ++j) {
+        const Eigen::Vector3d a = points_[ring.ids[j]] - P;
+        const Eigen::Vector3d b = points_[ring.ids[(j + 1) % ring.size]] - P;
+        const double dot = a.dot(b);
+        narrow = !ring.open[j] && dot > 0 &&
+                 dot * dot > cos_omega * cos_omega * a.squaredNorm() * b.squaredNorm();
+      }
+      while (narrow && ring.size > 3) {
+        const Eigen::Vector3d normal = RingNormal(points_, p, ring);
+        int doomed = -1;
+        double steepest = 2;  // |cos| of the steepest fin's tilt from the ring's plane
+        for (int j = 0; j < ring.size; ++j) {
+          if (ring.open[j]) continue;
+          const int next = (j + 1) % ring.size;
+          const Eigen::Vector3d a = points_[ring.ids[j]] - P, b = points_[ring.ids[next]] - P;
+          if (!IsFin(a, b, normal, cos_omega, sin_omega)) continue;
+          const Eigen::Vector3d f = a.cross(b);
+          const double tilt_cos = std::abs(f.dot(normal)) / f.norm();
+          if (!(tilt_cos < steepest)) continue;
+          int v = a.squaredNorm() > b.squaredNorm() ? j : next;
+          if (ring.IsBoundaryVertex(v)) v = v == j ? next : j;
+          if (ring.IsBoundaryVertex(v)) continue;
+          steepest = tilt_cos;
+          doomed = v;
+        }
+        if (doomed < 0) break;
+        // Both slots beside it are closed: the merged slot is a face.
+        for (int j = doomed; j + 1 < ring.size; ++j) {
+          ring.ids[j] = ring.ids[j + 1];
+          ring.open[j] = ring.open[j + 1];
+        }
+        --ring.size;
+        removed = true;
+      }
+    }
+    return removed;
   }
 
   // Two partial umbrellas of p whose planes lie within 2ω of each other and that share at most
@@ -1561,8 +1648,8 @@ void MarkVoronoiBoundary(const Points& points, const KnnGraph& knn, const Stage&
 Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                               const UmbrellaOptions& options, const ProgressFn& progress) {
   const std::size_t n = points.size();
-  // Progress over the passes (1, 1b, 2, 3, the rounds of 4 and 5), serialised; a false return
-  // cancels at the next block.
+  // Progress over the passes (1, 1b, 2, 3, the rounds of 4, and 5 with 6), serialised; a false
+  // return cancels at the next block.
   std::atomic<bool> cancelled{false};
   std::mutex progress_mutex;
   std::size_t done = 0;
@@ -1624,10 +1711,19 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
     s3 = std::move(next);
   }
   // Pass 5 changes a few points in a thousand (uniform torus, n = 10^6: 632 slots inserted).
+  // Pass 6 removes the fins in the same sweep, before and after the insertions: an insertion
+  // moves the ring normal, and a removed fin vertex may lie hidden behind another umbrella's rim.
   RunSparsePass(points, s3, options.threads, cancelled, report, [&](PointId p, LocalUmbrellas& l) {
-    if (!builder.InsertHiddenNeighbours(s3, p, l)) return false;
-    builder.changed_[p] = 1;
-    return true;
+    Load(s3, p, l);
+    bool changed = false;
+    for (int round = 0; round < kFinRounds; ++round) {
+      const bool removed = builder.RemoveFins(p, l);
+      const bool inserted = builder.InsertHiddenNeighbours(s3, p, l);
+      changed = changed || removed || inserted;
+      if (!inserted) break;
+    }
+    if (changed) builder.changed_[p] = 1;
+    return changed;
   });
   spare = Stage();
 

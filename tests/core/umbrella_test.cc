@@ -418,9 +418,49 @@ TEST(UmbrellaTest, NoPointHasTwoUmbrellasOnTheSameVertices) {
   }
 }
 
+// The cube and the CSG solid in uniform, blue-noise and anisotropic sampling (n = 4000), for
+// the brute-force checks of passes 5 and 6.
+template <typename Check>
+void ForEachCreasedCloud(Check&& check) {
+  for (const char* shape : {"cube", "csg"}) {
+    for (Sampling sampling : {Sampling::kUniform, Sampling::kBlueNoise, Sampling::kAnisotropic}) {
+      SyntheticOptions o;
+      o.n = 4000;
+      o.sampling = sampling;
+      o.seed = 2;
+      const SyntheticCloud c = MakeShape(shape, o);
+      check(c.points, std::string(shape) + ", sampling " + SamplingShortName(sampling));
+    }
+  }
+}
+
+// Umbrella a's normal: its face normals weighted by their angle at the owner (zero if none).
+Eigen::Vector3d AngleWeightedNormal(const Points& pts, const Umbrellas& u, std::size_t a) {
+  const PointId p = u.owner[a];
+  const std::uint32_t b = u.ring_begin[a], m = u.ring_begin[a + 1] - b;
+  Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+  for (std::uint32_t j = 0; j < m; ++j) {
+    if (u.open[b + j]) continue;
+    const Eigen::Vector3d x = pts[u.ring[b + j]] - pts[p],
+                          y = pts[u.ring[b + (j + 1) % m]] - pts[p];
+    const Eigen::Vector3d c = x.cross(y);
+    if (c.norm() > 0) normal += std::atan2(c.norm(), x.dot(y)) * c.normalized();
+  }
+  return normal.isZero() ? normal : Eigen::Vector3d(normal.normalized());
+}
+
+// Whether the face (p, p + a, p + b) would be a fin against the unit normal n at the paper's
+// default ω = π/6: an angle at p below 30° and a normal more than 60° from n.
+bool MakesFin(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& n) {
+  const Eigen::Vector3d f = a.cross(b);
+  const double angle = std::atan2(f.norm(), a.dot(b));
+  return f.norm() > 0 && angle < kPi / 6 && std::acos(std::abs(f.normalized().dot(n))) > kPi / 3;
+}
+
 // Faces (p, a, b) of the umbrellas whose rim edge a–b a sample q of Q_k(p) sees under an angle
-// over π/2, where q's umbrellas hold p, no umbrella of p holds q, and q lies in the face's sector
-// about the umbrella's angle-weighted normal: brute force over every face, neighbour and umbrella.
+// over π/2, where q's umbrellas hold p, no umbrella of p holds q, q lies in the face's sector
+// about the umbrella's angle-weighted normal, and inserting q would make no fin: brute force over
+// every face, neighbour and umbrella.
 std::size_t FacesHidingAReciprocalSample(const Points& pts, const KnnGraph& knn,
                                          const Umbrellas& u) {
   std::vector<std::vector<PointId>> holders(pts.size()), rings(pts.size());
@@ -438,15 +478,9 @@ std::size_t FacesHidingAReciprocalSample(const Points& pts, const KnnGraph& knn,
     for (std::size_t a = u.first_umbrella[p]; a < u.first_umbrella[p] + u.umbrella_count[p]; ++a) {
       const std::uint32_t b = u.ring_begin[a], m = u.ring_begin[a + 1] - b;
       auto vertex = [&](std::uint32_t j) { return pts[u.ring[b + j % m]] - pts[p]; };
-      Eigen::Vector3d normal = Eigen::Vector3d::Zero();
-      for (std::uint32_t j = 0; j < m; ++j) {
-        if (u.open[b + j]) continue;
-        const Eigen::Vector3d c = vertex(j).cross(vertex(j + 1));
-        if (c.norm() > 0)
-          normal += std::atan2(c.norm(), vertex(j).dot(vertex(j + 1))) * c.normalized();
-      }
+      const Eigen::Vector3d normal = AngleWeightedNormal(pts, u, a);
       if (normal.isZero()) continue;
-      const TangentFrame frame(normal.normalized());
+      const TangentFrame frame(normal);
       for (std::uint32_t j = 0; j < m; ++j) {
         if (u.open[b + j]) continue;
         const double from = frame.Angle(vertex(j));
@@ -458,6 +492,7 @@ std::size_t FacesHidingAReciprocalSample(const Points& pts, const KnnGraph& knn,
           if (d.isZero() || has(rings[p], q) || !has(holders[p], q)) continue;
           const Eigen::Vector3d qa = vertex(j) - d, qb = vertex(j + 1) - d;
           if (!(qa.dot(qb) < -1e-9 * qa.norm() * qb.norm())) continue;
+          if (MakesFin(vertex(j), d, normal) || MakesFin(d, vertex(j + 1), normal)) continue;
           double at = frame.Angle(d) - from;
           if (at <= 0) at += 2 * kPi;
           if (at < span) {
@@ -473,19 +508,64 @@ std::size_t FacesHidingAReciprocalSample(const Points& pts, const KnnGraph& knn,
 
 TEST(UmbrellaTest, NoFaceRimHidesASampleThatHoldsThePoint) {
   // Without pass 5: 116, 4 and 35 such faces on the cube, 134, 12 and 53 on the CSG solid.
-  for (const char* shape : {"cube", "csg"}) {
-    for (Sampling sampling : {Sampling::kUniform, Sampling::kBlueNoise, Sampling::kAnisotropic}) {
-      SyntheticOptions o;
-      o.n = 4000;
-      o.sampling = sampling;
-      o.seed = 2;
-      const SyntheticCloud c = MakeShape(shape, o);
-      const KnnGraph knn = ComputeKnn(c.points, KnnOptions{});
-      const Umbrellas u = BuildUmbrellas(c.points, knn, UmbrellaOptions{});
-      EXPECT_EQ(FacesHidingAReciprocalSample(c.points, knn, u), 0u)
-          << shape << ", sampling " << static_cast<int>(sampling);
+  ForEachCreasedCloud([](const Points& pts, const std::string& name) {
+    const KnnGraph knn = ComputeKnn(pts, KnnOptions{});
+    const Umbrellas u = BuildUmbrellas(pts, knn, UmbrellaOptions{});
+    EXPECT_EQ(FacesHidingAReciprocalSample(pts, knn, u), 0u) << name;
+  });
+}
+
+// The vertices of a cylinder of radius 1 tessellated as CAD exporters do: `columns` vertices
+// around each circle, `rows` circles 0.4 apart up the side (open at the bottom), a fillet of
+// radius 0.05 at the top rim in four segments (four more circles only 0.02 apart across it, five
+// times finer than around), and a cap fanned from its centre, its only inner vertex.
+Points FilletedCylinder(int columns, int rows) {
+  constexpr double kPitch = 0.4, kFillet = 0.05;
+  Points pts;
+  for (int i = 0; i < rows + 4; ++i) {
+    const double phi = i < rows ? 0 : (i - rows + 1) * kPi / 8;
+    const double radius = 1 - kFillet + kFillet * std::cos(phi);
+    const double z = kPitch * std::min(i, rows - 1) + kFillet * std::sin(phi);
+    for (int c = 0; c < columns; ++c) {
+      const double a = 2 * kPi * c / columns;
+      pts.emplace_back(radius * std::cos(a), radius * std::sin(a), z);
     }
   }
+  pts.emplace_back(0, 0, kPitch * (rows - 1) + kFillet);
+  return pts;
+}
+
+// Faces (p, a, b) that are fins (an angle at p below ω = 30°, a normal more than 60° from the
+// umbrella's angle-weighted normal) in umbrellas of more than three vertices, where a or b is on
+// no boundary of the umbrella: brute force over every face.
+std::size_t RemovableFins(const Points& pts, const Umbrellas& u) {
+  std::size_t fins = 0;
+  for (std::size_t a = 0; a < u.num_umbrellas(); ++a) {
+    const PointId p = u.owner[a];
+    const std::uint32_t b = u.ring_begin[a], m = u.ring_begin[a + 1] - b;
+    if (m <= 3) continue;
+    auto vertex = [&](std::uint32_t j) { return pts[u.ring[b + j % m]] - pts[p]; };
+    auto on_boundary = [&](std::uint32_t j) {
+      return u.open[b + j % m] || u.open[b + (j + m - 1) % m];
+    };
+    const Eigen::Vector3d normal = AngleWeightedNormal(pts, u, a);
+    if (normal.isZero()) continue;
+    for (std::uint32_t j = 0; j < m; ++j) {
+      if (u.open[b + j] || (on_boundary(j) && on_boundary(j + 1))) continue;
+      fins += MakesFin(vertex(j), vertex(j + 1), normal);
+    }
+  }
+  return fins;
+}
+
+TEST(UmbrellaTest, NoFinStandsOnAnUmbrella) {
+  // Without pass 6: 82, 0 and 16 fins on the cube, 132, 2 and 9 on the CSG solid (uniform, blue
+  // noise, anisotropic), 494 on the filleted cylinder.
+  ForEachCreasedCloud([](const Points& pts, const std::string& name) {
+    EXPECT_EQ(RemovableFins(pts, Build(pts)), 0u) << name;
+  });
+  const Points cylinder = FilletedCylinder(64, 8);
+  EXPECT_EQ(RemovableFins(cylinder, Build(cylinder)), 0u) << "filleted cylinder";
 }
 
 }  // namespace

@@ -112,7 +112,9 @@ UmbrellaStats ComputeStats(const Umbrellas& umbrellas);
 /// the points that hold p where the fan closes, open ends bridged with the faces those points
 /// hold, and umbrellas open across a crease closed or joined there (pass 4, umbrella.cc); then
 /// the samples that hold p but that p's ring skips, seen from a face's rim edge under an angle over
-/// π/2, are inserted there (pass 5, umbrella.cc); normals are then refined by JetNormals.
+/// π/2, are inserted there (pass 5), and fins, faces narrower than ω at p standing more than
+/// π/2 − ω on the ring's plane, lose their farther vertex (pass 6, umbrella.cc); normals are then
+/// refined by JetNormals.
 /// `knn` must have k ≥
 /// options.k (only the first options.k neighbours are used). Results are identical for any
 /// thread count.
