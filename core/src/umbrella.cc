@@ -93,14 +93,25 @@ bool IsFlatFan(const Points& points, PointId p, const Onering& ring, const Eigen
   return true;
 }
 
-// Whether the face (p, p + a, p + b) is a fin (pass 6): narrower than ω at p, and standing on the
-// plane of the unit `normal` at more than π/2 − ω (|cos| of its tilt below sin ω).
-bool IsFin(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& normal,
-           double cos_omega, double sin_omega) {
+// Whether the face (p, p + a, p + b) is narrower at p than the angle whose cosine is cos_omega.
+bool IsNarrow(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double cos_omega) {
+  const double dot = a.dot(b);
+  return dot > 0 && dot * dot > cos_omega * cos_omega * a.squaredNorm() * b.squaredNorm();
+}
+
+// |cos| of the angle between the face (p, p + a, p + b) and the plane of the unit `normal`
+// (1 for a face in that plane, 0 for one standing on it); 1 for a degenerate face.
+double TiltCos(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& normal) {
   const Eigen::Vector3d f = a.cross(b);
   const double len = f.norm();
-  return len > 0 && std::abs(f.dot(normal)) < sin_omega * len &&
-         a.dot(b) > cos_omega * std::sqrt(a.squaredNorm() * b.squaredNorm());
+  return len > 0 ? std::abs(f.dot(normal)) / len : 1;
+}
+
+// Whether the face (p, p + a, p + b) is a fin (pass 6): narrower than ω at p, and standing on the
+// plane of `normal` at more than π/2 − ω.
+bool IsFin(const Eigen::Vector3d& a, const Eigen::Vector3d& b, const Eigen::Vector3d& normal,
+           double cos_omega, double sin_omega) {
+  return IsNarrow(a, b, cos_omega) && TiltCos(a, b, normal) < sin_omega;
 }
 
 // Boundary vertices of a partial ring: its first and last vertex (the open slot is last).
@@ -293,8 +304,7 @@ void RunSparsePass(const Points& points, Stage& stage, int threads, std::atomic<
   auto run_slots = [&](std::size_t i) {  // old slot range of run i
     const std::uint32_t begin = i == 0 ? 0 : changes[i - 1].umbrella + 1;
     const std::uint32_t end = i < changes.size() ? changes[i].umbrella : num_umbrellas;
-    return std::make_pair(std::size_t{u.ring_begin[begin]},
-                          std::size_t{u.ring_begin[std::max(begin, end)]});
+    return std::make_pair(std::size_t{u.ring_begin[begin]}, std::size_t{u.ring_begin[end]});
   };
   const std::size_t old_slots = u.ring.size();
   const std::size_t new_slots = old_slots + shift.back();
@@ -1009,11 +1019,10 @@ class Builder {
   // would fail as well (fins stack). A fin stands across the surface, so its facing follows the
   // side of its own plane the eye is on, and p straddled from most views (couplingdown A, the
   // vertices of a CAD part: exact SGS F1 0.413 without this pass, 0.489 with it). The farther
-  // vertex leaves, the steepest fin first, judged against the
-  // ring normal of what is left, while the ring keeps more than three vertices; a vertex on a
-  // boundary stays (the nearer one leaves instead, or neither), so no boundary changes. Wider
-  // steep faces stay: beside a sharp crease they join the two sides, and the silhouette crosses
-  // them there.
+  // vertex leaves, the steepest fin first, judged against the ring normal of what is left, while
+  // the ring keeps more than three vertices; a vertex on a boundary stays (the nearer one leaves
+  // instead, or neither), so no boundary changes. Wider steep faces stay: beside a sharp crease
+  // they join the two sides, and the silhouette crosses them there.
   bool RemoveFins(PointId p, LocalUmbrellas& l) const {
     const Eigen::Vector3d& P = points_[p];
     const double sin_omega = std::sin(o_.omega), cos_omega = std::cos(o_.omega);
@@ -1023,23 +1032,19 @@ class Builder {
       // Most rings have no face narrower than ω: they skip the ring normal's arctangents.
       bool narrow = false;
       for (int j = 0; j < ring.size && !narrow; ++j) {
-        const Eigen::Vector3d a = points_[ring.ids[j]] - P;
-        const Eigen::Vector3d b = points_[ring.ids[(j + 1) % ring.size]] - P;
-        const double dot = a.dot(b);
-        narrow = !ring.open[j] && dot > 0 &&
-                 dot * dot > cos_omega * cos_omega * a.squaredNorm() * b.squaredNorm();
+        narrow = !ring.open[j] && IsNarrow(points_[ring.ids[j]] - P,
+                                           points_[ring.ids[(j + 1) % ring.size]] - P, cos_omega);
       }
       while (narrow && ring.size > 3) {
         const Eigen::Vector3d normal = RingNormal(points_, p, ring);
         int doomed = -1;
-        double steepest = 2;  // |cos| of the steepest fin's tilt from the ring's plane
+        double steepest = sin_omega;  // |cos| of the steepest fin's tilt; fins are below sin ω
         for (int j = 0; j < ring.size; ++j) {
           if (ring.open[j]) continue;
           const int next = (j + 1) % ring.size;
           const Eigen::Vector3d a = points_[ring.ids[j]] - P, b = points_[ring.ids[next]] - P;
-          if (!IsFin(a, b, normal, cos_omega, sin_omega)) continue;
-          const Eigen::Vector3d f = a.cross(b);
-          const double tilt_cos = std::abs(f.dot(normal)) / f.norm();
+          if (!IsNarrow(a, b, cos_omega)) continue;
+          const double tilt_cos = TiltCos(a, b, normal);
           if (!(tilt_cos < steepest)) continue;
           int v = a.squaredNorm() > b.squaredNorm() ? j : next;
           if (ring.IsBoundaryVertex(v)) v = v == j ? next : j;
