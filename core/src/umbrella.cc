@@ -7,6 +7,7 @@
 #include <mutex>
 #include <string>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 
 #include "ptsil/error.h"
@@ -601,6 +602,85 @@ class Builder {
     return -1;
   }
 
+  // A sector about p in a plane: the directions counter-clockwise from `from` to `to`, widened by
+  // `margin` on either side.
+  struct Sector {
+    Sector(const Eigen::Vector3d& p, const Eigen::Vector3d& normal, const Eigen::Vector3d& from,
+           const Eigen::Vector3d& to, double margin)
+        : P(p),
+          frame(normal),
+          begin(frame.Angle(from - p) - margin),
+          span(CounterClockwise(frame.Angle(from - p), frame.Angle(to - p)) + 2 * margin) {}
+    bool Holds(const Eigen::Vector3d& q) const {
+      return CounterClockwise(begin, frame.Angle(q - P)) < span;
+    }
+    Eigen::Vector3d P;
+    TangentFrame frame;
+    double begin, span;
+  };
+
+  // The plane through p of a single partial umbrella's open slot, when it stands more than ω on
+  // the umbrella's faces (`actual`): fitted to the slot's two ends and the samples of Q_k off
+  // the umbrella's plane by more than ω in the slot's sector `gap`. On a CAD tessellation every
+  // vertex of a flat face lies on its creases, so no neighbour lends the face's plane; p on the
+  // crease sees the face only as far samples in its open slot. The sector is widened by ω: at a
+  // right-angled crease the face projects onto the crease line in the umbrella's plane. Samples
+  // on both sides of the umbrella's plane (at a low step, the top face beyond the wall) are two
+  // candidate faces; the one turning furthest from the umbrella continues it (the other folds
+  // back over it into a wedge).
+  bool GapPlane(PointId p, const Onering& ring, const Eigen::Vector3d& actual,
+                Eigen::Vector3d& normal, Sector& gap, bool& up) const {
+    if (ring.IsComplete() || ring.size < 3) return false;
+    const Eigen::Vector3d& P = points_[p];
+    const Eigen::Vector3d &A = points_[ring.ids[ring.size - 1]], &B = points_[ring.ids[0]];
+    gap = Sector(P, ring.normal, A, B, o_.omega);
+    // Directions across the slot's chord: the umbrella's inward one and each side's.
+    const Eigen::Vector3d chord = (B - A).normalized();
+    auto across = [&](const Eigen::Vector3d& d) { return d - d.dot(chord) * chord; };
+    Eigen::Vector3d inward = Eigen::Vector3d::Zero();
+    for (int j = 1; j + 1 < ring.size; ++j)
+      inward += across((points_[ring.ids[j]] - P).normalized());
+    PointId inside[kMaxRing];
+    int num_inside = 0;
+    Eigen::Vector3d side[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
+    const double sin_omega = std::sin(o_.omega), cos_omega = std::cos(o_.omega);
+    const PointId* nbrs = knn_.Row(p);
+    for (int i = 0; i < k_; ++i) {
+      const Eigen::Vector3d& Q = points_[nbrs[i]];
+      if (Q == P || ring.Find(nbrs[i]) >= 0 || !gap.Holds(Q)) continue;
+      const Eigen::Vector3d d = (Q - P).normalized();
+      const double elevation = d.dot(actual);
+      if (std::abs(elevation) < sin_omega) continue;
+      side[elevation > 0] += across(d);
+      inside[num_inside++] = nbrs[i];
+    }
+    if (num_inside == 0) return false;
+    auto turn = [&](const Eigen::Vector3d& v) {
+      return v.isZero() ? 2.0 : v.normalized().dot(inward);
+    };
+    up = turn(side[1]) < turn(side[0]);
+    Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+    auto add = [&](const Eigen::Vector3d& d) { scatter += d * d.transpose(); };
+    add((A - P).normalized());
+    add((B - P).normalized());
+    int kept = 0;
+    for (int i = 0; i < num_inside; ++i) {
+      const Eigen::Vector3d d = (points_[inside[i]] - P).normalized();
+      if ((d.dot(actual) > 0) != up) continue;
+      add(d);
+      inside[kept++] = inside[i];
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(scatter);
+    normal = solver.eigenvectors().col(0);
+    if (!(std::abs(normal.dot(actual)) < cos_omega)) return false;
+    // A face, not a wall down to another sheet: no lender in the slot lies on another plane.
+    for (int i = 0; i < kept; ++i)
+      if (lender_[inside[i]] &&
+          std::abs(lender_normal_[inside[i]].cast<double>().dot(normal)) < cos_omega)
+        return false;
+    return true;
+  }
+
   // Pass 2, FindMultiumbrellas (Figure 5 lines 19–30, §4.4): partial umbrellas on the normals of
   // the closest trustworthy neighbours, for points with an open boundary or no umbrella.
   bool FindMultiUmbrellas(const Stage& s1, PointId p, LocalUmbrellas& out) {
@@ -610,6 +690,9 @@ class Builder {
     const Eigen::Vector3d& P = points_[p];
     const double sin_omega = std::sin(o_.omega);
     bool tried[kMaxRing] = {};
+    bool gap_tried = false;
+    Sector gap(P, Eigen::Vector3d::UnitZ(), P, P, 0);
+    bool gap_up = false;
     // The normals the existing umbrellas' faces actually have (a reference normal can be tilted
     // when t_G spans two sheets).
     Eigen::Vector3d actual[kMaxUmbrellas];
@@ -623,11 +706,16 @@ class Builder {
       // complete umbrella, so only such partial fans know the face's plane.
       const bool from_lender = pick >= 0;
       if (!from_lender) pick = ClosestUncovered(p, actual, out.count, false, tried);
-      if (pick < 0) break;
-      const PointId t = nbrs[pick];
-      const Eigen::Vector3d normal =
-          (from_lender ? lender_normal_[t] : estimate_[t]).cast<double>();
-      const double r_tg = r_tg_[p] > 0 ? r_tg_[p] : r_tg_[t];
+      Eigen::Vector3d normal;
+      if (pick >= 0) {
+        const PointId t = nbrs[pick];
+        normal = (from_lender ? lender_normal_[t] : estimate_[t]).cast<double>();
+      } else if (gap_tried || out.count != 1 ||
+                 !GapPlane(p, out.rings[0], actual[0], normal, gap, gap_up)) {
+        break;
+      }
+      gap_tried |= pick < 0;
+      const double r_tg = r_tg_[p] > 0 || pick < 0 ? r_tg_[p] : r_tg_[nbrs[pick]];
       PointId cands[kMaxRing];
       int count = FilterNeighbours(points_, p, nbrs, k_, normal, r_tg, o_, cands);
       // Reject points admissible in an existing umbrella unless they lie on its boundary; a
@@ -645,6 +733,11 @@ class Builder {
           if (!end && std::abs(actual[a].dot(d)) < sin_omega * len) reject = true;
           if (!end && r.Find(cands[c]) >= 0) reject = true;
         }
+        // The gap's plane spans only the open slot: beyond its ends lie other faces (a step's
+        // top beside its wall) that would close a ring over p's own umbrella.
+        if (pick < 0 && !IsEnd(out.rings[0], cands[c]) &&
+            (!gap.Holds(points_[cands[c]]) || (actual[0].dot(d) > 0) != gap_up))
+          reject = true;
         if (!reject && on_boundaries < 2) cands[kept++] = cands[c];
       }
       Onering ring = BuildOnering(points_, p, cands, kept, normal, r_tg, o_);

@@ -568,5 +568,65 @@ TEST(UmbrellaTest, NoFinStandsOnAnUmbrella) {
   EXPECT_EQ(RemovableFins(cylinder, Build(cylinder)), 0u) << "filleted cylinder";
 }
 
+// A low step tessellated as CAD exporters do, its flat faces with no inner vertex: the bottom
+// face z = 0 (y < 0), a wall y = 0 of height h facing −y, the top face z = h (y > 0). Vertices
+// 0.04 apart along the step's two creases, `far` apart along the faces' far edges at y = ∓w
+// (offset by half a pitch). Rows: 0 bottom far edge, 1 bottom crease, 2 top crease, 3 top far edge.
+struct Step {
+  Points points;
+  std::vector<int> row;
+};
+Step LowStep(double w, double h, double far) {
+  Step s;
+  auto line = [&](double y, double z, double pitch, double offset, int row) {
+    for (double x = offset; x <= 1 + 1e-9; x += pitch) {
+      s.points.emplace_back(x, y, z);
+      s.row.push_back(row);
+    }
+  };
+  line(-w, 0, far, far / 2, 0);
+  line(0, 0, 0.04, 0, 1);
+  line(0, h, 0.04, 0, 2);
+  line(w, h, far, far / 2, 3);
+  return s;
+}
+
+TEST(UmbrellaTest, BothFacesOfALowStepMeetAtItsCreases) {
+  // A crease vertex sees its flat face only as a few far samples in its umbrella's open slot; no
+  // neighbour has that face's plane. Its umbrellas must hold both faces, so that it is on the
+  // contour generator exactly when they face differently. Without the open slot's plane (pass
+  // 2): recall 0 on all but the second step, where the wall's samples reach the far edges.
+  const struct {
+    double w, h, far;
+  } steps[] = {{0.1, 0.025, 0.05}, {0.1, 0.04, 0.06}, {0.08, 0.02, 0.04}, {0.15, 0.03, 0.06}};
+  for (const auto& c : steps) {
+    const Step s = LowStep(c.w, c.h, c.far);
+    const Umbrellas u = Build(s.points);
+    std::mt19937 rng(3);
+    std::normal_distribution<double> normal;
+    int tp = 0, fp = 0, fn = 0;
+    for (int e = 0; e < 64; ++e) {
+      const Eigen::Vector3d eye =
+          Eigen::Vector3d(0.5, 0, 0) +
+          3 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+      // Facing of the planar faces from the eye: bottom and top face +z, the wall −y.
+      const bool bottom = eye.z() > 0, wall = eye.y()<0, top = eye.z()> c.h;
+      for (PointId p = 0; p < s.points.size(); ++p) {
+        const double x = s.points[p].x();
+        if ((s.row[p] != 1 && s.row[p] != 2) || x < 0.2 || x > 0.8) continue;  // ends: corners
+        const bool truth = s.row[p] == 1 ? bottom != wall : wall != top;
+        const bool ours = IsSgsSilhouette(s.points, u, p, eye, BoundaryMode::kNone);
+        tp += truth && ours;
+        fp += !truth && ours;
+        fn += truth && !ours;
+      }
+    }
+    const std::string name = "w " + std::to_string(c.w) + ", h " + std::to_string(c.h);
+    ASSERT_GT(tp + fn, 0) << name;
+    EXPECT_GE(tp, 0.95 * (tp + fn)) << name;
+    EXPECT_GE(tp, 0.95 * (tp + fp)) << name;
+  }
+}
+
 }  // namespace
 }  // namespace ptsil
