@@ -610,7 +610,9 @@ TEST(UmbrellaTest, BothFacesOfALowStepMeetAtItsCreases) {
           Eigen::Vector3d(0.5, 0, 0) +
           3 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
       // Facing of the planar faces from the eye: bottom and top face +z, the wall −y.
-      const bool bottom = eye.z() > 0, wall = eye.y()<0, top = eye.z()> c.h;
+      const bool bottom = eye.z() > 0;
+      const bool wall = eye.y() < 0;
+      const bool top = eye.z() > c.h;
       for (PointId p = 0; p < s.points.size(); ++p) {
         const double x = s.points[p].x();
         if ((s.row[p] != 1 && s.row[p] != 2) || x < 0.2 || x > 0.8) continue;  // ends: corners
