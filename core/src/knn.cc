@@ -66,30 +66,39 @@ struct MortonKey {
   bool operator<(const MortonKey& o) const { return code != o.code ? code < o.code : id < o.id; }
 };
 
-// Morton order of already validated points. The grid is a cube (one scale for all axes), so a
-// flat cloud is not stretched along its thin axis. Halved coordinates keep max - min finite for
-// any finite input.
+// The quantisation of MortonOrder: 2^21 cells a side over the bounding box's largest side. The
+// grid is a cube (one scale for all axes), so a flat cloud is not stretched along its thin axis.
+// Halved coordinates keep max - min finite for any finite input.
+struct MortonGrid {
+  explicit MortonGrid(const Bounds& bounds) : lo(0.5 * bounds.min) {
+    const double half_extent = (0.5 * bounds.max - lo).maxCoeff();
+    scale = half_extent > 0 ? kMortonMax / half_extent : 0.0;
+  }
+  std::uint32_t Cell(const Eigen::Vector3d& p, int axis) const {
+    const double q = (0.5 * p[axis] - lo[axis]) * scale;
+    return static_cast<std::uint32_t>(std::min<double>(std::max(q, 0.0), kMortonMax));
+  }
+  std::uint64_t Code(const Eigen::Vector3d& p) const {
+    std::uint64_t code = 0;
+    for (int axis = 0; axis < 3; ++axis) code |= Spread21(Cell(p, axis)) << axis;
+    return code;
+  }
+  Eigen::Vector3d lo;
+  double scale = 0;
+};
+
+// Morton order of already validated points.
 std::vector<PointId> MortonOrderValidated(const Points& points, const Bounds& bounds, int threads) {
   const std::size_t n = points.size();
   std::vector<PointId> order;
   ResizeLarge(order, n);
   if (n == 0) return order;
-  const Eigen::Vector3d lo = 0.5 * bounds.min;
-  const double half_extent = (0.5 * bounds.max - lo).maxCoeff();
-  const double scale = half_extent > 0 ? kMortonMax / half_extent : 0.0;
+  const MortonGrid grid(bounds);
   std::vector<MortonKey> keys;
   ResizeLarge(keys, n);
   ParallelFor(n, threads, kMortonBlock, [&](std::size_t begin, std::size_t end) {
-    for (std::size_t i = begin; i < end; ++i) {
-      std::uint64_t code = 0;
-      for (int axis = 0; axis < 3; ++axis) {
-        const double q = (0.5 * points[i][axis] - lo[axis]) * scale;
-        const auto cell =
-            static_cast<std::uint32_t>(std::min<double>(std::max(q, 0.0), kMortonMax));
-        code |= Spread21(cell) << axis;
-      }
-      keys[i] = {code, static_cast<PointId>(i)};
-    }
+    for (std::size_t i = begin; i < end; ++i)
+      keys[i] = {grid.Code(points[i]), static_cast<PointId>(i)};
   });
   // Sort contiguous chunks in parallel, then merge them pairwise: (code, id) keys are unique, so
   // the result is the same for any thread count.
@@ -201,6 +210,12 @@ class ExactKnnResult {
   double worst_ = std::numeric_limits<double>::infinity();
 };
 
+void CheckK(int k) {
+  if (k < 1) {
+    throw Error(ErrorCode::kInvalidArgument, "knn: k must be at least 1, got " + std::to_string(k));
+  }
+}
+
 }  // namespace
 
 std::vector<PointId> MortonOrder(const Points& points, int threads) {
@@ -209,10 +224,7 @@ std::vector<PointId> MortonOrder(const Points& points, int threads) {
 }
 
 KnnGraph ComputeKnn(const Points& points, const KnnOptions& options, const ProgressFn& progress) {
-  if (options.k < 1) {
-    throw Error(ErrorCode::kInvalidArgument,
-                "knn: k must be at least 1, got " + std::to_string(options.k));
-  }
+  CheckK(options.k);
   if (options.leaf_size < 1) {
     throw Error(ErrorCode::kInvalidArgument,
                 "knn: leaf_size must be at least 1, got " + std::to_string(options.leaf_size));
@@ -294,6 +306,99 @@ KnnGraph ComputeKnn(const Points& points, const KnnOptions& options, const Progr
     }
   });
   return graph;
+}
+
+KnnGraph ComputeKnnOf(const Points& points, const KnnGraph& graph,
+                      const std::vector<PointId>& queries, int k, int threads) {
+  CheckK(k);
+  const std::size_t n = points.size();
+  if (graph.spatial_order.size() != n || (graph.k > 0 && graph.size() != n)) {
+    throw Error(ErrorCode::kInvalidArgument, "knn: the graph has " +
+                                                 std::to_string(graph.spatial_order.size()) +
+                                                 " points, the cloud " + std::to_string(n));
+  }
+  KnnGraph wide;
+  if (queries.empty() || n < 2) return wide;
+  ValidatePoints(points);
+  for (const PointId q : queries) {
+    if (q >= n) {
+      throw Error(ErrorCode::kInvalidArgument, "knn: query point " + std::to_string(q) +
+                                                   " out of range (" + std::to_string(n) +
+                                                   " points)");
+    }
+  }
+  const std::size_t kk = std::min<std::size_t>(k, n - 1);
+  wide.k = static_cast<int>(kk);
+  wide.neighbors.resize(queries.size() * kk);
+  wide.distances.resize(queries.size() * kk);
+  const std::vector<PointId>& order = graph.spatial_order;
+  const MortonGrid grid(ComputeBounds(points));
+  // The points of the Morton order whose codes lie in [first, last): a grid cell at any level is
+  // one such range.
+  auto range = [&](std::uint64_t first, std::uint64_t last) {
+    auto below = [&](PointId id, std::uint64_t code) { return grid.Code(points[id]) < code; };
+    const auto b = std::lower_bound(order.begin(), order.end(), first, below);
+    return std::make_pair(b, std::lower_bound(b, order.end(), last, below));
+  };
+  ParallelFor(queries.size(), threads, 16, [&](std::size_t begin, std::size_t end) {
+    std::vector<std::pair<double, PointId>> found;
+    for (std::size_t i = begin; i < end; ++i) {
+      const PointId id = queries[i];
+      const Eigen::Vector3d& p = points[id];
+      const std::uint32_t cell[3] = {grid.Cell(p, 0), grid.Cell(p, 1), grid.Cell(p, 2)};
+      // Start at cells about as wide as the graph's k-th distance; double until the block of
+      // 3 × 3 × 3 cells about p holds kk points nearer than any point outside it can be.
+      const double start = graph.k == 0 ? 0.0
+                           : graph.distances.size() == graph.neighbors.size()
+                               ? graph.RowDistances(id)[graph.k - 1]
+                               : (points[graph.Row(id)[graph.k - 1]] - p).norm();
+      int level = 0;
+      while (level < kMortonBits && grid.scale > 0 &&
+             2.0 * std::ldexp(1.0, level) / grid.scale < start)
+        ++level;
+      for (;; ++level) {
+        found.clear();
+        const std::uint32_t top = kMortonMax >> level;
+        std::uint32_t lo[3], hi[3];
+        for (int axis = 0; axis < 3; ++axis) {
+          const std::uint32_t c = cell[axis] >> level;
+          lo[axis] = c > 0 ? c - 1 : 0;
+          hi[axis] = std::min(c + 1, top);
+        }
+        for (std::uint32_t z = lo[2]; z <= hi[2]; ++z)
+          for (std::uint32_t y = lo[1]; y <= hi[1]; ++y)
+            for (std::uint32_t x = lo[0]; x <= hi[0]; ++x) {
+              const std::uint64_t first = (Spread21(x) | Spread21(y) << 1 | Spread21(z) << 2)
+                                          << (3 * level);
+              const auto [b, e] = range(first, first + (std::uint64_t(1) << (3 * level)));
+              for (auto it = b; it != e; ++it) {
+                if (*it == id) continue;
+                double d2 = 0;  // axis by axis, as the tree's metric sums them
+                for (int axis = 0; axis < 3; ++axis) {
+                  const double d = points[*it][axis] - p[axis];
+                  d2 += d * d;
+                }
+                found.emplace_back(d2, *it);
+              }
+            }
+        // A point outside the block is at least two cells (of halved coordinates) away on some
+        // axis; at the top level the block is the whole cube.
+        const double safe = grid.scale > 0 ? 2.0 * std::ldexp(1.0, level) / grid.scale : 0.0;
+        if (found.size() >= kk) {
+          std::nth_element(found.begin(), found.begin() + (kk - 1), found.end());
+          if (level >= kMortonBits || found[kk - 1].first < 0.999 * safe * safe) break;
+        } else if (level >= kMortonBits) {
+          break;
+        }
+      }
+      std::partial_sort(found.begin(), found.begin() + kk, found.end());
+      for (std::size_t c = 0; c < kk; ++c) {
+        wide.neighbors[i * kk + c] = found[c].second;
+        wide.distances[i * kk + c] = static_cast<float>(std::sqrt(found[c].first));
+      }
+    }
+  });
+  return wide;
 }
 
 }  // namespace ptsil

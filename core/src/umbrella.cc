@@ -440,6 +440,53 @@ class Builder {
     }
   }
 
+  // Whether Q_k(p) is at least twice as long as it is wide (its second principal spread about p
+  // under half its first): mesh vertices in rows (CAD tessellations, scan lines), whose nearest
+  // neighbours run along p's own row while the surface's faces reach the rows across.
+  bool Elongated(PointId p) const {
+    Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+    const Eigen::Vector3d& P = points_[p];
+    for (int i = 0; i < k_; ++i) {
+      const Eigen::Vector3d d = points_[knn_.Row(p)[i]] - P;
+      scatter += d * d.transpose();
+    }
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(scatter, Eigen::EigenvaluesOnly);
+    return solver.eigenvalues()(1) < 0.25 * solver.eigenvalues()(2);
+  }
+
+  // The least-squares plane's normal of p and its neighbours nbrs[0..count).
+  Eigen::Vector3d PcaNormal(PointId p, const PointId* nbrs, int count) const {
+    Eigen::Vector3d mean = points_[p];
+    for (int i = 0; i < count; ++i) mean += points_[nbrs[i]];
+    mean /= count + 1;
+    Eigen::Matrix3d scatter = (points_[p] - mean) * (points_[p] - mean).transpose();
+    for (int i = 0; i < count; ++i) {
+      const Eigen::Vector3d d = points_[nbrs[i]] - mean;
+      scatter += d * d.transpose();
+    }
+    return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(scatter).eigenvectors().col(0);
+  }
+
+  // The points pass 1b rebuilds with Q_2k: incomplete pass-1 rings on Elongated neighbourhoods.
+  // Their 2k nearest neighbours are found for them only (ComputeKnnOf).
+  void FindWideNeighbourhoods(const Stage& s1) {
+    const std::size_t n = points_.size();
+    std::vector<std::uint8_t> wants(n, 0);
+    ParallelFor(n, o_.threads, 4096, [&](std::size_t b, std::size_t e) {
+      for (std::size_t q = b; q < e; ++q) {
+        const auto p = static_cast<PointId>(q);
+        if (!revisit_[p]) continue;
+        const bool complete =
+            s1.u.umbrella_count[p] == 1 && s1.u.IsComplete(s1.u.first_umbrella[p]);
+        wants[p] = !complete && Elongated(p);
+      }
+    });
+    for (std::size_t p = 0; p < n; ++p)
+      if (wants[p]) wide_queries_.push_back(static_cast<PointId>(p));
+    if (!wide_queries_.empty())
+      wide_ = ComputeKnnOf(points_, knn_, wide_queries_, 2 * k_, o_.threads);
+  }
+
   // Pass 1b: rings whose triangle removal fired, or that stayed incomplete, are built again with
   // every point's pass-1 normal at hand, so that removal spares faces on one smooth patch
   // (BuildOnering's `estimates`).
@@ -453,10 +500,18 @@ class Builder {
     // lie on one side of p while the other side's samples still see p.
     PointId nbrs[kMaxRing];
     int k = 0;
+    const PointId* wide_row = nullptr;
     for (int i = 0; i < k_; ++i) nbrs[k++] = knn_.Row(p)[i];
     if (!was_complete) {
       for (std::uint32_t r = rknn_begin_[p]; r < rknn_begin_[p + 1] && k < kMaxRing; ++r)
         nbrs[k++] = rknn_[r];
+      // Rows of mesh vertices (Elongated): Q_2k reaches the rows across.
+      const auto wide = std::lower_bound(wide_queries_.begin(), wide_queries_.end(), p);
+      if (wide != wide_queries_.end() && *wide == p) {
+        wide_row = wide_.Row(static_cast<PointId>(wide - wide_queries_.begin()));
+        for (int i = 0; i < wide_.k && k < kMaxRing; ++i)
+          if (std::find(nbrs, nbrs + k, wide_row[i]) == nbrs + k) nbrs[k++] = wide_row[i];
+      }
       const Eigen::Vector3d& P = points_[p];
       std::sort(nbrs, nbrs + k, [&](PointId a, PointId b) {
         const double da = (points_[a] - P).squaredNorm(), db = (points_[b] - P).squaredNorm();
@@ -465,7 +520,8 @@ class Builder {
     }
     // The reference planes: p's own pass-1 normal and, for an incomplete ring, the normal of the
     // nearest pass-1 lender (§4.4): where t_G spans two close sheets, p's own plane is wrong.
-    Eigen::Vector3d planes[2] = {estimate_[p].cast<double>(), Eigen::Vector3d::Zero()};
+    Eigen::Vector3d planes[3] = {estimate_[p].cast<double>(), Eigen::Vector3d::Zero(),
+                                 Eigen::Vector3d::Zero()};
     int num_planes = 1;
     if (!was_complete) {
       for (int i = 0; i < k_; ++i) {
@@ -475,6 +531,8 @@ class Builder {
         break;
       }
     }
+    // On rows, pass 1's plane rests on nearly collinear neighbours; Q_2k's own plane spans rows.
+    if (wide_row) planes[num_planes++] = PcaNormal(p, wide_row, wide_.k);
     // Rings are ranked: complete first, then by how many of their vertices estimated a normal
     // within ω of the ring's (a ring on a plane spanning two sheets agrees with few), then faces.
     const double cos_omega = std::cos(o_.omega);
@@ -1552,7 +1610,9 @@ class Builder {
   // Per point, each written only by the point's own task.
   std::vector<double> r_tg_;
   std::vector<std::uint8_t> trusted_;
-  std::vector<std::uint8_t> lender_;            // pass 1 made a single complete umbrella
+  std::vector<PointId> wide_queries_;  // pass 1b's points with Q_2k (FindWideNeighbourhoods), by id
+  KnnGraph wide_;                      // ... and their Q_2k, a row each
+  std::vector<std::uint8_t> lender_;   // pass 1 made a single complete umbrella
   std::vector<Eigen::Vector3f> lender_normal_;  // ... and this is its normal
   std::vector<Eigen::Vector3f> estimate_;       // pass 1's normal of every trusted point
   std::vector<std::uint8_t> revisit_;           // pass 1b builds the point's ring again
@@ -1773,11 +1833,14 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                      [&](PointId p, LocalUmbrellas& l) { return builder.CreateOnering(p, l); });
   builder.BuildReverseKnn();
   builder.BuildReverseIndex(s1);
+  builder.FindWideNeighbourhoods(s1);
   builder.first_lender_ = builder.lender_;
   Stage spare = RunPass(points, knn, &s1, options.threads, cancelled, report, Stage(),
                         [&](PointId p, LocalUmbrellas& l) { return builder.Reconcile(s1, p, l); });
   std::swap(s1, spare);
   builder.rknn_ = std::vector<PointId>();
+  builder.wide_queries_ = std::vector<PointId>();
+  builder.wide_ = KnnGraph();
   builder.first_lender_ = std::vector<std::uint8_t>();
   builder.rknn_begin_ = std::vector<std::uint32_t>();
   Stage s2 =

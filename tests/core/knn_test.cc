@@ -7,6 +7,7 @@
 #include <limits>
 #include <random>
 #include <set>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -232,6 +233,67 @@ TEST(KnnTest, SmallClouds) {
   const KnnGraph exact = ComputeKnn(five, options);
   EXPECT_EQ(exact.k, 4);
   ExpectSameGraph(g, exact);
+}
+
+TEST(KnnTest, NeighboursOfAFewPointsMatchBruteForce) {
+  // Some duplicates, so that ties and the query's own twin are exercised.
+  Points points = RandomCube(3000, 31);
+  for (std::size_t i = 0; i < 100; ++i) points[2000 + i] = points[i];
+  const KnnGraph all = BruteForce(points, 64);
+  const KnnGraph graph = ComputeKnn(points);
+  std::vector<PointId> queries = {0, 5, 99, 2000, 2050, 2999, 5};
+  for (PointId q = 1; q < 3000; q += 37) queries.push_back(q);
+  for (int threads : {1, 2}) {
+    const KnnGraph g = ComputeKnnOf(points, graph, queries, 64, threads);
+    ASSERT_EQ(g.k, 64);
+    ASSERT_EQ(g.neighbors.size(), queries.size() * 64);
+    for (std::size_t i = 0; i < queries.size(); ++i) {
+      for (int c = 0; c < 64; ++c) {
+        EXPECT_EQ(g.Row(static_cast<PointId>(i))[c], all.Row(queries[i])[c]) << i << " " << c;
+        EXPECT_EQ(g.RowDistances(static_cast<PointId>(i))[c], all.RowDistances(queries[i])[c]);
+      }
+    }
+  }
+  // A graph without its distances, as the umbrella passes keep it, gives the same rows.
+  KnnGraph bare = graph;
+  bare.distances.clear();
+  const KnnGraph from_bare = ComputeKnnOf(points, bare, queries, 64);
+  EXPECT_EQ(from_bare.neighbors, ComputeKnnOf(points, graph, queries, 64).neighbors);
+  // Small clouds: k becomes n − 1; no queries, no rows.
+  const Points five = RandomCube(5, 2);
+  const KnnGraph small = ComputeKnnOf(five, ComputeKnn(five), {3}, 16);
+  EXPECT_EQ(small.k, 4);
+  for (int c = 0; c < 4; ++c) EXPECT_EQ(small.Row(0)[c], BruteForce(five, 4).Row(3)[c]);
+  EXPECT_TRUE(ComputeKnnOf(points, graph, {}, 16).neighbors.empty());
+  // A flat cloud (one axis constant) and one with every point identical.
+  Points flat = RandomCube(500, 7);
+  for (auto& q : flat) q.z() = 0.25;
+  const KnnGraph flat_all = BruteForce(flat, 40);
+  const KnnGraph flat_wide = ComputeKnnOf(flat, ComputeKnn(flat), {0, 17, 499}, 40);
+  for (int i = 0; i < 3; ++i)
+    for (int c = 0; c < 40; ++c)
+      EXPECT_EQ(flat_wide.Row(i)[c], flat_all.Row(std::vector<PointId>{0, 17, 499}[i])[c]);
+  const Points same(50, Eigen::Vector3d(1, 2, 3));
+  const KnnGraph same_wide = ComputeKnnOf(same, ComputeKnn(same), {10}, 20);
+  for (int c = 0; c < 20; ++c) EXPECT_EQ(same_wide.Row(0)[c], BruteForce(same, 20).Row(10)[c]);
+}
+
+TEST(KnnTest, NeighboursOfAFewPointsRejectBadArguments) {
+  const Points points = RandomCube(10, 1);
+  const KnnGraph graph = ComputeKnn(points);
+  auto expect_invalid = [&](const KnnGraph& g, const std::vector<PointId>& q, int k,
+                            const std::string& what) {
+    try {
+      ComputeKnnOf(points, g, q, k);
+      FAIL() << what << " accepted";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  expect_invalid(graph, {1}, 0, "k must be at least 1");
+  expect_invalid(graph, {10}, 4, "query point 10 out of range");
+  expect_invalid(ComputeKnn(RandomCube(12, 1)), {1}, 4, "the graph has 12 points, the cloud 10");
 }
 
 TEST(KnnTest, RejectsInvalidOptions) {

@@ -630,5 +630,53 @@ TEST(UmbrellaTest, BothFacesOfALowStepMeetAtItsCreases) {
   }
 }
 
+// The side of a unit cylinder tessellated in rows, as CAD exporters and scanners lay vertices
+// out: `rows` circles `gap` apart along z, the even ones with `dense` vertices, the odd ones with
+// `sparse`, every fourth turned by half a step. Along a circle the vertices are far closer than
+// across, so a vertex's 16 nearest neighbours lie on its own circle, or nearly so.
+Points CylinderRows(int dense, int sparse, double gap, int rows) {
+  Points pts;
+  for (int r = 0; r < rows; ++r) {
+    const int m = r % 2 ? sparse : dense;
+    for (int c = 0; c < m; ++c) {
+      const double a = 2 * kPi * (c + 0.5 * (r % 4 == 3)) / m;
+      pts.emplace_back(std::cos(a), std::sin(a), gap * r);
+    }
+  }
+  return pts;
+}
+
+TEST(UmbrellaTest, RowsOfVerticesCloseIntoOneSheet) {
+  // Every vertex two circles or more from the ends has one complete umbrella, no boundary and
+  // the radial normal. Without Q_2k on elongated neighbourhoods (pass 1b): 0 of 1024, 164 of
+  // 640 and 116 of 864 such vertices had a complete umbrella, the others were boundaries with
+  // normals up to 90° off.
+  const struct {
+    int dense, sparse;
+    double gap;
+  } layouts[] = {{128, 128, 0.45}, {128, 32, 0.4}, {192, 24, 0.4}};
+  constexpr int kRows = 12;
+  for (const auto& c : layouts) {
+    const Points pts = CylinderRows(c.dense, c.sparse, c.gap, kRows);
+    const Umbrellas u = Build(pts);
+    const std::string name = std::to_string(c.dense) + "/" + std::to_string(c.sparse);
+    int inner = 0, complete = 0, boundary = 0;
+    double worst = 0;
+    for (PointId p = 0; p < pts.size(); ++p) {
+      const int row = static_cast<int>(std::lround(pts[p].z() / c.gap));
+      if (row < 2 || row >= kRows - 2) continue;
+      ++inner;
+      complete += u.umbrella_count[p] == 1 && u.IsComplete(u.first_umbrella[p]);
+      boundary += (u.flags[p] & kBoundary) != 0;
+      const Eigen::Vector3d radial(pts[p].x(), pts[p].y(), 0);
+      const double cos = std::abs(u.normals[p].cast<double>().dot(radial.normalized()));
+      worst = std::max(worst, std::acos(std::min(1.0, cos)) * 180 / kPi);
+    }
+    EXPECT_EQ(complete, inner) << name;
+    EXPECT_EQ(boundary, 0) << name;
+    EXPECT_LT(worst, 2.0) << name;
+  }
+}
+
 }  // namespace
 }  // namespace ptsil

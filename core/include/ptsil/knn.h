@@ -42,6 +42,15 @@ struct KnnGraph {
 KnnGraph ComputeKnn(const Points& points, const KnnOptions& options = {},
                     const ProgressFn& progress = {});
 
+/// The k nearest neighbours of the points `queries` only, exactly as ComputeKnn would list them
+/// (k reduced to n−1 for small clouds): row i belongs to queries[i]. `graph` is the cloud's kNN
+/// graph: its Morton order is searched cell by cell (no second k-d tree), from cells about as
+/// wide as the graph's k-th distance (`distances` may be empty). For the few points that need a
+/// wider neighbourhood than the graph's. Throws Error(kInvalidArgument) for k < 1, a query out of
+/// range or a graph of another cloud.
+KnnGraph ComputeKnnOf(const Points& points, const KnnGraph& graph,
+                      const std::vector<PointId>& queries, int k, int threads = 0);
+
 /// Point ids sorted by the Morton code of their position quantised on a 2^21 grid over the
 /// bounding cube (the bounding box's largest side on every axis; ties by id), computed on
 /// `threads` threads (0 = all cores). Throws Error(kInvalidArgument) for non-finite points.
