@@ -32,7 +32,10 @@ constexpr int kFillRounds = 2;  // rounds of pass 4 (BuildInSpatialOrder)
 // decided by rounding.
 constexpr double kGabrielSlack = 1e-9;
 constexpr PointId kNoPoint = std::numeric_limits<PointId>::max();
-constexpr int kFinRounds = 3;           // rounds of passes 6 and 5 on a point (BuildInSpatialOrder)
+constexpr int kFinRounds = 3;  // rounds of passes 6 and 5 on a point (BuildInSpatialOrder)
+// Pass 1b (Elongated): Q_k is a row when it is this many times longer than wide (principal
+// spreads); 3 or 4 in place of 2 kept only part of the gain on the meshes' rows (cloud A).
+constexpr double kRowAspect = 2;
 constexpr std::size_t kSlotSlack = 32;  // RunPass reserves 1/kSlotSlack more slots than it writes
 
 // A point's umbrellas while a pass builds them.
@@ -440,8 +443,8 @@ class Builder {
     }
   }
 
-  // Whether Q_k(p) is at least twice as long as it is wide (its second principal spread about p
-  // under half its first): mesh vertices in rows (CAD tessellations, scan lines), whose nearest
+  // Whether Q_k(p) is at least kRowAspect times as long as it is wide (its principal spreads
+  // about p): mesh vertices in rows (CAD tessellations, scan lines), whose nearest
   // neighbours run along p's own row while the surface's faces reach the rows across.
   bool Elongated(PointId p) const {
     Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
@@ -451,7 +454,7 @@ class Builder {
       scatter += d * d.transpose();
     }
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(scatter, Eigen::EigenvaluesOnly);
-    return solver.eigenvalues()(1) < 0.25 * solver.eigenvalues()(2);
+    return solver.eigenvalues()(1) * kRowAspect * kRowAspect < solver.eigenvalues()(2);
   }
 
   // The least-squares plane's normal of p and its neighbours nbrs[0..count).
@@ -1610,9 +1613,7 @@ class Builder {
   // Per point, each written only by the point's own task.
   std::vector<double> r_tg_;
   std::vector<std::uint8_t> trusted_;
-  std::vector<PointId> wide_queries_;  // pass 1b's points with Q_2k (FindWideNeighbourhoods), by id
-  KnnGraph wide_;                      // ... and their Q_2k, a row each
-  std::vector<std::uint8_t> lender_;   // pass 1 made a single complete umbrella
+  std::vector<std::uint8_t> lender_;            // pass 1 made a single complete umbrella
   std::vector<Eigen::Vector3f> lender_normal_;  // ... and this is its normal
   std::vector<Eigen::Vector3f> estimate_;       // pass 1's normal of every trusted point
   std::vector<std::uint8_t> revisit_;           // pass 1b builds the point's ring again
@@ -1620,6 +1621,8 @@ class Builder {
   std::vector<std::uint8_t> first_lender_;  // lender_ as pass 1 left it (pass 1b changes lender_)
   std::vector<std::uint32_t> rknn_begin_;   // reverse kNN of pass 1b (BuildReverseKnn)
   std::vector<PointId> rknn_;
+  std::vector<PointId> wide_queries_;  // pass 1b's points with Q_2k (FindWideNeighbourhoods), by id
+  KnnGraph wide_;                      // ... and their Q_2k, a row each
   std::vector<std::uint8_t> changed_;  // pass 3 changed the point's umbrellas
 
  private:
