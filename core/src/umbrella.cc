@@ -447,14 +447,19 @@ class Builder {
   // about p): mesh vertices in rows (CAD tessellations, scan lines), whose nearest
   // neighbours run along p's own row while the surface's faces reach the rows across.
   bool Elongated(PointId p) const {
-    Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
-    const Eigen::Vector3d& P = points_[p];
-    for (int i = 0; i < k_; ++i) {
-      const Eigen::Vector3d d = points_[knn_.Row(p)[i]] - P;
-      scatter += d * d.transpose();
-    }
+    const Eigen::Matrix3d scatter = Scatter(points_[p], knn_.Row(p), k_);
     const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(scatter, Eigen::EigenvaluesOnly);
     return solver.eigenvalues()(1) * kRowAspect * kRowAspect < solver.eigenvalues()(2);
+  }
+
+  // Σ (q − c)(q − c)ᵀ over the points ids[0..count).
+  Eigen::Matrix3d Scatter(const Eigen::Vector3d& c, const PointId* ids, int count) const {
+    Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+    for (int i = 0; i < count; ++i) {
+      const Eigen::Vector3d d = points_[ids[i]] - c;
+      scatter += d * d.transpose();
+    }
+    return scatter;
   }
 
   // The least-squares plane's normal of p and its neighbours nbrs[0..count).
@@ -462,11 +467,8 @@ class Builder {
     Eigen::Vector3d mean = points_[p];
     for (int i = 0; i < count; ++i) mean += points_[nbrs[i]];
     mean /= count + 1;
-    Eigen::Matrix3d scatter = (points_[p] - mean) * (points_[p] - mean).transpose();
-    for (int i = 0; i < count; ++i) {
-      const Eigen::Vector3d d = points_[nbrs[i]] - mean;
-      scatter += d * d.transpose();
-    }
+    const Eigen::Vector3d own = points_[p] - mean;
+    const Eigen::Matrix3d scatter = Scatter(mean, nbrs, count) + own * own.transpose();
     return Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(scatter).eigenvectors().col(0);
   }
 
