@@ -839,11 +839,16 @@ class Builder {
     }
   }
 
-  // Per point after pass 2: how many neighbours have p as an unmatched boundary vertex.
+  // Per point after pass 2: how many neighbours have p as an unmatched boundary vertex; and who
+  // holds p.
   void CountIncoming(const Stage& s2) {
+    BuildReverseIndex(s2);
+    RecountIncoming(s2);
+  }
+  // The incoming counts alone, of any stage.
+  void RecountIncoming(const Stage& s2) {
     const std::size_t n = points_.size();
     incoming_.assign(n, 0);
-    BuildReverseIndex(s2);
     LocalUmbrellas l;
     for (std::size_t q = 0; q < n; ++q) {
       if (s2.u.umbrella_count[q] == 0) continue;
@@ -888,7 +893,9 @@ class Builder {
 
     if (complete) {
       // Case one (Figure 10c): a full one-ring but two incoming boundary edges. Between two of
-      // them, neighbours without reciprocal edges are spurious: remove them and open there.
+      // them, neighbours without reciprocal edges are spurious: remove them and open there. Two
+      // incoming edges next to each other bound a single face: it is opened when it is a rim face
+      // (IsRimFace), the case of uneven rims.
       int pos[kMaxRing], num_pos = 0;
       for (int j = 0; j < ring.size; ++j)
         for (int i = 0; i < num_incoming; ++i)
@@ -900,24 +907,15 @@ class Builder {
         int non_reciprocal = 0;
         for (int j = (a + 1) % ring.size; j != b; j = (j + 1) % ring.size)
           non_reciprocal += !InRings(s2, ring.ids[j], p);
+        if (b == (a + 1) % ring.size && IsRimFace(s2, p, ring.ids[a], ring.ids[b]))
+          non_reciprocal = 1;
         if (non_reciprocal > best_count) {
           best_count = non_reciprocal;
           best = c;
         }
       }
       if (best < 0) return false;
-      const int a = pos[best], b = pos[(best + 1) % num_pos];
-      PointId ids[kMaxRing];
-      std::uint8_t open[kMaxRing];
-      int m = 0;
-      // Walk from b around to a (the kept side), then the open slot a → b.
-      for (int j = b;; j = (j + 1) % ring.size) {
-        ids[m] = ring.ids[j];
-        open[m++] = j == a;
-        if (j == a) break;
-      }
-      ring = KeepLargestFan(ids, open, m, ring.normal);
-      out.count = ring.empty() ? 0 : 1;
+      OpenBetween(ring, pos[best], pos[(best + 1) % num_pos], out);
       return true;
     }
 
@@ -945,16 +943,7 @@ class Builder {
       int b = (old_end + 1) % fan.size;
       for (int s = 0; s < fan.size && !is_incoming(fan.ids[b]); ++s) b = (b + 1) % fan.size;
       if (a == b || !is_incoming(fan.ids[a]) || !is_incoming(fan.ids[b])) return false;
-      PointId ids[kMaxRing];
-      std::uint8_t open[kMaxRing];
-      int m = 0;
-      for (int j = b;; j = (j + 1) % fan.size) {
-        ids[m] = fan.ids[j];
-        open[m++] = j == a;
-        if (j == a) break;
-      }
-      ring = KeepLargestFan(ids, open, m, ring.normal);
-      out.count = ring.empty() ? 0 : 1;
+      OpenBetween(fan, a, b, out);
       return true;
     }
 
@@ -967,6 +956,42 @@ class Builder {
     Onering filled = SortedFan(points_, p, cands, count, ring.normal);
     if (filled.NumFaces() >= ring.NumFaces()) ring = FlipToDelaunay(points_, p, filled);
     return true;
+  }
+
+  // Makes p's single umbrella the vertices b, ..., a of `fan` (walking from b around to a) with
+  // the slot a → b open, the largest fan of what is left. `fan` may be out.rings[0] itself.
+  static void OpenBetween(const Onering& fan, int a, int b, LocalUmbrellas& out) {
+    PointId ids[kMaxRing];
+    std::uint8_t open[kMaxRing];
+    int m = 0;
+    for (int j = b;; j = (j + 1) % fan.size) {
+      ids[m] = fan.ids[j];
+      open[m++] = j == a;
+      if (j == a) break;
+    }
+    const Eigen::Vector3d normal = fan.normal;
+    out.rings[0] = KeepLargestFan(ids, open, m, normal);
+    out.count = out.rings[0].empty() ? 0 : 1;
+  }
+
+  // Pass 4b: pass 3's rim faces once more, on pass 4's umbrellas, whose fills and bridges give
+  // many rim points the open ends that pass 2's umbrellas did not (cloud B of the mesh list, open
+  // meshes: 34.6 % of the boundary points missed with pass 3's rim faces alone, 30.6 % with pass
+  // 4b too). Needs RecountIncoming on `s`. Returns false when p keeps its umbrellas.
+  bool OpenRimFaces(const Stage& s, PointId p, LocalUmbrellas& out) const {
+    if (incoming_[p] < 2 || s.u.umbrella_count[p] != 1) return false;
+    Load(s, p, out);
+    const Onering& ring = out.rings[0];
+    if (!ring.IsComplete()) return false;
+    for (int j = 0; j < ring.size; ++j) {
+      const int next = (j + 1) % ring.size;
+      const PointId a = ring.ids[j], b = ring.ids[next];
+      if (HasOpenEndAt(s, a, p) && HasOpenEndAt(s, b, p) && IsRimFace(s, p, a, b)) {
+        OpenBetween(ring, j, next, out);
+        return true;
+      }
+    }
+    return false;
   }
 
   // The fill candidates of §4.5 and pass 4: the ring's vertices, then every point whose umbrella
@@ -1645,6 +1670,41 @@ class Builder {
       if (IsOpenEndOf(l, a, p)) return true;
     return false;
   }
+  // The face (p, a, b) of a complete umbrella, whose ends both have p as a boundary vertex of
+  // their own (incoming edges), is a rim face when neither a nor b holds it, its angle at p is
+  // over π/2 and no neighbour of a or b lies beyond the edge a–b: its circumcentre, the Voronoi
+  // vertex of p, a and b, then lies past a–b, off the sampled surface, so the restricted Delaunay
+  // triangulation leaves the face out and p on the boundary. Uneven rims (uniform-random
+  // sampling) have such points a little inside the rim's samples. Beyond a–b means within 60° of
+  // the face's outward direction across a–b, nearer than 1.5 |pa| or |pb| to the edge's midpoint:
+  // on a closed surface the neighbours across a spurious gap lie there.
+  bool IsRimFace(const Stage& s, PointId p, PointId a, PointId b) const {
+    const Eigen::Vector3d& P = points_[p];
+    const Eigen::Vector3d& A = points_[a];
+    const Eigen::Vector3d& B = points_[b];
+    if ((A - P).dot(B - P) >= 0) return false;
+    LocalUmbrellas l;
+    Load(s, a, l);
+    if (HasFace(l, p, b)) return false;
+    Load(s, b, l);
+    if (HasFace(l, p, a)) return false;
+    const Eigen::Vector3d mid = 0.5 * (A + B), ab = B - A;
+    const Eigen::Vector3d normal = ab.cross(P - A);
+    if (normal.squaredNorm() == 0) return false;
+    Eigen::Vector3d out = normal.cross(ab).normalized();
+    if (out.dot(P - mid) > 0) out = -out;
+    const double reach = 1.5 * std::max((A - P).norm(), (B - P).norm());
+    for (const PointId e : {a, b}) {
+      for (int i = 0; i < k_; ++i) {
+        const PointId x = knn_.Row(e)[i];
+        if (x == p || x == a || x == b) continue;
+        const Eigen::Vector3d v = points_[x] - mid;
+        const double d = v.norm();
+        if (d < reach && v.dot(out) > 0.5 * d) return false;
+      }
+    }
+    return true;
+  }
   // A partial umbrella whose boundary vertices do not have p on their boundaries in turn.
   bool IsSpurious(const Stage& s, PointId p, const Onering& ring) const {
     return !HasOpenEndAt(s, ring.ids[0], p) || !HasOpenEndAt(s, ring.ids[ring.size - 1], p);
@@ -1811,12 +1871,12 @@ void MarkVoronoiBoundary(const Points& points, const KnnGraph& knn, const Stage&
 Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                               const UmbrellaOptions& options, const ProgressFn& progress) {
   const std::size_t n = points.size();
-  // Progress over the passes (1, 1b, 2, 3, the rounds of 4, and 5 with 6), serialised; a false
+  // Progress over the passes (1, 1b, 2, 3, the rounds of 4, 4b, and 5 with 6), serialised; a false
   // return cancels at the next block.
   std::atomic<bool> cancelled{false};
   std::mutex progress_mutex;
   std::size_t done = 0;
-  const double total = (5.0 + kFillRounds) * std::max<std::size_t>(n, 1);
+  const double total = (6.0 + kFillRounds) * std::max<std::size_t>(n, 1);
   auto report = [&](std::size_t count) {
     if (!progress) return;
     std::lock_guard<std::mutex> lock(progress_mutex);
@@ -1876,6 +1936,12 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
     spare = std::move(s3);
     s3 = std::move(next);
   }
+  builder.RecountIncoming(s3);
+  RunSparsePass(points, s3, options.threads, cancelled, report, [&](PointId p, LocalUmbrellas& l) {
+    if (!builder.OpenRimFaces(s3, p, l)) return false;
+    builder.changed_[p] = 1;
+    return true;
+  });
   // Pass 5 changes a few points in a thousand (uniform torus, n = 10^6: 632 slots inserted).
   // Pass 6 removes the fins in the same sweep, before and after the insertions: an insertion
   // moves the ring normal, and a removed fin vertex may lie hidden behind another umbrella's rim.

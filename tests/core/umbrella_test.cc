@@ -280,6 +280,29 @@ TEST(UmbrellaTest, BoundaryFlagsFollowTheRimAndItsVoronoiNeighbours) {
   EXPECT_GT(behind_rim, 0u);  // flagged through the Voronoi rule, without a boundary edge
 }
 
+// Where uniform-random sampling leaves a wide gap between two rim samples a and b, a sample p
+// just inside sees them under an angle over π/2: the face (p, a, b) has its circumcentre beyond
+// the rim, off the disk, and p's Voronoi cell reaches the circle, so p is a boundary point
+// (IsRimFace, umbrella.cc). The truth is the circle itself: a sample is on the boundary when its
+// Voronoi cell meets it (SyntheticCloud::boundary); at most 3 % of those may be missed (issue 10,
+// blue noise's threshold). Without rim faces seeds 1 and 3 miss 4.4 % each.
+TEST(UmbrellaTest, PointsInsideAnUnevenRimAreBoundaryPoints) {
+  for (const std::uint64_t seed : {1, 2, 3}) {
+    SyntheticOptions o;
+    o.n = 8000;
+    o.sampling = Sampling::kUniform;
+    o.seed = seed;
+    const SyntheticCloud c = MakeShape("disk", o);
+    const Umbrellas u = Build(c.points);
+    std::size_t truth = 0, found = 0;
+    for (PointId p = 0; p < c.points.size(); ++p) {
+      truth += c.boundary[p];
+      found += c.boundary[p] && (u.flags[p] & kBoundary);
+    }
+    EXPECT_GE(found, truth * 97 / 100) << "seed " << seed;
+  }
+}
+
 // Uniform-random samples, `per_face` per triangle on average, of the faceted torus of TorusMesh
 // (R = 1, r = 0.4, nu × nv quads split in two): its facets meet at creases 360° / nv and 360° / nu
 // apart, and no sample lies on a crease.
