@@ -77,7 +77,7 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
   void OnDone() override {
     if (dataset_ && !committed_) registry_->AbortIngest(dataset_);
     service_->ForgetUpload(this);
-    if (slot_) service_->upload_slots().Release(client_);
+    ReleaseSlot();
     service_->memory().Release(reserved_);  // stored: the dataset's resident bytes count now
     delete this;
   }
@@ -142,6 +142,7 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
             response_->set_bytes_received(bytes);
             spdlog::info("dataset {}: upload stored ({} bytes)", dataset->name(), bytes);
           }
+          ReleaseSlot();
           Finish(status);
         });
   }
@@ -152,7 +153,14 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
       spdlog::warn("dataset {}: upload rejected: {}", dataset_->name(), status.error_message());
     }
     dataset_.reset();
+    ReleaseSlot();
     Finish(status);
+  }
+
+  // Before Finish: OnDone runs only after the client has its status, and a client that uploads
+  // again at once must not find its finished upload still counted against its limit.
+  void ReleaseSlot() {
+    if (slot_.exchange(false)) service_->upload_slots().Release(client_);
   }
 
   SilhouettesService* service_;
@@ -160,8 +168,8 @@ class IngestReactor : public grpc::ServerReadReactor<v1::IngestRequest> {
   grpc::CallbackServerContext* context_;
   v1::IngestResponse* response_;
   v1::IngestRequest request_;
-  std::string client_;  // for the per-client upload limit
-  bool slot_ = false;   // holds an upload slot
+  std::string client_;             // for the per-client upload limit
+  std::atomic<bool> slot_{false};  // holds an upload slot
   std::shared_ptr<Dataset> dataset_;
   IngestDecoder decoder_{registry_->max_points()};
   std::size_t reserved_ = 0;  // bytes reserved in the memory budget

@@ -223,6 +223,26 @@ TEST_F(ApiTest, BadUploadsAreRejectedAndLeaveNothingBehind) {
   EXPECT_EQ(client().GetDataset("good").state(), v1::DATASET_STATE_READY);
 }
 
+// A client that uploads again as soon as it has its answer is never refused for its own finished
+// uploads (the server's slot used to be freed only after the call's last callback, which runs
+// after the client has the status).
+TEST_F(ApiTest, UploadsOneAfterAnotherAreNeverRefusedForTheLimit) {
+  Points nan_cloud = *points_;  // refused at its end, after every chunk
+  nan_cloud[17].y() = std::numeric_limits<double>::quiet_NaN();
+  v1::UmbrellaParameters k2;  // refused at its header
+  k2.set_k(2);
+  for (int i = 0; i < 50; ++i) {
+    ASSERT_EQ(CodeOf([&] { client().Ingest("bad", nan_cloud); }),
+              grpc::StatusCode::INVALID_ARGUMENT)
+        << "upload " << i;
+    ASSERT_EQ(CodeOf([&] { client().Ingest("bad", *points_, k2); }),
+              grpc::StatusCode::INVALID_ARGUMENT)
+        << "upload " << i;
+    ASSERT_EQ(CodeOf([&] { client().Ingest("", *points_); }), grpc::StatusCode::INVALID_ARGUMENT)
+        << "upload " << i;
+  }
+}
+
 TEST_F(ApiTest, LimitsAreResourceExhausted) {
   server_.reset();
   auto options = TestOptions(dir_->path());
