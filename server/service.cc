@@ -364,18 +364,24 @@ class ViewStreamReactor : public grpc::ServerBidiReactor<v1::ViewRequest, v1::Si
     session_->Cancel(grpc::Status(grpc::StatusCode::CANCELLED, "stream cancelled"));
   }
   void OnDone() override {
-    if (on_done_) on_done_();
+    ReleaseSlot();
     delete this;
   }
 
   void Write(const v1::SilhouetteDelta& delta) override { StartWrite(&delta); }
   void Finish(const grpc::Status& status) override {
+    ReleaseSlot();  // before the status goes out, as for uploads: a viewer may reconnect at once
     grpc::ServerBidiReactor<v1::ViewRequest, v1::SilhouetteDelta>::Finish(status);
   }
 
  private:
+  void ReleaseSlot() {
+    if (!released_.exchange(true) && on_done_) on_done_();
+  }
+
   std::shared_ptr<ViewSession> session_;
   std::function<void()> on_done_;  // releases the stream's slot
+  std::atomic<bool> released_{false};
   v1::ViewRequest request_;
 };
 

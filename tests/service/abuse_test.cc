@@ -227,6 +227,33 @@ TEST(AbuseTest, ViewStreamsPerClientAreCappedAndNeverReadStreamsStaySmall) {
   for (auto& s : streams) s->context.TryCancel();
 }
 
+// A viewer at its limit of one stream that closes it and opens the next as soon as the first one
+// has ended is served every time: the slot is free before the stream's status goes out.
+TEST(AbuseTest, AViewerReconnectingAtOnceIsNotRefusedForItsClosedStream) {
+  AbuseServer server("reconnect", {"--max-streams-per-client", "1"});
+  ASSERT_GT(server.process->port, 0) << server.log();
+  Client good(server.target(), Token(kGood));
+  IngestReady(good, "torus", SmallTorus(2000, 5));
+  auto stub = server.Stub();
+  for (int i = 0; i < 50; ++i) {
+    grpc::ClientContext context;
+    context.AddMetadata("authorization", std::string("Bearer ") + kGood);
+    auto rw = stub->StreamSilhouettes(&context);
+    v1::ViewRequest view;
+    view.set_dataset("torus");
+    view.set_seq(1);
+    view.mutable_eye()->set_x(3);
+    rw->Write(view);
+    rw->WritesDone();
+    v1::SilhouetteDelta delta;
+    int deltas = 0;
+    while (rw->Read(&delta)) ++deltas;
+    const grpc::Status status = rw->Finish();
+    ASSERT_TRUE(status.ok()) << "stream " << i << ": " << status.error_message();
+    ASSERT_EQ(deltas, 1) << "stream " << i;
+  }
+}
+
 TEST(AbuseTest, UnaryFloodFailsFastAndOthersStayFast) {
   AbuseServer server("flood", {"--max-queued-calls", "64", "--max-queued-calls-per-client", "16"});
   ASSERT_GT(server.process->port, 0) << server.log();
