@@ -974,10 +974,11 @@ class Builder {
     out.count = out.rings[0].empty() ? 0 : 1;
   }
 
-  // Pass 4b: pass 3's rim faces once more, on pass 4's umbrellas, whose fills and bridges give
-  // many rim points the open ends that pass 2's umbrellas did not (cloud B of the mesh list, open
-  // meshes: 34.6 % of the boundary points missed with pass 3's rim faces alone, 30.6 % with pass
-  // 4b too). Needs RecountIncoming on `s`. Returns false when p keeps its umbrellas.
+  // Pass 4b: pass 3's rim faces once more, on pass 4's umbrellas: pass 4 changes the rim points'
+  // umbrellas (fills, bridges), after which more points have two incoming edges around a rim face
+  // (cloud B of the mesh list, open meshes: 34.7 % of the boundary points missed with pass 3's
+  // rim faces alone, 31.2 % with pass 4b too; the uniform hemisphere, n = 4000: 3.4 and 2.5 %).
+  // Needs RecountIncoming on `s`. Returns false when p keeps its umbrellas.
   bool OpenRimFaces(const Stage& s, PointId p, LocalUmbrellas& out) const {
     if (incoming_[p] < 2 || s.u.umbrella_count[p] != 1) return false;
     Load(s, p, out);
