@@ -334,7 +334,7 @@ class WebSocketSession : public ViewSink, public std::enable_shared_from_this<We
   ~WebSocketSession() override {
     if (observer_) observer_->StreamClosed();
     if (dataset_) dataset_->RemoveListener(listener_);
-    if (slot_) endpoint_->streams->Release(client_);
+    ReleaseSlot();
     std::lock_guard<std::mutex> lock(endpoint_->mu);
     endpoint_->sessions.erase(this);
     endpoint_->cv.notify_all();
@@ -398,6 +398,11 @@ class WebSocketSession : public ViewSink, public std::enable_shared_from_this<We
     ws_.set_option(timeout);
     ws_.read_message_max(endpoint_->options.max_frame_bytes);
     ws_.binary(true);
+    // Beast answers a viewer's close frame inside the read, after this callback: the slot is free
+    // before the viewer sees the close, so it may reconnect at once.
+    ws_.control_callback([this](websocket::frame_type kind, beast::string_view) {
+      if (kind == websocket::frame_type::close) ReleaseSlot();
+    });
     ws_.async_accept(req, [self = shared_from_this(), status](beast::error_code ec) {
       if (self->observer_) self->observer_->HttpRequest("silhouettes", ec ? 400 : 101);
       if (ec) {
@@ -437,6 +442,7 @@ class WebSocketSession : public ViewSink, public std::enable_shared_from_this<We
     if (observer_) observer_->StreamFinished(status.error_code());
     net::post(ws_.get_executor(), [self = shared_from_this(), status] {
       self->self_.reset();
+      self->ReleaseSlot();        // before the close goes out, as for gRPC streams
       if (self->closed_) return;  // the viewer closed or vanished: nothing to tell it
       websocket::close_reason reason;
       if (self->close_override_) {
@@ -455,6 +461,13 @@ class WebSocketSession : public ViewSink, public std::enable_shared_from_this<We
   }
 
  private:
+  // Frees the stream slot once: on the strand (a close frame, Finish) or in the destructor.
+  void ReleaseSlot() {
+    if (!slot_) return;
+    slot_ = false;
+    endpoint_->streams->Release(client_);
+  }
+
   void Read() {
     ws_.async_read(
         in_, [self = shared_from_this()](beast::error_code ec, std::size_t) { self->OnRead(ec); });
@@ -516,7 +529,7 @@ class WebSocketSession : public ViewSink, public std::enable_shared_from_this<We
   bool closed_ = false;  // no more frames can be sent
   std::shared_ptr<WebSocketSession> self_;
   std::string client_;
-  bool slot_ = false;
+  bool slot_ = false;  // holds a stream slot; read and written on the connection's strand
   std::shared_ptr<Dataset> dataset_;
   int listener_ = -1;
 };

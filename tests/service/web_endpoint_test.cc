@@ -496,6 +496,24 @@ TEST_F(WebEndpointTest, WebSocketsCountAgainstTheStreamLimits) {
   grpc_stream->Close();
 }
 
+// A viewer at its limit of one stream that closes its WebSocket and opens the next as soon as the
+// close handshake is done is served every time: the slot is free before the server answers the
+// close.
+TEST_F(WebEndpointTest, AViewerReconnectingAtOnceIsNotRefusedForItsClosedWebSocket) {
+  auto options = WebOptions(dir_->path());
+  options.limits.max_streams_per_client = 1;
+  Start(options);
+  IngestReady(client(), "torus", *points_);
+  const Eigen::Vector3d eye(3, 0, 0);
+  for (int i = 0; i < 50; ++i) {
+    WsViewer viewer(port_, "torus");
+    viewer.SendView(eye, 0);
+    ASSERT_TRUE(viewer.Receive()) << "viewer " << i << " refused, close code "
+                                  << viewer.WaitClose().code;
+    viewer.Close();
+  }
+}
+
 // --metrics-listen counts the web endpoint too: HTTP answers by path class and status, the
 // WebSocket view streams open and how they ended, frames each way, one delta-time sample per
 // delta and the coalesced views the deltas report (transport "websocket"), close codes by side.
