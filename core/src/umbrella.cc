@@ -984,10 +984,11 @@ class Builder {
     Load(s, p, out);
     const Onering& ring = out.rings[0];
     if (!ring.IsComplete()) return false;
+    bool incoming[kMaxRing];  // each ring vertex's umbrellas read once
+    for (int j = 0; j < ring.size; ++j) incoming[j] = HasOpenEndAt(s, ring.ids[j], p);
     for (int j = 0; j < ring.size; ++j) {
       const int next = (j + 1) % ring.size;
-      const PointId a = ring.ids[j], b = ring.ids[next];
-      if (HasOpenEndAt(s, a, p) && HasOpenEndAt(s, b, p) && IsRimFace(s, p, a, b)) {
+      if (incoming[j] && incoming[next] && IsRimFace(s, p, ring.ids[j], ring.ids[next])) {
         OpenBetween(ring, j, next, out);
         return true;
       }

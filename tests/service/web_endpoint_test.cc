@@ -182,6 +182,13 @@ class WebEndpointTest : public ServerWithTruthTest<WebSuite> {
     port_ = server_->server->http_port();
     ASSERT_GT(port_, 0);
   }
+  // Restarts the server with the limits `set` makes and the torus ready on it.
+  void StartWithTorus(const std::function<void(server::Limits&)>& set) {
+    auto options = WebOptions(dir_->path());
+    set(options.limits);
+    Start(options);
+    IngestReady(client(), "torus", *points_);
+  }
   int port_ = 0;
 };
 
@@ -470,10 +477,7 @@ TEST_F(WebEndpointTest, TokensAreRequiredAndCarriedBySubprotocolHeaderOrCookie) 
 }
 
 TEST_F(WebEndpointTest, WebSocketsCountAgainstTheStreamLimits) {
-  auto options = WebOptions(dir_->path());
-  options.limits.max_streams = 2;
-  Start(options);
-  IngestReady(client(), "torus", *points_);
+  StartWithTorus([](server::Limits& l) { l.max_streams = 2; });
   const Eigen::Vector3d eye(3, 0, 0);
   auto grpc_stream = client().OpenViewStream("torus");
   grpc_stream->Update(eye, 0);  // one slot
@@ -488,8 +492,7 @@ TEST_F(WebEndpointTest, WebSocketsCountAgainstTheStreamLimits) {
   }
   EXPECT_EQ(CodeOf([&] { client().OpenViewStream("torus")->Update(eye, 0); }),
             grpc::StatusCode::RESOURCE_EXHAUSTED);
-  first.Close();
-  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  first.Close();  // its slot is free before the close handshake ends: no wait needed
   WsViewer again(port_, "torus");
   again.SendView(eye, 1);
   ASSERT_TRUE(again.Receive());
@@ -500,10 +503,7 @@ TEST_F(WebEndpointTest, WebSocketsCountAgainstTheStreamLimits) {
 // close handshake is done is served every time: the slot is free before the server answers the
 // close.
 TEST_F(WebEndpointTest, AViewerReconnectingAtOnceIsNotRefusedForItsClosedWebSocket) {
-  auto options = WebOptions(dir_->path());
-  options.limits.max_streams_per_client = 1;
-  Start(options);
-  IngestReady(client(), "torus", *points_);
+  StartWithTorus([](server::Limits& l) { l.max_streams_per_client = 1; });
   const Eigen::Vector3d eye(3, 0, 0);
   for (int i = 0; i < 50; ++i) {
     WsViewer viewer(port_, "torus");
