@@ -108,6 +108,7 @@ bool IsOpenEdge(const Umbrellas& umbrellas, std::size_t u, std::size_t j) {
 bool IsBoundaryEdge(const Umbrellas& umbrellas, std::size_t u, std::size_t j) {
   if (!IsOpenEdge(umbrellas, u, j)) return false;
   const PointId p = umbrellas.owner[u];
+  if (!umbrellas.flags.empty() && !(umbrellas.flags[p] & kBoundary)) return false;
   if (umbrellas.umbrella_count[p] < 2) return true;
   const PointId q = umbrellas.ring[umbrellas.ring_begin[u] + j];
   const std::size_t first = umbrellas.first_umbrella[p];

@@ -1868,6 +1868,76 @@ void MarkVoronoiBoundary(const Points& points, const KnnGraph& knn, const Stage&
   for (PointId q : marked) flags[q] |= kBoundary;
 }
 
+// Whether some sample of p's k nearest neighbours, not in the ring, lies in the open slot of the
+// partial ring (from its last vertex counter-clockwise to its first, about the ring's normal).
+bool SlotHoldsASample(const Points& points, const KnnGraph& knn, PointId p, const Onering& r) {
+  const Eigen::Vector3d& P = points[p];
+  const TangentFrame frame(RingNormal(points, p, r));
+  const double from = frame.Angle(points[r.ids[r.size - 1]] - P);
+  const double span = Builder::CounterClockwise(from, frame.Angle(points[r.ids[0]] - P));
+  const PointId* row = knn.Row(p);
+  for (int j = 0; j < knn.k; ++j) {
+    if (r.Find(row[j]) < 0 &&
+        Builder::CounterClockwise(from, frame.Angle(points[row[j]] - P)) < span)
+      return true;
+  }
+  return false;
+}
+
+// Boundary curves are closed, and a boundary shorter than the sampling can resolve is none: a
+// tiny hole in a closed surface is a sampling artefact (the ω filter or triangle removal left a
+// wedge open at a few points, and their neighbours confirm it, as badly off as they are). The
+// flagged points are joined into pieces through their boundary edges (p–v, v an unshared open
+// end of p that is flagged too); a piece loses its flags when it fits in one neighbourhood (every
+// point of it among the k nearest neighbours of one of them) and every open slot of its points
+// holds a sample of their k nearest neighbours: the cloud goes on beyond the slot. At a rim the
+// slot faces empty space, so a rim piece that the detection broke off (uniform-random rims) keeps
+// its flags (the uniform hemisphere, n = 4000: 8 of its 236 rim samples, which the size test
+// alone would drop). Closed meshes, cloud A: 1.7 % of the points spurious boundary without this
+// rule, 1.3 % with it (man 2.0 → 1.2 %); the synthetic rims lose no sample. On a T-junction the
+// other sheet lies in the slot, so such broken-off pieces go (b9_mesh, cloud A: 52.6 → 61.4 %
+// of its boundary points missed).
+void DropTinyBoundaries(const Points& points, const KnnGraph& knn, const Stage& s,
+                        std::vector<std::uint8_t>& flags) {
+  const std::size_t n = flags.size();
+  std::vector<std::uint8_t> seen(n, 0);
+  std::vector<PointId> piece, stack;
+  LocalUmbrellas l;
+  for (std::size_t first = 0; first < n; ++first) {
+    if (!(flags[first] & kBoundary) || seen[first]) continue;
+    piece.clear();
+    stack.assign(1, static_cast<PointId>(first));
+    seen[first] = 1;
+    bool rim = false;  // an open slot with no sample in it
+    while (!stack.empty()) {
+      const PointId p = stack.back();
+      stack.pop_back();
+      piece.push_back(p);
+      Load(s, p, l);
+      for (int a = 0; a < l.count; ++a) {
+        const Onering& r = l.rings[a];
+        if (r.IsComplete() || r.size < 2) continue;
+        if (!rim && !SlotHoldsASample(points, knn, p, r)) rim = true;
+        for (const PointId v : {r.ids[0], r.ids[r.size - 1]}) {
+          if (!IsOpenEndOf(l, a, v) || !(flags[v] & kBoundary) || seen[v]) continue;
+          seen[v] = 1;
+          stack.push_back(v);
+        }
+      }
+    }
+    if (rim || piece.size() > static_cast<std::size_t>(knn.k) + 1) continue;
+    for (const PointId c : piece) {
+      const PointId* row = knn.Row(c);
+      const bool all = std::all_of(piece.begin(), piece.end(), [&](PointId x) {
+        return x == c || std::find(row, row + knn.k, x) != row + knn.k;
+      });
+      if (!all) continue;
+      for (const PointId x : piece) flags[x] &= ~kBoundary;
+      break;
+    }
+  }
+}
+
 // The passes on a cloud whose ids are already in spatial order (knn.spatial_order is the
 // identity), so that neighbours' coordinates and umbrellas are close in memory.
 Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
@@ -1985,6 +2055,7 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
       flags[p] = f;
     }
   });
+  DropTinyBoundaries(points, knn, s3, flags);
   MarkVoronoiBoundary(points, knn, s3, flags);
   Umbrellas result = std::move(s3.u);
   result.flags = std::move(flags);

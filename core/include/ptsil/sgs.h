@@ -49,8 +49,10 @@ inline bool FrontFacing(const Eigen::Vector3d& p, const Eigen::Vector3d& a,
 bool IsOpenEdge(const Umbrellas& umbrellas, std::size_t u, std::size_t j);
 
 /// Whether the radial edge p–ring[j] of umbrella u (p its owner) is a boundary edge of the point:
-/// open in u and not open in another umbrella of p. An edge two partial umbrellas of p share (at
-/// a sharp feature, §4.4) has a face on each side and is not a boundary.
+/// open in u and not open in another umbrella of p, and p a boundary point (kBoundary; any p when
+/// the umbrellas carry no flags). An edge two partial umbrellas of p share (at a sharp feature,
+/// §4.4) has a face on each side and is not a boundary; nor is an open edge of a point whose
+/// boundary no neighbour confirms or that the tiny-piece rule dropped (umbrella.h).
 bool IsBoundaryEdge(const Umbrellas& umbrellas, std::size_t u, std::size_t j);
 
 /// Whether point p has a boundary edge (IsBoundaryEdge) in any of its umbrellas.

@@ -36,9 +36,10 @@ enum PointFlag : std::uint8_t {
                        // (ReferencePlane, gabriel.h), passed the trust test (§4.4)
   kBoundary = 2,       // p lies on a surface boundary (after §4.5): it has a boundary edge p–v
                        // (no other umbrella of p shares v) that v confirms by having a boundary
-                       // edge too; or its Voronoi cell (among its k nearest neighbours and the
-                       // arc's ends) meets a boundary arc, as §3 defines the curves a point
-                       // carries
+                       // edge too, on a piece of boundary larger than one neighbourhood or with
+                       // nothing beyond it (a tiny hole in the cloud is no boundary); or its
+                       // Voronoi cell (among its k nearest neighbours and the arc's ends) meets a
+                       // boundary arc, as §3 defines the curves a point carries
   kMultiUmbrella = 4,  // p has two or more (partial) umbrellas: a sharp feature
 };
 
