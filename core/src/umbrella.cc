@@ -1868,20 +1868,32 @@ void MarkVoronoiBoundary(const Points& points, const KnnGraph& knn, const Stage&
   for (PointId q : marked) flags[q] |= kBoundary;
 }
 
-// Whether some sample of p's k nearest neighbours, not in the ring, lies in the open slot of the
-// partial ring (from its last vertex counter-clockwise to its first, about the ring's normal).
-bool SlotHoldsASample(const Points& points, const KnnGraph& knn, PointId p, const Onering& r) {
+// Whether some sample of `row` (count ids), not in the ring, lies in the open slot of the partial
+// ring (from its last vertex counter-clockwise to its first, about the ring's normal).
+bool SlotHoldsASample(const Points& points, PointId p, const Onering& r, const PointId* row,
+                      int count) {
   const Eigen::Vector3d& P = points[p];
   const TangentFrame frame(RingNormal(points, p, r));
   const double from = frame.Angle(points[r.ids[r.size - 1]] - P);
   const double span = Builder::CounterClockwise(from, frame.Angle(points[r.ids[0]] - P));
-  const PointId* row = knn.Row(p);
-  for (int j = 0; j < knn.k; ++j) {
-    if (r.Find(row[j]) < 0 &&
+  for (int j = 0; j < count; ++j) {
+    if (row[j] != p && r.Find(row[j]) < 0 &&
         Builder::CounterClockwise(from, frame.Angle(points[row[j]] - P)) < span)
       return true;
   }
   return false;
+}
+
+// Whether every open slot of p's umbrellas holds a sample of `row`.
+bool EverySlotHoldsASample(const Points& points, const Stage& s, PointId p, const PointId* row,
+                           int count) {
+  LocalUmbrellas l;
+  Load(s, p, l);
+  for (int a = 0; a < l.count; ++a) {
+    const Onering& r = l.rings[a];
+    if (!r.IsComplete() && r.size >= 2 && !SlotHoldsASample(points, p, r, row, count)) return false;
+  }
+  return true;
 }
 
 // Boundary curves are closed, and a boundary shorter than the sampling can resolve is none: a
@@ -1890,25 +1902,27 @@ bool SlotHoldsASample(const Points& points, const KnnGraph& knn, PointId p, cons
 // flagged points are joined into pieces through their boundary edges (p–v, v an unshared open
 // end of p that is flagged too); a piece loses its flags when it fits in one neighbourhood (every
 // point of it among the k nearest neighbours of one of them) and every open slot of its points
-// holds a sample of their k nearest neighbours: the cloud goes on beyond the slot. At a rim the
-// slot faces empty space, so a rim piece that the detection broke off (uniform-random rims) keeps
-// its flags (the uniform hemisphere, n = 4000: 8 of its 236 rim samples, which the size test
-// alone would drop). Closed meshes, cloud A: 1.7 % of the points spurious boundary without this
-// rule, 1.3 % with it (man 2.0 → 1.2 %); the synthetic rims lose no sample. On a T-junction the
-// other sheet lies in the slot, so such broken-off pieces go (b9_mesh, cloud A: 52.6 → 61.4 %
-// of its boundary points missed).
-void DropTinyBoundaries(const Points& points, const KnnGraph& knn, const Stage& s,
+// holds a sample of their k nearest neighbours, or else of their 2k nearest: the cloud goes on
+// beyond the slot (on coarse or CAD tessellations the far side lies beyond the k nearest). At a
+// rim the slot faces empty space, so a rim piece that the detection broke off (uniform-random
+// rims) keeps its flags (the uniform hemisphere, n = 4000: 8 of its 236 rim samples, which the
+// size test alone would drop). Closed meshes, cloud A: 1.7 % of the points spurious boundary
+// without this rule, 1.1 % with it (man 2.0 → 0.7 %, femur 5.4 → 0.9 %); the synthetic rims lose
+// no sample. Where a sheet ends on another sheet (a T-junction) the other sheet lies in the slot,
+// so the pieces the detection leaves there go (b9_mesh, cloud A: 52.6 → 65.7 % of its boundary
+// points missed).
+void DropTinyBoundaries(const Points& points, const KnnGraph& knn, const Stage& s, int threads,
                         std::vector<std::uint8_t>& flags) {
   const std::size_t n = flags.size();
   std::vector<std::uint8_t> seen(n, 0);
   std::vector<PointId> piece, stack;
+  std::vector<std::vector<PointId>> unsure;  // tiny pieces with an empty slot among the k nearest
   LocalUmbrellas l;
   for (std::size_t first = 0; first < n; ++first) {
     if (!(flags[first] & kBoundary) || seen[first]) continue;
     piece.clear();
     stack.assign(1, static_cast<PointId>(first));
     seen[first] = 1;
-    bool rim = false;  // an open slot with no sample in it
     while (!stack.empty()) {
       const PointId p = stack.back();
       stack.pop_back();
@@ -1917,7 +1931,6 @@ void DropTinyBoundaries(const Points& points, const KnnGraph& knn, const Stage& 
       for (int a = 0; a < l.count; ++a) {
         const Onering& r = l.rings[a];
         if (r.IsComplete() || r.size < 2) continue;
-        if (!rim && !SlotHoldsASample(points, knn, p, r)) rim = true;
         for (const PointId v : {r.ids[0], r.ids[r.size - 1]}) {
           if (!IsOpenEndOf(l, a, v) || !(flags[v] & kBoundary) || seen[v]) continue;
           seen[v] = 1;
@@ -1925,16 +1938,36 @@ void DropTinyBoundaries(const Points& points, const KnnGraph& knn, const Stage& 
         }
       }
     }
-    if (rim || piece.size() > static_cast<std::size_t>(knn.k) + 1) continue;
-    for (const PointId c : piece) {
+    if (piece.size() > static_cast<std::size_t>(knn.k) + 1) continue;
+    const bool fits = std::any_of(piece.begin(), piece.end(), [&](PointId c) {
       const PointId* row = knn.Row(c);
-      const bool all = std::all_of(piece.begin(), piece.end(), [&](PointId x) {
+      return std::all_of(piece.begin(), piece.end(), [&](PointId x) {
         return x == c || std::find(row, row + knn.k, x) != row + knn.k;
       });
-      if (!all) continue;
+    });
+    if (!fits) continue;
+    const bool beyond = std::all_of(piece.begin(), piece.end(), [&](PointId x) {
+      return EverySlotHoldsASample(points, s, x, knn.Row(x), knn.k);
+    });
+    if (beyond) {
       for (const PointId x : piece) flags[x] &= ~kBoundary;
-      break;
+    } else {
+      unsure.push_back(piece);
     }
+  }
+  if (unsure.empty()) return;
+  std::vector<PointId> queries;
+  for (const std::vector<PointId>& p : unsure) queries.insert(queries.end(), p.begin(), p.end());
+  const int wide_k = static_cast<int>(std::min<std::size_t>(2 * knn.k, points.size() - 1));
+  const KnnGraph wide = ComputeKnnOf(points, knn, queries, wide_k, threads);
+  std::size_t row = 0;
+  for (const std::vector<PointId>& p : unsure) {
+    bool beyond = true;
+    for (std::size_t i = 0; i < p.size(); ++i)
+      beyond = beyond && EverySlotHoldsASample(points, s, p[i], wide.Row(row + i), wide.k);
+    row += p.size();
+    if (beyond)
+      for (const PointId x : p) flags[x] &= ~kBoundary;
   }
 }
 
@@ -2055,7 +2088,7 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
       flags[p] = f;
     }
   });
-  DropTinyBoundaries(points, knn, s3, flags);
+  DropTinyBoundaries(points, knn, s3, options.threads, flags);
   MarkVoronoiBoundary(points, knn, s3, flags);
   Umbrellas result = std::move(s3.u);
   result.flags = std::move(flags);

@@ -605,9 +605,9 @@ bool EverySlotHoldsASample(const Points& pts, const KnnGraph& knn, const Umbrell
 }
 
 // A boundary shorter than the sampling resolves is no boundary: no piece of it fits among the k
-// nearest neighbours of one of its points while every open slot of its points holds a sample
-// (the cloud goes on beyond it). Brute force over closed and open uniform-random surfaces and a
-// creased one.
+// nearest neighbours of one of its points while every open slot of its points holds a sample of
+// their 2k nearest (the cloud goes on beyond it). Brute force (the 2k nearest from a graph of its
+// own) over closed and open uniform-random surfaces and a creased one.
 TEST(UmbrellaTest, NoBoundaryPieceFitsInOneNeighbourhoodWithTheCloudBeyondIt) {
   for (const char* shape : {"sphere", "torus", "disk", "hemisphere", "cube"}) {
     for (const std::uint64_t seed : {1, 2, 3}) {
@@ -617,6 +617,9 @@ TEST(UmbrellaTest, NoBoundaryPieceFitsInOneNeighbourhoodWithTheCloudBeyondIt) {
       o.seed = seed;
       const SyntheticCloud c = MakeShape(shape, o);
       const KnnGraph knn = ComputeKnn(c.points, KnnOptions{});
+      KnnOptions wide_options;
+      wide_options.k = 2 * knn.k;
+      const KnnGraph wide = ComputeKnn(c.points, wide_options);
       const Umbrellas u = BuildUmbrellas(c.points, knn, UmbrellaOptions{});
       for (const std::vector<PointId>& piece : BoundaryPieces(u)) {
         if (piece.size() > static_cast<std::size_t>(knn.k) + 1) continue;
@@ -627,7 +630,7 @@ TEST(UmbrellaTest, NoBoundaryPieceFitsInOneNeighbourhoodWithTheCloudBeyondIt) {
           });
         });
         const bool beyond = std::all_of(piece.begin(), piece.end(), [&](PointId x) {
-          return EverySlotHoldsASample(c.points, knn, u, x);
+          return EverySlotHoldsASample(c.points, wide, u, x);
         });
         EXPECT_FALSE(fits && beyond) << shape << " seed " << seed << ": a piece of " << piece.size()
                                      << " at point " << piece[0];
@@ -636,25 +639,22 @@ TEST(UmbrellaTest, NoBoundaryPieceFitsInOneNeighbourhoodWithTheCloudBeyondIt) {
   }
 }
 
-// Closed surfaces: no boundary at all. Uniform-random spheres and tori where the only spurious
-// boundaries are such tiny pieces (2 to 4 flagged points each without the rule; of the 48 clouds
-// n = 1000 .. 8000, seeds 1 .. 6, these are the 8 where the rule leaves none, 4 keep larger or
-// rim-like pieces of 2 to 5 points).
+// Closed surfaces: no boundary at all. Uniform-random spheres and tori, n = 1000 to 8000, seeds 1
+// to 6: without the rule 12 of these 48 clouds have 2 to 6 spurious boundary points, all in such
+// tiny pieces (4 of them with an open slot that holds no sample of the k nearest, only of the 2k
+// nearest).
 TEST(UmbrellaTest, TinyBoundaryPiecesOfClosedSurfacesAreNoBoundary) {
-  const struct {
-    const char* shape;
-    std::size_t n;
-    std::uint64_t seed;
-  } clouds[] = {{"sphere", 1000, 1}, {"sphere", 8000, 4}, {"torus", 1000, 5}, {"torus", 2000, 2},
-                {"torus", 2000, 3},  {"torus", 4000, 1},  {"torus", 4000, 5}, {"torus", 8000, 1}};
-  for (const auto& cloud : clouds) {
-    SyntheticOptions o;
-    o.n = cloud.n;
-    o.sampling = Sampling::kUniform;
-    o.seed = cloud.seed;
-    const Umbrellas u = Build(MakeShape(cloud.shape, o).points);
-    EXPECT_EQ(ComputeStats(u).boundary, 0u)
-        << cloud.shape << " n " << cloud.n << " seed " << cloud.seed;
+  for (const char* shape : {"sphere", "torus"}) {
+    for (const std::size_t n : {1000, 2000, 4000, 8000}) {
+      for (std::uint64_t seed = 1; seed <= 6; ++seed) {
+        SyntheticOptions o;
+        o.n = n;
+        o.sampling = Sampling::kUniform;
+        o.seed = seed;
+        const Umbrellas u = Build(MakeShape(shape, o).points);
+        EXPECT_EQ(ComputeStats(u).boundary, 0u) << shape << " n " << n << " seed " << seed;
+      }
+    }
   }
 }
 
