@@ -576,8 +576,8 @@ std::vector<std::vector<PointId>> BoundaryPieces(const Umbrellas& u) {
   return pieces;
 }
 
-// Whether every open slot of the point's umbrellas holds a sample of its k nearest neighbours
-// (not in that ring), by angle about the umbrella's angle-weighted normal.
+// Whether every open slot of the point's umbrellas holds one of its neighbours in `knn` (not in
+// that ring), by angle about the umbrella's angle-weighted normal.
 bool EverySlotHoldsASample(const Points& pts, const KnnGraph& knn, const Umbrellas& u, PointId p) {
   for (std::size_t a = u.first_umbrella[p]; a < u.first_umbrella[p] + u.umbrella_count[p]; ++a) {
     const std::uint32_t b = u.ring_begin[a], m = u.ring_begin[a + 1] - b;
