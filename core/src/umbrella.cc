@@ -1916,7 +1916,10 @@ void DropTinyBoundaries(const Points& points, const KnnGraph& knn, const Stage& 
   const std::size_t n = flags.size();
   std::vector<std::uint8_t> seen(n, 0);
   std::vector<PointId> piece, stack;
-  std::vector<std::vector<PointId>> unsure;  // tiny pieces with an empty slot among the k nearest
+  // The points of the tiny pieces with an empty slot among the k nearest, piece after piece; each
+  // piece ends at its entry of unsure_end.
+  std::vector<PointId> unsure;
+  std::vector<std::size_t> unsure_end;
   LocalUmbrellas l;
   for (std::size_t first = 0; first < n; ++first) {
     if (!(flags[first] & kBoundary) || seen[first]) continue;
@@ -1952,22 +1955,22 @@ void DropTinyBoundaries(const Points& points, const KnnGraph& knn, const Stage& 
     if (beyond) {
       for (const PointId x : piece) flags[x] &= ~kBoundary;
     } else {
-      unsure.push_back(piece);
+      unsure.insert(unsure.end(), piece.begin(), piece.end());
+      unsure_end.push_back(unsure.size());
     }
   }
   if (unsure.empty()) return;
-  std::vector<PointId> queries;
-  for (const std::vector<PointId>& p : unsure) queries.insert(queries.end(), p.begin(), p.end());
-  const int wide_k = static_cast<int>(std::min<std::size_t>(2 * knn.k, points.size() - 1));
-  const KnnGraph wide = ComputeKnnOf(points, knn, queries, wide_k, threads);
-  std::size_t row = 0;
-  for (const std::vector<PointId>& p : unsure) {
+  // Row i of `wide` belongs to unsure[i] (ComputeKnnOf caps 2k at n − 1 itself).
+  const KnnGraph wide = ComputeKnnOf(points, knn, unsure, 2 * knn.k, threads);
+  std::size_t begin = 0;
+  for (const std::size_t end : unsure_end) {
     bool beyond = true;
-    for (std::size_t i = 0; i < p.size(); ++i)
-      beyond = beyond && EverySlotHoldsASample(points, s, p[i], wide.Row(row + i), wide.k);
-    row += p.size();
+    for (std::size_t i = begin; i < end && beyond; ++i)
+      beyond =
+          EverySlotHoldsASample(points, s, unsure[i], wide.Row(static_cast<PointId>(i)), wide.k);
     if (beyond)
-      for (const PointId x : p) flags[x] &= ~kBoundary;
+      for (std::size_t i = begin; i < end; ++i) flags[unsure[i]] &= ~kBoundary;
+    begin = end;
   }
 }
 
