@@ -12,6 +12,7 @@
 
 #include "ptsil/error.h"
 #include "ptsil/gabriel.h"
+#include "ptsil/layers.h"
 #include "ptsil/onering.h"
 #include "ptsil/osculating_jet.h"
 #include "ptsil/parallel.h"
@@ -2133,6 +2134,9 @@ Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const Umbrel
     }
   });
   rank = std::vector<PointId>();
+  // Two sheets closer than the sampling (a thin blade) share neighbourhoods: each point's row
+  // keeps its own sheet's samples (layers.h).
+  SeparateLayers(sorted, &local, options.omega, options.threads);
   Umbrellas u = BuildInSpatialOrder(sorted, local, options, progress);
   sorted = Points();
   local = KnnGraph();
