@@ -285,6 +285,7 @@ PTSIL_SHAPE_TEST(UmbrellaQuality, DiskAniso, "disk", kAniso, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaQuality, SaddleAniso, "saddle", kAniso, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaQuality, HemisphereAniso, "hemisphere", kAniso, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaQuality, FingersAniso, "fingers", kAniso, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaQuality, TwoSheetsAniso, "two_sheets", kAniso, ExpectSeparated)
 PTSIL_SHAPE_TEST(UmbrellaQuality, DiskNoisy, "disk", kNoisy, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaQuality, SaddleNoisy, "saddle", kNoisy, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaQuality, HemisphereNoisy, "hemisphere", kNoisy, ExpectBoundary)
@@ -299,7 +300,6 @@ PTSIL_SHAPE_TEST(UmbrellaTargets, CsgSolidUniform, "csg", kUniform, ExpectFeatur
 PTSIL_SHAPE_TEST(UmbrellaTargets, TwoSheetsUniform, "two_sheets", kUniform, ExpectSeparated)
 PTSIL_SHAPE_TEST(UmbrellaTargets, CubeAniso, "cube", kAniso, ExpectFeatures)
 PTSIL_SHAPE_TEST(UmbrellaTargets, CsgSolidAniso, "csg", kAniso, ExpectFeatures)
-PTSIL_SHAPE_TEST(UmbrellaTargets, TwoSheetsAniso, "two_sheets", kAniso, ExpectSeparated)
 PTSIL_SHAPE_TEST(UmbrellaTargets, TwoSheetsNoisy, "two_sheets", kNoisy, ExpectSeparated)
 
 // Results are identical for any thread count (issue 2, item 4).
