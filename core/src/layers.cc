@@ -68,9 +68,11 @@ Plane Fit(const Eigen::Vector3d* x, int count) {
 }
 
 // The unit normal of the least-squares plane of x[0..count) (through their centroid), fast: the
-// dominant eigenvector of the scatter's adjugate, whose eigenvalues are the products of the
-// scatter's other two, by two steps of power iteration from its largest column. Accurate to a
-// factor (λ0/λ1)² on a surface-like neighbourhood; a filter, the tests refit exactly.
+// dominant eigenvector of the scatter's adjugate (whose eigenvalues are the products of the
+// scatter's other two) by power iteration, its largest column being the first step and two more
+// following: the error shrinks by (λ0/λ1)³ on a surface-like neighbourhood, without the
+// trigonometry of an exact 3×3 solver. It orders the offsets and measures the "under" test; the
+// layers' own planes are fitted exactly.
 Eigen::Vector3d QuickNormal(const Eigen::Vector3d* x, int count) {
   Eigen::Vector3d centre;
   const Eigen::Matrix3d scatter = Scatter(x, count, &centre);
