@@ -30,7 +30,9 @@ namespace ptsil {
 /// continue p's surface round the rim). `distances`, when present, follow. Every fourth point in
 /// spatial order is tested, then the neighbours of each point found layered, until no more are:
 /// layers are regions, and testing every point took 0.28 s (8 % of the umbrella time) on a
-/// uniform 10^6 torus, which has none; the screening takes 0.09 s. Deterministic, whatever the
+/// uniform 10^6 torus, which has none; the screening takes 0.09 s. Which points are screened
+/// matters: testing every point also finds more rows (man A 112 against 60) and more false ones
+/// (a uniform 3·10^5 torus 8 against 1), each seeding inheritance. Deterministic, whatever the
 /// thread count. Returns how many rows were replaced. Throws Error(kInvalidArgument) for k > 64
 /// or a graph of another cloud.
 std::size_t SeparateLayers(const Points& points, KnnGraph* knn, double omega, int threads = 0);
