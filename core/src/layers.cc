@@ -198,12 +198,9 @@ bool Inherit(const Points& points, PointId p, const PointId* row, int k, const L
 // Largest angle between consecutive samples ids[0..count) about p in the plane of `normal`.
 double LargestGap(const Points& points, PointId p, const PointId* ids, int count,
                   const Eigen::Vector3d& normal) {
-  const Eigen::Vector3d u = normal.unitOrthogonal(), v = normal.cross(u);
+  const TangentFrame frame(normal);
   double angles[kMaxRing];
-  for (int i = 0; i < count; ++i) {
-    const Eigen::Vector3d d = points[ids[i]] - points[p];
-    angles[i] = std::atan2(d.dot(v), d.dot(u));
-  }
+  for (int i = 0; i < count; ++i) angles[i] = frame.Angle(points[ids[i]] - points[p]);
   std::sort(angles, angles + count);
   double gap = angles[0] + 2 * kPi - angles[count - 1];
   for (int i = 1; i < count; ++i) gap = std::max(gap, angles[i] - angles[i - 1]);
