@@ -363,7 +363,58 @@ void Load(const Stage& s, PointId p, LocalUmbrellas& l) {
 class Builder {
  public:
   Builder(const Points& points, const KnnGraph& knn, const UmbrellaOptions& options)
-      : points_(points), knn_(knn), o_(options), k_(std::min(options.k, knn.k)) {}
+      : points_(points),
+        knn_(knn),
+        o_(options),
+        k_(std::min(options.k, knn.k)),
+        cos_two_omega_(std::cos(std::min(kPi / 2, 2 * options.omega))),
+        sin_filter_(std::sin(std::max(0.0, options.omega - options.omega_t))) {}
+
+  // Whether q, which the ω filter on p's plane `normal` drops, lies on p's sheet as it curves: both
+  // points estimated normals within 2ω of each other (coarse curvature, not a crease, as in
+  // BuildOnering's sparing) and pq makes less than ω − ω_t, the filter's own bound, with the
+  // plane that bisects them. Where a sheet is sampled coarsely for its curvature (mesh vertices
+  // of organic models, where one edge turns the normal by 30° and more) an edge pq rises from
+  // either tangent plane by about half the angle between them and runs along their bisector, and
+  // the filter on p's plane alone drops true one-ring neighbours (femur, cloud A: 1777 of its
+  // 23388 mesh edges). Across a sharper crease the normals part by more than 2ω; between two
+  // sheets, parallel, pq crosses the bisector (their common plane) as steeply as p's own plane.
+  bool CurvedNeighbour(PointId p, PointId q, const Eigen::Vector3d& normal) const {
+    const Eigen::Vector3d other = estimate_[q].cast<double>();
+    const double c = normal.dot(other);
+    if (other.squaredNorm() == 0 || std::abs(c) <= cos_two_omega_) return false;
+    const Eigen::Vector3d bisector = (normal + (c < 0 ? -other : other)).normalized();
+    const Eigen::Vector3d d = points_[q] - points_[p];
+    return std::abs(bisector.dot(d)) < sin_filter_ * d.norm();
+  }
+
+  // FilterNeighbours on `normal` and the CurvedNeighbour samples it drops, in `nbrs` order; the
+  // filter's own count in *filtered.
+  int FilterOnSurface(PointId p, const PointId* nbrs, int count, const Eigen::Vector3d& normal,
+                      PointId* out, int* filtered = nullptr) const {
+    PointId kept[kMaxRing];
+    const int num_kept = FilterNeighbours(points_, p, nbrs, count, normal, r_tg_[p], o_, kept);
+    if (filtered) *filtered = num_kept;
+    int n = 0;
+    for (int i = 0, j = 0; i < count; ++i) {
+      if (j < num_kept && kept[j] == nbrs[i]) {
+        out[n++] = kept[j++];
+      } else if (points_[nbrs[i]] != points_[p] && CurvedNeighbour(p, nbrs[i], normal)) {
+        out[n++] = nbrs[i];
+      }
+    }
+    return n;
+  }
+
+  // Whether the ω filter on p's pass-1 normal drops a CurvedNeighbour of p: pass 1b builds p's
+  // ring again with it.
+  bool HasCurvedNeighbours(PointId p) const {
+    if (!trusted_[p] || estimate_[p].squaredNorm() == 0) return false;
+    PointId cands[kMaxRing];
+    int filtered = 0;
+    return FilterOnSurface(p, knn_.Row(p), k_, estimate_[p].cast<double>(), cands, &filtered) >
+           filtered;
+  }
 
   // Pass 1, CreateOnerings (Figure 5 lines 5–13): a one-ring on every trusted Gabriel plane.
   bool CreateOnering(PointId p, LocalUmbrellas& out) {
@@ -495,9 +546,10 @@ class Builder {
 
   // Pass 1b: rings whose triangle removal fired, or that stayed incomplete, are built again with
   // every point's pass-1 normal at hand, so that removal spares faces on one smooth patch
-  // (BuildOnering's `estimates`).
+  // (BuildOnering's `estimates`); so are rings whose ω filter dropped a CurvedNeighbour, which
+  // every rebuild takes among its candidates.
   bool Reconcile(const Stage& s1, PointId p, LocalUmbrellas& out) {
-    if (!revisit_[p]) return false;
+    if (!revisit_[p] && !HasCurvedNeighbours(p)) return false;
     LocalUmbrellas old;
     Load(s1, p, old);
     const bool was_complete = old.count == 1 && old.rings[0].IsComplete();
@@ -560,7 +612,7 @@ class Builder {
     int ring_agree = -1;
     for (int c = 0; c < num_planes; ++c) {
       PointId cands[kMaxRing];
-      const int count = FilterNeighbours(points_, p, nbrs, k, planes[c], r_tg_[p], o_, cands);
+      const int count = FilterOnSurface(p, nbrs, k, planes[c], cands);
       const Onering built =
           BuildOnering(points_, p, cands, count, planes[c], r_tg_[p], o_, estimate_.data(), nullptr,
                        reverse_.data() + reverse_begin_[p],
@@ -1717,6 +1769,8 @@ class Builder {
   const KnnGraph& knn_;
   const UmbrellaOptions& o_;
   const int k_;
+  const double cos_two_omega_;  // CurvedNeighbour's bounds
+  const double sin_filter_;
   std::vector<std::uint8_t> incoming_;
   std::vector<std::uint32_t> reverse_begin_;  // the points whose umbrellas hold p (pass 3)
   std::vector<PointId> reverse_;
@@ -1980,12 +2034,12 @@ void DropTinyBoundaries(const Points& points, const KnnGraph& knn, const Stage& 
 Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                               const UmbrellaOptions& options, const ProgressFn& progress) {
   const std::size_t n = points.size();
-  // Progress over the passes (1, 1b, 2, 3, the rounds of 4, 4b, and 5 with 6), serialised; a false
-  // return cancels at the next block.
+  // Progress over the passes (1, 1b, 2, 3, the rounds of 4, 4b, and the two sweeps of 5 with 6),
+  // serialised; a false return cancels at the next block.
   std::atomic<bool> cancelled{false};
   std::mutex progress_mutex;
   std::size_t done = 0;
-  const double total = (6.0 + kFillRounds) * std::max<std::size_t>(n, 1);
+  const double total = (7.0 + kFillRounds) * std::max<std::size_t>(n, 1);
   auto report = [&](std::size_t count) {
     if (!progress) return;
     std::lock_guard<std::mutex> lock(progress_mutex);
@@ -2054,18 +2108,35 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
   // Pass 5 changes a few points in a thousand (uniform torus, n = 10^6: 632 slots inserted).
   // Pass 6 removes the fins in the same sweep, before and after the insertions: an insertion
   // moves the ring normal, and a removed fin vertex may lie hidden behind another umbrella's rim.
-  RunSparsePass(points, s3, options.threads, cancelled, report, [&](PointId p, LocalUmbrellas& l) {
-    Load(s3, p, l);
-    bool changed = false;
-    for (int round = 0; round < kFinRounds; ++round) {
-      const bool removed = builder.RemoveFins(p, l);
-      const bool inserted = builder.InsertHiddenNeighbours(s3, p, l);
-      changed = changed || removed || inserted;
-      if (!inserted) break;
+  // A sweep reads the umbrellas as they were before it: a sample that comes to hold p in the
+  // sweep (its own insertion, or a fin it lost) is seen by p in a second sweep, over the points
+  // the first one's changed umbrellas hold (on the uniform CSG solid, n = 4000, one face in
+  // 24 000 still hid such a sample after one sweep).
+  std::vector<std::uint8_t> sweep(n, 1);
+  for (int round = 0; round < 2; ++round) {
+    std::vector<std::uint8_t> swept(n, 0);
+    RunSparsePass(points, s3, options.threads, cancelled, report,
+                  [&](PointId p, LocalUmbrellas& l) {
+                    if (!sweep[p]) return false;
+                    Load(s3, p, l);
+                    bool changed = false;
+                    for (int r = 0; r < kFinRounds; ++r) {
+                      const bool removed = builder.RemoveFins(p, l);
+                      const bool inserted = builder.InsertHiddenNeighbours(s3, p, l);
+                      changed = changed || removed || inserted;
+                      if (!inserted) break;
+                    }
+                    if (changed) builder.changed_[p] = swept[p] = 1;
+                    return changed;
+                  });
+    if (round == 1) break;
+    std::fill(sweep.begin(), sweep.end(), 0);
+    for (std::size_t u = 0; u < s3.u.num_umbrellas(); ++u) {
+      if (!swept[s3.u.owner[u]]) continue;
+      for (std::uint32_t j = s3.u.ring_begin[u]; j < s3.u.ring_begin[u + 1]; ++j)
+        sweep[s3.u.ring[j]] = 1;
     }
-    if (changed) builder.changed_[p] = 1;
-    return changed;
-  });
+  }
   spare = Stage();
 
   std::vector<std::uint8_t> flags(n, 0);

@@ -107,17 +107,19 @@ UmbrellaStats ComputeStats(const Umbrellas& umbrellas);
 
 /// Builds every point's umbrellas in the three passes of Figure 5: one-rings on a reference plane
 /// (t_G or a better-supported triangle, gabriel.h) refined on the ring's own normal (§4.1–4.3),
-/// rebuilt once every point has such a normal where triangle removal fired or the ring stayed
-/// incomplete (pass 1b, see BuildOnering's `estimates`; with the 2k nearest neighbours where the
-/// k nearest lie along a row, umbrella.cc), multi-umbrellas from trusted neighbours' normals or,
-/// failing those, from the plane of an open slot's far samples (§4.4), and boundary consistency
-/// through reciprocal edges (§4.5; a face between two incoming boundary edges is opened where its
-/// circumcentre lies beyond the rim), then single partial umbrellas filled from the points that
-/// hold p where the fan closes, open ends bridged with the faces those points hold, and umbrellas
-/// open across a crease closed or joined there (pass 4, umbrella.cc), and the rim faces opened
-/// once more (pass 4b); then the samples that hold p but that p's ring skips, seen from a face's
-/// rim edge under an angle over π/2, are inserted there (pass 5), and fins, faces narrower than ω
-/// at p standing more than π/2 − ω on the ring's plane, lose their farther vertex (pass 6,
+/// rebuilt once every point has such a normal where triangle removal fired, the ring stayed
+/// incomplete or the ω filter dropped a neighbour that the two points' normals show on the same
+/// curving sheet, which the rebuild keeps (pass 1b, see BuildOnering's `estimates`; with the 2k
+/// nearest neighbours where the k nearest lie along a row, umbrella.cc), multi-umbrellas from
+/// trusted neighbours' normals or, failing those, from the plane of an open slot's far samples
+/// (§4.4), and boundary consistency through reciprocal edges (§4.5; a face between two incoming
+/// boundary edges is opened where its circumcentre lies beyond the rim), then single partial
+/// umbrellas filled from the points that hold p where the fan closes, open ends bridged with the
+/// faces those points hold, and umbrellas open across a crease closed or joined there (pass 4,
+/// umbrella.cc), and the rim faces opened once more (pass 4b); then the samples that hold p but
+/// that p's ring skips, seen from a face's rim edge under an angle over π/2, are inserted there
+/// (pass 5, a second sweep where the first changed who holds p), and fins, faces narrower than ω at
+/// p standing more than π/2 − ω on the ring's plane, lose their farther vertex (pass 6,
 /// umbrella.cc); normals are then refined by JetNormals. `knn` must have k ≥ options.k (only the
 /// first options.k neighbours are used). Results are identical for any thread count.
 Umbrellas BuildUmbrellas(const Points& points, const KnnGraph& knn, const UmbrellaOptions& options,
