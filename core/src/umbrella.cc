@@ -395,11 +395,17 @@ class Builder {
     PointId kept[kMaxRing];
     const int num_kept = FilterNeighbours(points_, p, nbrs, count, normal, r_tg_[p], o_, kept);
     if (filtered) *filtered = num_kept;
+    if (count == 0) return 0;
+    // The filter's own rule for coincident points: closer than a fraction of the farthest.
+    const Eigen::Vector3d& P = points_[p];
+    const double coincident2 =
+        (points_[nbrs[count - 1]] - P).squaredNorm() * kCoincidentFraction * kCoincidentFraction;
     int n = 0;
     for (int i = 0, j = 0; i < count; ++i) {
       if (j < num_kept && kept[j] == nbrs[i]) {
         out[n++] = kept[j++];
-      } else if (points_[nbrs[i]] != points_[p] && CurvedNeighbour(p, nbrs[i], normal)) {
+      } else if ((points_[nbrs[i]] - P).squaredNorm() > coincident2 &&
+                 CurvedNeighbour(p, nbrs[i], normal)) {
         out[n++] = nbrs[i];
       }
     }
@@ -2109,9 +2115,9 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
   // Pass 6 removes the fins in the same sweep, before and after the insertions: an insertion
   // moves the ring normal, and a removed fin vertex may lie hidden behind another umbrella's rim.
   // A sweep reads the umbrellas as they were before it: a sample that comes to hold p in the
-  // sweep (its own insertion, or a fin it lost) is seen by p in a second sweep, over the points
-  // the first one's changed umbrellas hold (on the uniform CSG solid, n = 4000, one face in
-  // 24 000 still hid such a sample after one sweep).
+  // sweep (p inserted into its ring) is seen by p in a second sweep, over the points the first
+  // one's changed umbrellas hold (on the uniform CSG solid, n = 4000, one face in 24 000 still
+  // hid such a sample after one sweep).
   std::vector<std::uint8_t> sweep(n, 1);
   for (int round = 0; round < 2; ++round) {
     std::vector<std::uint8_t> swept(n, 0);
