@@ -2118,30 +2118,32 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
   // sweep (p inserted into its ring) is seen by p in a second sweep, over the points the first
   // one's changed umbrellas hold (on the uniform CSG solid, n = 4000, one face in 24 000 still
   // hid such a sample after one sweep).
-  std::vector<std::uint8_t> sweep(n, 1);
-  for (int round = 0; round < 2; ++round) {
-    std::vector<std::uint8_t> swept(n, 0);
-    RunSparsePass(points, s3, options.threads, cancelled, report,
-                  [&](PointId p, LocalUmbrellas& l) {
-                    if (!sweep[p]) return false;
-                    Load(s3, p, l);
-                    bool changed = false;
-                    for (int r = 0; r < kFinRounds; ++r) {
-                      const bool removed = builder.RemoveFins(p, l);
-                      const bool inserted = builder.InsertHiddenNeighbours(s3, p, l);
-                      changed = changed || removed || inserted;
-                      if (!inserted) break;
-                    }
-                    if (changed) builder.changed_[p] = swept[p] = 1;
-                    return changed;
-                  });
-    if (round == 1) break;
-    std::fill(sweep.begin(), sweep.end(), 0);
+  {
+    std::vector<std::uint8_t> visit(n, 1), swept(n, 0);
+    auto sweep = [&] {
+      RunSparsePass(points, s3, options.threads, cancelled, report,
+                    [&](PointId p, LocalUmbrellas& l) {
+                      if (!visit[p]) return false;
+                      Load(s3, p, l);
+                      bool changed = false;
+                      for (int round = 0; round < kFinRounds; ++round) {
+                        const bool removed = builder.RemoveFins(p, l);
+                        const bool inserted = builder.InsertHiddenNeighbours(s3, p, l);
+                        changed = changed || removed || inserted;
+                        if (!inserted) break;
+                      }
+                      if (changed) builder.changed_[p] = swept[p] = 1;
+                      return changed;
+                    });
+    };
+    sweep();
+    std::fill(visit.begin(), visit.end(), 0);
     for (std::size_t u = 0; u < s3.u.num_umbrellas(); ++u) {
       if (!swept[s3.u.owner[u]]) continue;
       for (std::uint32_t j = s3.u.ring_begin[u]; j < s3.u.ring_begin[u + 1]; ++j)
-        sweep[s3.u.ring[j]] = 1;
+        visit[s3.u.ring[j]] = 1;
     }
+    sweep();
   }
   spare = Stage();
 
