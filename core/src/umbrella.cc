@@ -38,6 +38,13 @@ constexpr int kFinRounds = 3;  // rounds of passes 6 and 5 on a point (BuildInSp
 // spreads); 3 or 4 in place of 2 kept only part of the gain on the meshes' rows (cloud A).
 constexpr double kRowAspect = 2;
 constexpr std::size_t kSlotSlack = 32;  // RunPass reserves 1/kSlotSlack more slots than it writes
+// Pass 2 (FindSlotReach): an open slot with nothing in it among the k nearest neighbours looks
+// for its face among the kSlotReach·k nearest. On CAD tessellations a face between two creases
+// carries no vertex inside, so the crease across it can lie 30 and more neighbours away along
+// dense rows; on isotropic sampling 4k neighbours reach about 4.5 spacings, short of the gaps
+// between the parts of an assembly (b9_mesh B, gaps of about 9 spacings: with 8k, 79 more of its
+// true boundary samples went unflagged, with 4k 16).
+constexpr int kSlotReach = 4;
 
 // A point's umbrellas while a pass builds them.
 struct LocalUmbrellas {
@@ -743,15 +750,17 @@ class Builder {
 
   // The plane through p of a single partial umbrella's open slot, when it stands more than ω on
   // the umbrella's faces (`actual`): fitted to the slot's two ends and the samples of Q_k off
-  // the umbrella's plane by more than ω in the slot's sector `gap`. On a CAD tessellation every
-  // vertex of a flat face lies on its creases, so no neighbour lends the face's plane; p on the
-  // crease sees the face only as far samples in its open slot. The sector is widened by ω: at a
-  // right-angled crease the face projects onto the crease line in the umbrella's plane. Samples
-  // on both sides of the umbrella's plane (at a low step, the top face beyond the wall) are two
-  // candidate faces; the one turning furthest from the umbrella continues it (the other folds
-  // back over it into a wedge).
+  // the umbrella's plane by more than ω in the slot's sector `gap` (or of p's wider reach,
+  // FindSlotReach, then through the slot's chord; their ids go to `far` when not in Q_k). On a CAD
+  // tessellation every vertex of a flat face lies on its creases, so no neighbour lends the face's
+  // plane; p on the crease sees the face only as far samples in its open slot. The sector is
+  // widened by ω: at a right-angled crease the face projects onto the crease line in the umbrella's
+  // plane. Samples on both sides of the umbrella's plane (at a low step, the top face beyond the
+  // wall) are two candidate faces; the one turning furthest from the umbrella continues it (the
+  // other folds back over it into a wedge).
   bool GapPlane(PointId p, const Onering& ring, const Eigen::Vector3d& actual,
-                Eigen::Vector3d& normal, Sector& gap, bool& up) const {
+                Eigen::Vector3d& normal, Sector& gap, bool& up, PointId* far = nullptr,
+                int* num_far = nullptr) const {
     if (ring.IsComplete() || ring.size < 3) return false;
     const Eigen::Vector3d& P = points_[p];
     const Eigen::Vector3d &A = points_[ring.ids[ring.size - 1]], &B = points_[ring.ids[0]];
@@ -766,8 +775,11 @@ class Builder {
     int num_inside = 0;
     Eigen::Vector3d side[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
     const double sin_omega = std::sin(o_.omega), cos_omega = std::cos(o_.omega);
-    const PointId* nbrs = knn_.Row(p);
-    for (int i = 0; i < k_; ++i) {
+    // Q_k, or the wider reach FindSlotReach found for p; at most k samples in the slot.
+    const PointId* reach = ReachRow(p);
+    const PointId* nbrs = reach ? reach : knn_.Row(p);
+    const int count = reach ? reach_.k : k_;
+    for (int i = 0; i < count && num_inside < k_; ++i) {
       const Eigen::Vector3d& Q = points_[nbrs[i]];
       if (Q == P || ring.Find(nbrs[i]) >= 0 || !gap.Holds(Q)) continue;
       const Eigen::Vector3d d = (Q - P).normalized();
@@ -792,15 +804,109 @@ class Builder {
       add(d);
       inside[kept++] = inside[i];
     }
-    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(scatter);
-    normal = solver.eigenvectors().col(0);
+    if (!reach) {
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(scatter);
+      normal = solver.eigenvectors().col(0);
+    } else if (kept > 0) {
+      // Beyond Q_k the slot also sees the face past the wall's far crease, which from there
+      // looks nearly coplanar with the wall (a face 0.1 wide seen from 0.4 away rises 14°): the
+      // wall is the plane through the crease and the nearest far sample, and only the samples
+      // within ω_t of it are the wall's.
+      normal = chord.cross(points_[inside[0]] - P).normalized();
+      int on_wall = 0;
+      for (int i = 0; i < kept; ++i)
+        if (std::abs((points_[inside[i]] - P).normalized().dot(normal)) < std::sin(o_.omega_t))
+          inside[on_wall++] = inside[i];
+      kept = on_wall;
+    }
+    if (kept == 0 && reach) return false;
     if (!(std::abs(normal.dot(actual)) < cos_omega)) return false;
     // A face, not a wall down to another sheet: no lender in the slot lies on another plane.
-    for (int i = 0; i < kept; ++i)
-      if (lender_[inside[i]] &&
-          std::abs(lender_normal_[inside[i]].cast<double>().dot(normal)) < cos_omega)
-        return false;
+    // Beyond Q_k the far end of a wall is a crease whose row also runs beside the face below it,
+    // where samples close their umbrellas as lenders (couplingdown A p26: 5 of the 16 nearest
+    // samples in its slot); the wall is refused there when the nearest far sample is a lender or
+    // half of them are.
+    int off_plane_lenders = 0;
+    for (int i = 0; i < kept; ++i) {
+      if (!lender_[inside[i]] ||
+          std::abs(lender_normal_[inside[i]].cast<double>().dot(normal)) >= cos_omega)
+        continue;
+      if (!reach || i == 0) return false;
+      ++off_plane_lenders;
+    }
+    if (2 * off_plane_lenders >= kept) return false;
+    if (far) {
+      *num_far = 0;
+      const PointId* row = knn_.Row(p);
+      for (int i = 0; i < kept; ++i)
+        if (std::find(row, row + k_, inside[i]) == row + k_) far[(*num_far)++] = inside[i];
+    }
     return true;
+  }
+
+  // The row of reach_ for p, or nullptr.
+  const PointId* ReachRow(PointId p) const {
+    const auto it = std::lower_bound(reach_queries_.begin(), reach_queries_.end(), p);
+    if (it == reach_queries_.end() || *it != p) return nullptr;
+    return reach_.Row(static_cast<PointId>(it - reach_queries_.begin()));
+  }
+
+  // Pass 2's points whose open slot may face a face beyond Q_k: a single partial umbrella after
+  // pass 1b with nothing in its open slot among the k nearest neighbours, neither a sample off
+  // the umbrella's plane (GapPlane would take it) nor one on it beyond the slot's chord (the
+  // surface goes on there: a face opened by the γ test, not a rim); samples within ω of the
+  // chord's line continue the rim's own row. Their kSlotReach·k nearest neighbours are found for
+  // them only (ComputeKnnOf), and GapPlane looks there instead. A rim of a CAD face lies at a
+  // crease whose other face is a wall between two rows of vertices, and the wall's far row is
+  // often 30 and more neighbours away (couplingdown A p26: its ring's far vertices are its 35th
+  // and 36th nearest); the rim across it has the same empty slot, so both reach each other.
+  void FindSlotReach(const Stage& s1) {
+    const std::size_t n = points_.size();
+    const double sin_omega = std::sin(o_.omega), cos_omega = std::cos(o_.omega);
+    std::vector<std::uint8_t> wants(n, 0);
+    ParallelFor(n, o_.threads, 4096, [&](std::size_t b, std::size_t e) {
+      for (std::size_t q = b; q < e; ++q) {
+        const auto p = static_cast<PointId>(q);
+        if (lender_[p] || s1.u.umbrella_count[p] != 1) continue;
+        LocalUmbrellas l;
+        Load(s1, p, l);
+        const Onering& ring = l.rings[0];
+        if (ring.IsComplete() || ring.size < 3) continue;
+        const Eigen::Vector3d actual = RingNormal(points_, p, ring);
+        const Eigen::Vector3d& P = points_[p];
+        const Eigen::Vector3d &A = points_[ring.ids[ring.size - 1]], &B = points_[ring.ids[0]];
+        const Sector gap(P, ring.normal, A, B, o_.omega), slot(P, ring.normal, A, B, 0);
+        // In the umbrella's plane: along the chord, and away from the ring across it.
+        const Eigen::Vector3d chord = (B - A).normalized();
+        Eigen::Vector3d away = Eigen::Vector3d::Zero();
+        for (int j = 1; j + 1 < ring.size; ++j) {
+          const Eigen::Vector3d d = points_[ring.ids[j]] - P;
+          away -= d - d.dot(chord) * chord;
+        }
+        away -= away.dot(actual) * actual;
+        bool seen = away.isZero();
+        const PointId* nbrs = knn_.Row(p);
+        for (int i = 0; i < k_ && !seen; ++i) {
+          const Eigen::Vector3d& Q = points_[nbrs[i]];
+          if (Q == P || ring.Find(nbrs[i]) >= 0) continue;
+          const double elevation = (Q - P).normalized().dot(actual);
+          if (std::abs(elevation) >= sin_omega) {
+            seen = gap.Holds(Q);
+            continue;
+          }
+          if (!slot.Holds(Q) || (Q - A).dot(away) <= 0) continue;
+          const Eigen::Vector3d& E = (Q - A).squaredNorm() < (Q - B).squaredNorm() ? A : B;
+          Eigen::Vector3d off = Q - E;
+          off -= off.dot(actual) * actual;
+          seen = std::abs(off.normalized().dot(chord)) <= cos_omega;
+        }
+        wants[p] = !seen;
+      }
+    });
+    for (std::size_t p = 0; p < n; ++p)
+      if (wants[p]) reach_queries_.push_back(static_cast<PointId>(p));
+    if (!reach_queries_.empty())
+      reach_ = ComputeKnnOf(points_, knn_, reach_queries_, kSlotReach * k_, o_.threads);
   }
 
   // Pass 2, FindMultiumbrellas (Figure 5 lines 19–30, §4.4): partial umbrellas on the normals of
@@ -813,6 +919,8 @@ class Builder {
     const double sin_omega = std::sin(o_.omega);
     bool tried[kMaxRing] = {};
     bool gap_tried = false;
+    PointId far[kMaxRing];
+    int num_far = 0;
     Sector gap(P, Eigen::Vector3d::UnitZ(), P, P, 0);
     bool gap_up = false;
     // The normals the existing umbrellas' faces actually have (a reference normal can be tilted
@@ -833,13 +941,19 @@ class Builder {
         const PointId t = nbrs[pick];
         normal = (from_lender ? lender_normal_[t] : estimate_[t]).cast<double>();
       } else if (gap_tried || out.count != 1 ||
-                 !GapPlane(p, out.rings[0], actual[0], normal, gap, gap_up)) {
+                 !GapPlane(p, out.rings[0], actual[0], normal, gap, gap_up, far, &num_far)) {
         break;
       }
       gap_tried |= pick < 0;
       const double r_tg = r_tg_[p] > 0 || pick < 0 ? r_tg_[p] : r_tg_[nbrs[pick]];
+      // The gap's plane may rest on samples beyond Q_k (ReachRow): they are candidates too.
+      PointId pool[kMaxRing];
+      int pool_size = 0;
+      for (int i = 0; i < k_; ++i) pool[pool_size++] = nbrs[i];
+      if (pick < 0)
+        for (int i = 0; i < num_far && pool_size < kMaxRing; ++i) pool[pool_size++] = far[i];
       PointId cands[kMaxRing];
-      int count = FilterNeighbours(points_, p, nbrs, k_, normal, r_tg, o_, cands);
+      int count = FilterNeighbours(points_, p, pool, pool_size, normal, r_tg, o_, cands);
       // Reject points admissible in an existing umbrella unless they lie on its boundary; a
       // point on the boundaries of two umbrellas cannot lie on a third (§4.4).
       int kept = 0;
@@ -1711,7 +1825,9 @@ class Builder {
   std::vector<PointId> rknn_;
   std::vector<PointId> wide_queries_;  // pass 1b's points with Q_2k (FindWideNeighbourhoods), by id
   KnnGraph wide_;                      // ... and their Q_2k, a row each
-  std::vector<std::uint8_t> changed_;  // pass 3 changed the point's umbrellas
+  std::vector<PointId> reach_queries_;  // pass 2's points that look beyond Q_k (FindSlotReach)
+  KnnGraph reach_;                      // ... and their kSlotReach·k nearest, a row each
+  std::vector<std::uint8_t> changed_;   // pass 3 changed the point's umbrellas
 
  private:
   bool InRings(const Stage& s, PointId q, PointId p) const {
@@ -2077,9 +2193,12 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
   builder.wide_ = KnnGraph();
   builder.first_lender_ = std::vector<std::uint8_t>();
   builder.rknn_begin_ = std::vector<std::uint32_t>();
+  builder.FindSlotReach(s1);
   Stage s2 =
       RunPass(points, knn, &s1, options.threads, cancelled, report, std::move(spare),
               [&](PointId p, LocalUmbrellas& l) { return builder.FindMultiUmbrellas(s1, p, l); });
+  builder.reach_queries_ = std::vector<PointId>();
+  builder.reach_ = KnnGraph();
   builder.CountIncoming(s2);
   Stage s3 = RunPass(points, knn, &s2, options.threads, cancelled, report, std::move(s1),
                      [&](PointId p, LocalUmbrellas& l) {

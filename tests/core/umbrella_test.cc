@@ -713,13 +713,14 @@ TEST(UmbrellaTest, NoFinStandsOnAnUmbrella) {
 
 // A low step tessellated as CAD exporters do, its flat faces with no inner vertex: the bottom
 // face z = 0 (y < 0), a wall y = 0 of height h facing −y, the top face z = h (y > 0). Vertices
-// 0.04 apart along the step's two creases, `far` apart along the faces' far edges at y = ∓w
-// (offset by half a pitch). Rows: 0 bottom far edge, 1 bottom crease, 2 top crease, 3 top far edge.
+// 0.04 apart along the step's two creases (the top one shifted by `shift` along x), `far` apart
+// along the faces' far edges at y = ∓w (offset by half a pitch). Rows: 0 bottom far edge, 1
+// bottom crease, 2 top crease, 3 top far edge.
 struct Step {
   Points points;
   std::vector<int> row;
 };
-Step LowStep(double w, double h, double far) {
+Step LowStep(double w, double h, double far, double shift = 0) {
   Step s;
   auto line = [&](double y, double z, double pitch, double offset, int row) {
     for (double x = offset; x <= 1 + 1e-9; x += pitch) {
@@ -729,9 +730,40 @@ Step LowStep(double w, double h, double far) {
   };
   line(-w, 0, far, far / 2, 0);
   line(0, 0, 0.04, 0, 1);
-  line(0, h, 0.04, 0, 2);
+  line(0, h, 0.04, shift, 2);
   line(w, h, far, far / 2, 3);
   return s;
+}
+
+// Contour recall and precision at the two crease rows of `s` (away from the ends, which are
+// corners), over 64 random eyes at distance 3: the faces are planar, so the truth is their facing.
+struct StepScore {
+  int tp = 0, fp = 0, fn = 0;
+};
+StepScore ScoreStepCreases(const Step& s, double h) {
+  const Umbrellas u = Build(s.points);
+  std::mt19937 rng(3);
+  std::normal_distribution<double> normal;
+  StepScore score;
+  for (int e = 0; e < 64; ++e) {
+    const Eigen::Vector3d eye =
+        Eigen::Vector3d(0.5, 0, 0) +
+        3 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
+    // Facing of the planar faces from the eye: bottom and top face +z, the wall −y.
+    const bool bottom = eye.z() > 0;
+    const bool wall = eye.y() < 0;
+    const bool top = eye.z() > h;
+    for (PointId p = 0; p < s.points.size(); ++p) {
+      const double x = s.points[p].x();
+      if ((s.row[p] != 1 && s.row[p] != 2) || x < 0.2 || x > 0.8) continue;  // ends: corners
+      const bool truth = s.row[p] == 1 ? bottom != wall : wall != top;
+      const bool ours = IsSgsSilhouette(s.points, u, p, eye, BoundaryMode::kNone);
+      score.tp += truth && ours;
+      score.fp += !truth && ours;
+      score.fn += truth && !ours;
+    }
+  }
+  return score;
 }
 
 TEST(UmbrellaTest, BothFacesOfALowStepMeetAtItsCreases) {
@@ -743,33 +775,31 @@ TEST(UmbrellaTest, BothFacesOfALowStepMeetAtItsCreases) {
     double w, h, far;
   } steps[] = {{0.1, 0.025, 0.05}, {0.1, 0.04, 0.06}, {0.08, 0.02, 0.04}, {0.15, 0.03, 0.06}};
   for (const auto& c : steps) {
-    const Step s = LowStep(c.w, c.h, c.far);
-    const Umbrellas u = Build(s.points);
-    std::mt19937 rng(3);
-    std::normal_distribution<double> normal;
-    int tp = 0, fp = 0, fn = 0;
-    for (int e = 0; e < 64; ++e) {
-      const Eigen::Vector3d eye =
-          Eigen::Vector3d(0.5, 0, 0) +
-          3 * Eigen::Vector3d(normal(rng), normal(rng), normal(rng)).normalized();
-      // Facing of the planar faces from the eye: bottom and top face +z, the wall −y.
-      const bool bottom = eye.z() > 0;
-      const bool wall = eye.y() < 0;
-      const bool top = eye.z() > c.h;
-      for (PointId p = 0; p < s.points.size(); ++p) {
-        const double x = s.points[p].x();
-        if ((s.row[p] != 1 && s.row[p] != 2) || x < 0.2 || x > 0.8) continue;  // ends: corners
-        const bool truth = s.row[p] == 1 ? bottom != wall : wall != top;
-        const bool ours = IsSgsSilhouette(s.points, u, p, eye, BoundaryMode::kNone);
-        tp += truth && ours;
-        fp += !truth && ours;
-        fn += truth && !ours;
-      }
-    }
+    const StepScore s = ScoreStepCreases(LowStep(c.w, c.h, c.far), c.h);
     const std::string name = "w " + std::to_string(c.w) + ", h " + std::to_string(c.h);
-    ASSERT_GT(tp + fn, 0) << name;
-    EXPECT_GE(tp, 0.95 * (tp + fn)) << name;
-    EXPECT_GE(tp, 0.95 * (tp + fp)) << name;
+    ASSERT_GT(s.tp + s.fn, 0) << name;
+    EXPECT_GE(s.tp, 0.95 * (s.tp + s.fn)) << name;
+    EXPECT_GE(s.tp, 0.95 * (s.tp + s.fp)) << name;
+  }
+}
+
+TEST(UmbrellaTest, BothFacesOfATallStepMeetAtItsCreases) {
+  // The wall is taller than the k nearest neighbours reach along the crease rows (8 pitches of
+  // 0.04 either way), so a crease vertex sees nothing in its open slot among them, and the other
+  // crease only among its 4k nearest (pass 2's reach). Without the reach: recall 0 on all four
+  // steps; with it but the wall fitted to every far sample, whose plane then takes in the face
+  // beyond the far crease: 10, 31, 2 and 6 of the 32 tested crease vertices kept one umbrella.
+  const struct {
+    double w, h, far, shift;
+  } steps[] = {
+      {0.1, 0.4, 0.05, 0}, {0.1, 0.4, 0.05, 0.02}, {0.08, 0.5, 0.04, 0}, {0.15, 0.35, 0.06, 0.01}};
+  for (const auto& c : steps) {
+    const StepScore s = ScoreStepCreases(LowStep(c.w, c.h, c.far, c.shift), c.h);
+    const std::string name = "w " + std::to_string(c.w) + ", h " + std::to_string(c.h) +
+                             ", shift " + std::to_string(c.shift);
+    ASSERT_GT(s.tp + s.fn, 0) << name;
+    EXPECT_GE(s.tp, 0.95 * (s.tp + s.fn)) << name;
+    EXPECT_GE(s.tp, 0.95 * (s.tp + s.fp)) << name;
   }
 }
 
