@@ -333,12 +333,19 @@ KnnGraph ComputeKnnOf(const Points& points, const KnnGraph& graph,
   wide.distances.resize(queries.size() * kk);
   const std::vector<PointId>& order = graph.spatial_order;
   const MortonGrid grid(ComputeBounds(points));
+  // The Morton codes along the order, computed once: each query bisects the order 54 times or
+  // more (two bounds for each of 27 cells), and a code costs far more than a comparison.
+  std::vector<std::uint64_t> codes;
+  ResizeLarge(codes, n);
+  ParallelFor(n, threads, kMortonBlock, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t i = begin; i < end; ++i) codes[i] = grid.Code(points[order[i]]);
+  });
   // The points of the Morton order whose codes lie in [first, last): a grid cell at any level is
   // one such range.
   auto range = [&](std::uint64_t first, std::uint64_t last) {
-    auto below = [&](PointId id, std::uint64_t code) { return grid.Code(points[id]) < code; };
-    const auto b = std::lower_bound(order.begin(), order.end(), first, below);
-    return std::make_pair(b, std::lower_bound(b, order.end(), last, below));
+    const auto b = std::lower_bound(codes.begin(), codes.end(), first);
+    const auto e = std::lower_bound(b, codes.end(), last);
+    return std::make_pair(order.begin() + (b - codes.begin()), order.begin() + (e - codes.begin()));
   };
   ParallelFor(queries.size(), threads, 16, [&](std::size_t begin, std::size_t end) {
     std::vector<std::pair<double, PointId>> found;
