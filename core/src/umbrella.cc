@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <mutex>
@@ -38,12 +39,12 @@ constexpr int kFinRounds = 3;  // rounds of passes 6 and 5 on a point (BuildInSp
 // spreads); 3 or 4 in place of 2 kept only part of the gain on the meshes' rows (cloud A).
 constexpr double kRowAspect = 2;
 constexpr std::size_t kSlotSlack = 32;  // RunPass reserves 1/kSlotSlack more slots than it writes
-// Pass 2 (FindSlotReach): an open slot with nothing in it among the k nearest neighbours looks
-// for its face among the kSlotReach·k nearest. On CAD tessellations a face between two creases
-// carries no vertex inside, so the crease across it can lie 30 and more neighbours away along
-// dense rows; on isotropic sampling 4k neighbours reach about 4.5 spacings, short of the gaps
-// between the parts of an assembly (b9_mesh B, gaps of about 9 spacings: with 8k, 79 more of its
-// true boundary samples went unflagged, with 4k 16).
+// Pass 2 (FindSlotReach): an open slot with no sample off the umbrella's plane among the k
+// nearest neighbours looks for its face among the kSlotReach·k nearest. On CAD tessellations a
+// face between two creases carries no vertex inside, so the crease across it can lie 30 and more
+// neighbours away along dense rows; on isotropic sampling 4k neighbours reach about 4.5 spacings,
+// short of the gaps between the parts of an assembly (b9_mesh B, gaps of about 9 spacings: with
+// 8k, 63 more of its true boundary samples went unflagged, with 4k none).
 constexpr int kSlotReach = 4;
 
 // A point's umbrellas while a pass builds them.
@@ -553,8 +554,12 @@ class Builder {
     });
     for (std::size_t p = 0; p < n; ++p)
       if (wants[p]) wide_queries_.push_back(static_cast<PointId>(p));
+    auto t1 = std::chrono::steady_clock::now();
     if (!wide_queries_.empty())
       wide_ = ComputeKnnOf(points_, knn_, wide_queries_, 2 * k_, o_.threads);
+    if (getenv("TIMEREACH"))
+      fprintf(stderr, "wide: knn of %zu: %.3f s\n", wide_queries_.size(),
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count());
   }
 
   // Pass 1b: rings whose triangle removal fired, or that stayed incomplete, are built again with
@@ -852,17 +857,15 @@ class Builder {
   }
 
   // Pass 2's points whose open slot may face a face beyond Q_k: a single partial umbrella after
-  // pass 1b with nothing in its open slot among the k nearest neighbours, neither a sample off
-  // the umbrella's plane (GapPlane would take it) nor one on it beyond the slot's chord (the
-  // surface goes on there: a face opened by the γ test, not a rim); samples within ω of the
-  // chord's line continue the rim's own row. Their kSlotReach·k nearest neighbours are found for
-  // them only (ComputeKnnOf), and GapPlane looks there instead. A rim of a CAD face lies at a
-  // crease whose other face is a wall between two rows of vertices, and the wall's far row is
-  // often 30 and more neighbours away (couplingdown A p26: its ring's far vertices are its 35th
-  // and 36th nearest); the rim across it has the same empty slot, so both reach each other.
+  // pass 1b with no sample of Q_k more than ω off the umbrella's plane in its open slot (which
+  // GapPlane would take). Their kSlotReach·k nearest neighbours are found for them only
+  // (ComputeKnnOf), and GapPlane looks there instead. A rim of a CAD face lies at a crease whose
+  // other face is a wall between two rows of vertices, and the wall's far row is often 30 and
+  // more neighbours away (couplingdown A p26: its mesh ring's far vertices are its 35th and 36th
+  // nearest); the rim across has the same empty slot, so both reach each other.
   void FindSlotReach(const Stage& s1) {
     const std::size_t n = points_.size();
-    const double sin_omega = std::sin(o_.omega), cos_omega = std::cos(o_.omega);
+    const double sin_omega = std::sin(o_.omega);
     std::vector<std::uint8_t> wants(n, 0);
     ParallelFor(n, o_.threads, 4096, [&](std::size_t b, std::size_t e) {
       for (std::size_t q = b; q < e; ++q) {
@@ -874,31 +877,14 @@ class Builder {
         if (ring.IsComplete() || ring.size < 3) continue;
         const Eigen::Vector3d actual = RingNormal(points_, p, ring);
         const Eigen::Vector3d& P = points_[p];
-        const Eigen::Vector3d &A = points_[ring.ids[ring.size - 1]], &B = points_[ring.ids[0]];
-        const Sector gap(P, ring.normal, A, B, o_.omega), slot(P, ring.normal, A, B, 0);
-        // In the umbrella's plane: along the chord, and away from the ring across it.
-        const Eigen::Vector3d chord = (B - A).normalized();
-        Eigen::Vector3d away = Eigen::Vector3d::Zero();
-        for (int j = 1; j + 1 < ring.size; ++j) {
-          const Eigen::Vector3d d = points_[ring.ids[j]] - P;
-          away -= d - d.dot(chord) * chord;
-        }
-        away -= away.dot(actual) * actual;
-        bool seen = away.isZero();
+        const Sector gap(P, ring.normal, points_[ring.ids[ring.size - 1]], points_[ring.ids[0]],
+                         o_.omega);
         const PointId* nbrs = knn_.Row(p);
+        bool seen = false;
         for (int i = 0; i < k_ && !seen; ++i) {
           const Eigen::Vector3d& Q = points_[nbrs[i]];
-          if (Q == P || ring.Find(nbrs[i]) >= 0) continue;
-          const double elevation = (Q - P).normalized().dot(actual);
-          if (std::abs(elevation) >= sin_omega) {
-            seen = gap.Holds(Q);
-            continue;
-          }
-          if (!slot.Holds(Q) || (Q - A).dot(away) <= 0) continue;
-          const Eigen::Vector3d& E = (Q - A).squaredNorm() < (Q - B).squaredNorm() ? A : B;
-          Eigen::Vector3d off = Q - E;
-          off -= off.dot(actual) * actual;
-          seen = std::abs(off.normalized().dot(chord)) <= cos_omega;
+          if (Q == P || ring.Find(nbrs[i]) >= 0 || !gap.Holds(Q)) continue;
+          seen = std::abs((Q - P).normalized().dot(actual)) >= sin_omega;
         }
         wants[p] = !seen;
       }
