@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <atomic>
-#include <chrono>
 #include <cmath>
 #include <limits>
 #include <mutex>
@@ -554,12 +553,8 @@ class Builder {
     });
     for (std::size_t p = 0; p < n; ++p)
       if (wants[p]) wide_queries_.push_back(static_cast<PointId>(p));
-    auto t1 = std::chrono::steady_clock::now();
     if (!wide_queries_.empty())
       wide_ = ComputeKnnOf(points_, knn_, wide_queries_, 2 * k_, o_.threads);
-    if (getenv("TIMEREACH"))
-      fprintf(stderr, "wide: knn of %zu: %.3f s\n", wide_queries_.size(),
-              std::chrono::duration<double>(std::chrono::steady_clock::now() - t1).count());
   }
 
   // Pass 1b: rings whose triangle removal fired, or that stayed incomplete, are built again with
