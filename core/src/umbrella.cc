@@ -812,14 +812,15 @@ class Builder {
       // looks nearly coplanar with the wall (a face 0.1 wide seen from 0.4 away rises 14°): the
       // wall is the plane through the crease and the nearest far sample, and only the samples
       // within ω_t of it are the wall's.
-      normal = chord.cross(points_[inside[0]] - P).normalized();
+      normal = chord.cross(points_[inside[0]] - P);
+      if (!(normal.norm() > 0)) return false;  // the far sample on the chord's line
+      normal.normalize();
       int on_wall = 0;
       for (int i = 0; i < kept; ++i)
         if (std::abs((points_[inside[i]] - P).normalized().dot(normal)) < std::sin(o_.omega_t))
           inside[on_wall++] = inside[i];
       kept = on_wall;
     }
-    if (kept == 0 && reach) return false;
     if (!(std::abs(normal.dot(actual)) < cos_omega)) return false;
     // A face, not a wall down to another sheet: no lender in the slot lies on another plane.
     // Beyond Q_k the far end of a wall is a crease whose row also runs beside the face below it,
