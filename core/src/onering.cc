@@ -269,7 +269,14 @@ void DelaunayFlips(Fan& fan, double cos_phi) {
     return SinOfSum(-qa, qj - qa, -qb, qj - qb);
   };
   for (int j = 0; j < fan.size(); ++j) score[j] = rescore(j);
-  while (fan.size() > 3) {
+  // A complete ring needs three vertices; a partial one keeps flipping down to a single face. At
+  // a corner sampled along its edges, the fan of one face holds the nearest sample of each of its
+  // two edges and a far face sample between them, which the circle through p and the edge samples
+  // does not hold: stopping at three vertices kept that sample, and the γ test then opened both of
+  // its large faces, leaving the corner with no umbrella (anisotropic cube: all 8 corners).
+  bool partial = false;
+  for (int j = 0; j < fan.size(); ++j) partial |= fan.open_[j] != 0;
+  while (fan.size() > (partial ? 2 : 3)) {
     const int m = fan.size();
     int best = -1;
     double best_score = -1e-12;

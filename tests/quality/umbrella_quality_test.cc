@@ -286,6 +286,8 @@ PTSIL_SHAPE_TEST(UmbrellaQuality, SaddleAniso, "saddle", kAniso, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaQuality, HemisphereAniso, "hemisphere", kAniso, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaQuality, FingersAniso, "fingers", kAniso, ExpectSeparated)
 PTSIL_SHAPE_TEST(UmbrellaQuality, TwoSheetsAniso, "two_sheets", kAniso, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaQuality, CubeAniso, "cube", kAniso, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaQuality, CsgSolidAniso, "csg", kAniso, ExpectFeatures)
 PTSIL_SHAPE_TEST(UmbrellaQuality, DiskNoisy, "disk", kNoisy, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaQuality, SaddleNoisy, "saddle", kNoisy, ExpectBoundary)
 PTSIL_SHAPE_TEST(UmbrellaQuality, HemisphereNoisy, "hemisphere", kNoisy, ExpectBoundary)
@@ -298,8 +300,6 @@ PTSIL_SHAPE_TEST(UmbrellaQuality, FingersNoisy, "fingers", kNoisy, ExpectSeparat
 PTSIL_SHAPE_TEST(UmbrellaTargets, CubeUniform, "cube", kUniform, ExpectFeatures)
 PTSIL_SHAPE_TEST(UmbrellaTargets, CsgSolidUniform, "csg", kUniform, ExpectFeatures)
 PTSIL_SHAPE_TEST(UmbrellaTargets, TwoSheetsUniform, "two_sheets", kUniform, ExpectSeparated)
-PTSIL_SHAPE_TEST(UmbrellaTargets, CubeAniso, "cube", kAniso, ExpectFeatures)
-PTSIL_SHAPE_TEST(UmbrellaTargets, CsgSolidAniso, "csg", kAniso, ExpectFeatures)
 PTSIL_SHAPE_TEST(UmbrellaTargets, TwoSheetsNoisy, "two_sheets", kNoisy, ExpectSeparated)
 
 // Results are identical for any thread count (issue 2, item 4).
