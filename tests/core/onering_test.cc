@@ -150,6 +150,24 @@ TEST(OneringTest, HalfPlaneGivesOnePartialFanEndingInItsOpenSlot) {
   EXPECT_FALSE(ring.IsBoundaryVertex(4));
 }
 
+// A corner of a box sampled along its edges, seen on one face's plane: the nearest sample of each
+// of the face's two edges, two far samples of the face between them, and the edges' farther
+// samples on the same rays. The circle through p and the two edge samples holds no other sample,
+// so the Delaunay fan is that one face. Stopping the flips at three vertices kept a far sample,
+// and the γ test then opened both of its faces: the corner had no umbrella at all.
+TEST(OneringTest, APartialFanFlipsDownToOneFace) {
+  const Points pts = {Eigen::Vector3d::Zero(), {-0.04, 0, 0}, {-0.08, 0, 0},
+                      {0, -0.04, 0},           {0, -0.08, 0}, {-0.045, -0.154, 0},
+                      {-0.086, -0.154, 0},     {-0.12, 0, 0}, {0, -0.12, 0}};
+  const std::vector<PointId> cands = AllBut0(pts);
+  const double r_tg = Circumradius(pts[0], pts[1], pts[3]);
+  const Onering ring = BuildOnering(pts, 0, cands.data(), static_cast<int>(cands.size()),
+                                    Eigen::Vector3d::UnitZ(), r_tg, UmbrellaOptions());
+  ASSERT_EQ(ring.size, 2);
+  EXPECT_EQ(ring.NumFaces(), 1);
+  EXPECT_EQ(std::set<PointId>(ring.ids, ring.ids + 2), (std::set<PointId>{1, 3}));
+}
+
 // The fills of §4.5 sort candidates without the φ test. Where p lies on the segment between two
 // of them, as on a straight rim whose samples are exactly collinear (mesh vertices along a
 // straight border), the slot between them is a half turn in any projection, which rounding
