@@ -419,14 +419,14 @@ class Builder {
     return n;
   }
 
-  // Whether the ω filter on p's pass-1 normal drops a CurvedNeighbour of p: pass 1b builds p's
-  // ring again with it.
-  bool HasCurvedNeighbours(PointId p) const {
-    if (!trusted_[p] || estimate_[p].squaredNorm() == 0) return false;
-    PointId cands[kMaxRing];
+  // FilterOnSurface of Q_k(p) on p's pass-1 normal into `cands`, when the ω filter alone drops a
+  // CurvedNeighbour of p (pass 1b then builds p's ring again with it): their number, else -1.
+  int CurvedCandidates(PointId p, PointId* cands) const {
+    if (!trusted_[p] || estimate_[p].squaredNorm() == 0) return -1;
     int filtered = 0;
-    return FilterOnSurface(p, knn_.Row(p), k_, estimate_[p].cast<double>(), cands, &filtered) >
-           filtered;
+    const int count =
+        FilterOnSurface(p, knn_.Row(p), k_, estimate_[p].cast<double>(), cands, &filtered);
+    return count > filtered ? count : -1;
   }
 
   // Pass 1, CreateOnerings (Figure 5 lines 5–13): a one-ring on every trusted Gabriel plane.
@@ -562,7 +562,9 @@ class Builder {
   // (BuildOnering's `estimates`); so are rings whose ω filter dropped a CurvedNeighbour, which
   // every rebuild takes among its candidates.
   bool Reconcile(const Stage& s1, PointId p, LocalUmbrellas& out) {
-    if (!revisit_[p] && !HasCurvedNeighbours(p)) return false;
+    PointId curved[kMaxRing];
+    const int num_curved = revisit_[p] ? -1 : CurvedCandidates(p, curved);
+    if (!revisit_[p] && num_curved < 0) return false;
     LocalUmbrellas old;
     Load(s1, p, old);
     const bool was_complete = old.count == 1 && old.rings[0].IsComplete();
@@ -577,9 +579,8 @@ class Builder {
       for (std::uint32_t r = rknn_begin_[p]; r < rknn_begin_[p + 1] && k < kMaxRing; ++r)
         nbrs[k++] = rknn_[r];
       // Rows of mesh vertices (Elongated): Q_2k reaches the rows across.
-      const auto wide = std::lower_bound(wide_queries_.begin(), wide_queries_.end(), p);
-      if (wide != wide_queries_.end() && *wide == p) {
-        wide_row = wide_.Row(static_cast<PointId>(wide - wide_queries_.begin()));
+      wide_row = RowOf(wide_queries_, wide_, p);
+      if (wide_row) {
         for (int i = 0; i < wide_.k && k < kMaxRing; ++i)
           if (std::find(nbrs, nbrs + k, wide_row[i]) == nbrs + k) nbrs[k++] = wide_row[i];
       }
@@ -625,7 +626,10 @@ class Builder {
     int ring_agree = -1;
     for (int c = 0; c < num_planes; ++c) {
       PointId cands[kMaxRing];
-      const int count = FilterOnSurface(p, nbrs, k, planes[c], cands);
+      // A complete ring's candidates on its own plane are Q_k's, which CurvedCandidates filtered.
+      const bool reuse = c == 0 && was_complete && num_curved >= 0;
+      if (reuse) std::copy(curved, curved + num_curved, cands);
+      const int count = reuse ? num_curved : FilterOnSurface(p, nbrs, k, planes[c], cands);
       const Onering built =
           BuildOnering(points_, p, cands, count, planes[c], r_tg_[p], o_, estimate_.data(), nullptr,
                        reverse_.data() + reverse_begin_[p],
@@ -748,6 +752,18 @@ class Builder {
     double begin, span;
   };
 
+  // Whether sample q lies in the open slot's sector `gap` of p's partial `ring` (not one of its
+  // vertices) more than ω off the umbrella's plane (`actual`), the samples GapPlane fits; *d is
+  // then the unit direction from p to q.
+  bool SlotSample(PointId p, PointId q, const Onering& ring, const Sector& gap,
+                  const Eigen::Vector3d& actual, Eigen::Vector3d* d) const {
+    const Eigen::Vector3d& P = points_[p];
+    const Eigen::Vector3d& Q = points_[q];
+    if (Q == P || ring.Find(q) >= 0 || !gap.Holds(Q)) return false;
+    *d = (Q - P).normalized();
+    return std::abs(d->dot(actual)) >= std::sin(o_.omega);
+  }
+
   // The plane through p of a single partial umbrella's open slot, when it stands more than ω on
   // the umbrella's faces (`actual`): fitted to the slot's two ends and the samples of Q_k off
   // the umbrella's plane by more than ω in the slot's sector `gap` (or of p's wider reach,
@@ -774,18 +790,15 @@ class Builder {
     PointId inside[kMaxRing];
     int num_inside = 0;
     Eigen::Vector3d side[2] = {Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
-    const double sin_omega = std::sin(o_.omega), cos_omega = std::cos(o_.omega);
+    const double cos_omega = std::cos(o_.omega);
     // Q_k, or the wider reach FindSlotReach found for p; at most k samples in the slot.
-    const PointId* reach = ReachRow(p);
+    const PointId* reach = RowOf(reach_queries_, reach_, p);
     const PointId* nbrs = reach ? reach : knn_.Row(p);
     const int count = reach ? reach_.k : k_;
     for (int i = 0; i < count && num_inside < k_; ++i) {
-      const Eigen::Vector3d& Q = points_[nbrs[i]];
-      if (Q == P || ring.Find(nbrs[i]) >= 0 || !gap.Holds(Q)) continue;
-      const Eigen::Vector3d d = (Q - P).normalized();
-      const double elevation = d.dot(actual);
-      if (std::abs(elevation) < sin_omega) continue;
-      side[elevation > 0] += across(d);
+      Eigen::Vector3d d;
+      if (!SlotSample(p, nbrs[i], ring, gap, actual, &d)) continue;
+      side[d.dot(actual) > 0] += across(d);
       inside[num_inside++] = nbrs[i];
     }
     if (num_inside == 0) return false;
@@ -845,11 +858,13 @@ class Builder {
     return true;
   }
 
-  // The row of reach_ for p, or nullptr.
-  const PointId* ReachRow(PointId p) const {
-    const auto it = std::lower_bound(reach_queries_.begin(), reach_queries_.end(), p);
-    if (it == reach_queries_.end() || *it != p) return nullptr;
-    return reach_.Row(static_cast<PointId>(it - reach_queries_.begin()));
+  // p's row of `rows`, the neighbours ComputeKnnOf found for the sorted `queries`, or nullptr
+  // when p is not among them.
+  static const PointId* RowOf(const std::vector<PointId>& queries, const KnnGraph& rows,
+                              PointId p) {
+    const auto it = std::lower_bound(queries.begin(), queries.end(), p);
+    if (it == queries.end() || *it != p) return nullptr;
+    return rows.Row(static_cast<PointId>(it - queries.begin()));
   }
 
   // Pass 2's points whose open slot may face a face beyond Q_k: a single partial umbrella after
@@ -861,7 +876,6 @@ class Builder {
   // nearest); the rim across has the same empty slot, so both reach each other.
   void FindSlotReach(const Stage& s1) {
     const std::size_t n = points_.size();
-    const double sin_omega = std::sin(o_.omega);
     std::vector<std::uint8_t> wants(n, 0);
     ParallelFor(n, o_.threads, 4096, [&](std::size_t b, std::size_t e) {
       for (std::size_t q = b; q < e; ++q) {
@@ -872,16 +886,12 @@ class Builder {
         const Onering& ring = l.rings[0];
         if (ring.IsComplete() || ring.size < 3) continue;
         const Eigen::Vector3d actual = RingNormal(points_, p, ring);
-        const Eigen::Vector3d& P = points_[p];
-        const Sector gap(P, ring.normal, points_[ring.ids[ring.size - 1]], points_[ring.ids[0]],
-                         o_.omega);
+        const Sector gap(points_[p], ring.normal, points_[ring.ids[ring.size - 1]],
+                         points_[ring.ids[0]], o_.omega);
         const PointId* nbrs = knn_.Row(p);
         bool seen = false;
-        for (int i = 0; i < k_ && !seen; ++i) {
-          const Eigen::Vector3d& Q = points_[nbrs[i]];
-          if (Q == P || ring.Find(nbrs[i]) >= 0 || !gap.Holds(Q)) continue;
-          seen = std::abs((Q - P).normalized().dot(actual)) >= sin_omega;
-        }
+        Eigen::Vector3d d;
+        for (int i = 0; i < k_ && !seen; ++i) seen = SlotSample(p, nbrs[i], ring, gap, actual, &d);
         wants[p] = !seen;
       }
     });
@@ -928,7 +938,7 @@ class Builder {
       }
       gap_tried |= pick < 0;
       const double r_tg = r_tg_[p] > 0 || pick < 0 ? r_tg_[p] : r_tg_[nbrs[pick]];
-      // The gap's plane may rest on samples beyond Q_k (ReachRow): they are candidates too.
+      // The gap's plane may rest on samples beyond Q_k (FindSlotReach): they are candidates too.
       PointId pool[kMaxRing];
       int pool_size = 0;
       for (int i = 0; i < k_; ++i) pool[pool_size++] = nbrs[i];
