@@ -153,6 +153,27 @@ Eigen::Vector3d WellShapedNormal(const Eigen::Vector3d& o, const Eigen::Vector3d
   return n / std::sqrt(len2);
 }
 
+// Adds to `edges` the dihedral angle at the radial edge q–p of each umbrella of q that has the
+// faces on both sides of it, well shaped: the edge p–q as its other end's umbrella sees it.
+void AddDihedralsAt(const Umbrellas& umbrellas, const Local& l, PointId q, PointId p,
+                    TwoLargest& edges) {
+  for (std::uint32_t u = l.first[q]; u < l.end[q]; ++u) {
+    const std::uint32_t begin = umbrellas.ring_begin[u], m = umbrellas.ring_begin[u + 1] - begin;
+    if (m < 3) continue;
+    for (std::uint32_t j = 0; j < m; ++j) {
+      if (l.ring[begin + j] != p) continue;
+      const std::uint32_t prev = (j + m - 1) % m;
+      if (umbrellas.open[begin + prev] || umbrellas.open[begin + j]) break;
+      const Eigen::Vector3d& Q = l.points[q];
+      const Eigen::Vector3d a = WellShapedNormal(Q, l.points[l.ring[begin + prev]], l.points[p]);
+      const Eigen::Vector3d b =
+          WellShapedNormal(Q, l.points[p], l.points[l.ring[begin + (j + 1) % m]]);
+      if (!a.isZero() && !b.isZero()) edges.Add(std::abs(a.dot(b)));
+      break;
+    }
+  }
+}
+
 // Reused per thread.
 struct Scratch {
   std::vector<std::pair<PointId, std::uint32_t>> ring;  // (q, umbrella of p holding q)
@@ -192,6 +213,7 @@ float Weight(const Umbrellas& umbrellas, const Local& l, PointId p, Scratch* s) 
     if (q == p || l.first[q] == l.end[q]) continue;
     const double c = LinkCos(umbrellas, l, p, s->own.data(), s->own.size(), q);
     if (c >= 0) edges.Add(c);
+    AddDihedralsAt(umbrellas, l, q, p, edges);
   }
   // Links p–q with p in a ring of q but q in no ring of p.
   for (std::uint32_t i = l.held_begin[p]; i < l.held_begin[p + 1];) {

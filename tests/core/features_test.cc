@@ -76,15 +76,11 @@ TEST(FeatureWeights, RoofRidgeHasTheFoldAngleAndFlatPartsZero) {
     const std::vector<float> w = FeatureWeights(points, u, 2);
     const double fold = std::min(2 * phi_deg, 180 - 2 * phi_deg);
     for (PointId p = 0; p < points.size(); ++p) {
-      const double x = points[p].x(), y = points[p].y();
-      if (x == 0 && y > 0 && y < 10) {
-        EXPECT_NEAR(w[p], fold / 90, 1e-5) << p;  // two ridge edges with the fold angle
-      } else if (x == 0) {
-        // Where the ridge meets the grid's border one ridge edge is left, which no second edge
-        // confirms: the weight comes from the angles between the point's and its neighbours'
-        // umbrellas, at most the fold.
-        EXPECT_GT(w[p], 0.0f) << p;
-        EXPECT_LE(w[p], fold / 90 + 1e-5) << p;
+      const double x = points[p].x();
+      if (x == 0) {
+        // Two ridge edges with the fold angle; where the ridge meets the grid's border one is
+        // left, and the umbrella at its other end confirms it.
+        EXPECT_NEAR(w[p], fold / 90, 1e-5) << p;
       } else if (std::abs(x) >= 2) {
         EXPECT_NEAR(w[p], 0.0, 1e-5) << p;  // all faces of its umbrella lie in one plane
       }
