@@ -12,6 +12,9 @@
 namespace ptsil {
 namespace {
 
+// At most this many umbrellas per point (Umbrellas::umbrella_count's range).
+constexpr int kMaxUmbrellasPerPoint = 3;
+
 // sin of the smallest angle a face must have for its plane to count in a dihedral (15°).
 constexpr double kWellShapedSin = 0.25881904510252074;
 
@@ -153,25 +156,40 @@ Eigen::Vector3d WellShapedNormal(const Eigen::Vector3d& o, const Eigen::Vector3d
   return n / std::sqrt(len2);
 }
 
-// Adds to `edges` the dihedral angle at the radial edge q–p of each umbrella of q that has the
-// faces on both sides of it, well shaped: the edge p–q as its other end's umbrella sees it.
+// Adds to `edges` the dihedral angles at the radial edge q–p as q's umbrellas have them, the edge
+// p–q seen from its other end: between the two well-shaped faces on either side of it in one
+// umbrella, and, when q has several umbrellas, the largest between the well-shaped boundary faces
+// of q's partial umbrellas that end at p (as the weight counts p's own).
 void AddDihedralsAt(const Umbrellas& umbrellas, const Local& l, PointId q, PointId p,
                     TwoLargest& edges) {
+  const Eigen::Vector3d& Q = l.points[q];
+  Eigen::Vector3d ends[kMaxUmbrellasPerPoint];
+  int num_ends = 0;
   for (std::uint32_t u = l.first[q]; u < l.end[q]; ++u) {
     const std::uint32_t begin = umbrellas.ring_begin[u], m = umbrellas.ring_begin[u + 1] - begin;
-    if (m < 3) continue;
-    for (std::uint32_t j = 0; j < m; ++j) {
-      if (l.ring[begin + j] != p) continue;
-      const std::uint32_t prev = (j + m - 1) % m;
-      if (umbrellas.open[begin + prev] || umbrellas.open[begin + j]) break;
-      const Eigen::Vector3d& Q = l.points[q];
-      const Eigen::Vector3d a = WellShapedNormal(Q, l.points[l.ring[begin + prev]], l.points[p]);
-      const Eigen::Vector3d b =
-          WellShapedNormal(Q, l.points[p], l.points[l.ring[begin + (j + 1) % m]]);
+    std::uint32_t j = 0;
+    while (j < m && l.ring[begin + j] != p) ++j;
+    if (j == m) continue;
+    const std::uint32_t prev = (j + m - 1) % m;
+    const bool open_prev = umbrellas.open[begin + prev] != 0;
+    const bool open_next = umbrellas.open[begin + j] != 0;
+    const Eigen::Vector3d& A = l.points[l.ring[begin + prev]];
+    const Eigen::Vector3d& B = l.points[l.ring[begin + (j + 1) % m]];
+    if (!open_prev && !open_next) {
+      if (m < 3) continue;
+      const Eigen::Vector3d a = WellShapedNormal(Q, A, l.points[p]);
+      const Eigen::Vector3d b = WellShapedNormal(Q, l.points[p], B);
       if (!a.isZero() && !b.isZero()) edges.Add(std::abs(a.dot(b)));
-      break;
+    } else if (l.end[q] - l.first[q] > 1 && open_prev != open_next) {
+      const Eigen::Vector3d n =
+          open_prev ? WellShapedNormal(Q, l.points[p], B) : WellShapedNormal(Q, A, l.points[p]);
+      if (!n.isZero() && num_ends < kMaxUmbrellasPerPoint) ends[num_ends++] = n;
     }
   }
+  double c = 2;  // the largest angle between two boundary faces at q–p
+  for (int a = 0; a < num_ends; ++a)
+    for (int b = a + 1; b < num_ends; ++b) c = std::min(c, std::abs(ends[a].dot(ends[b])));
+  if (c <= 1) edges.Add(c);
 }
 
 // Reused per thread.

@@ -90,6 +90,78 @@ TEST(FeatureWeights, RoofRidgeHasTheFoldAngleAndFlatPartsZero) {
   }
 }
 
+// The roof's one-rings with every interior ridge point's ring split at its two ridge neighbours
+// into two partial umbrellas, one per roof plane, as §4.4 builds them at a crease; the ridge point
+// `lone` keeps only its fan on the x ≤ 0 side, and the x > 0 side's rings leave it out (open
+// there), as §4.5 would have them.
+void SplitRidge(const Points& points, const Umbrellas& mesh, PointId lone, Umbrellas* out) {
+  Umbrellas& u = *out;
+  u = Umbrellas();
+  u.ring_begin = {0};
+  for (PointId p = 0; p < points.size(); ++p) {
+    u.first_umbrella.push_back(static_cast<std::uint32_t>(u.owner.size()));
+    const std::uint32_t b = mesh.ring_begin[mesh.first_umbrella[p]];
+    const std::uint32_t m = mesh.ring_begin[mesh.first_umbrella[p] + 1] - b;
+    std::vector<std::uint32_t> ridge;  // ring positions of p's ridge neighbours
+    for (std::uint32_t j = 0; j < m; ++j)
+      if (points[mesh.ring[b + j]].x() == 0) ridge.push_back(j);
+    const bool split =
+        points[p].x() == 0 && ridge.size() == 2 && mesh.IsComplete(mesh.first_umbrella[p]);
+    auto add = [&](std::uint32_t from, std::uint32_t to, bool partial) {
+      for (std::uint32_t j = from;; j = (j + 1) % m) {
+        u.ring.push_back(mesh.ring[b + j]);
+        u.open.push_back(partial && j == to);
+        if (j == to || (!partial && (j + 1) % m == from)) break;
+      }
+      u.owner.push_back(p);
+      u.ring_begin.push_back(static_cast<std::uint32_t>(u.ring.size()));
+    };
+    std::uint32_t at_lone = 0;
+    while (at_lone < m && mesh.ring[b + at_lone] != lone) ++at_lone;
+    if (points[p].x() > 0 && at_lone < m) {
+      ASSERT_TRUE(mesh.IsComplete(mesh.first_umbrella[p]));
+      // The ring from after `lone` around to before it, the slot over `lone` open.
+      for (std::uint32_t s = 1; s < m; ++s) {
+        u.ring.push_back(mesh.ring[b + (at_lone + s) % m]);
+        u.open.push_back(s == m - 1);
+      }
+      u.owner.push_back(p);
+      u.ring_begin.push_back(static_cast<std::uint32_t>(u.ring.size()));
+    } else if (!split) {
+      add(0, m - 1, mesh.open[b + m - 1] != 0);
+    } else {
+      for (int side = 0; side < 2; ++side) {
+        const std::uint32_t from = ridge[side], to = ridge[1 - side];
+        const bool left = points[mesh.ring[b + (from + 1) % m]].x() < 0;
+        if (p != lone || left) add(from, to, true);
+      }
+    }
+    u.umbrella_count.push_back(static_cast<std::uint8_t>(u.owner.size() - u.first_umbrella[p]));
+  }
+  u.flags.assign(points.size(), 0);
+  u.normals.assign(points.size(), Eigen::Vector3f::UnitZ());
+}
+
+TEST(FeatureWeights, ACreasePointWithOneFlatFanHasTheCreaseOfItsNeighbours) {
+  // On a crease, §4.4 gives each point two partial umbrellas; one that got only the fan on one
+  // side is flat in itself, but its crease neighbours' umbrellas end at it on both planes.
+  for (double phi_deg : {20.0, 45.0}) {
+    Points points;
+    std::vector<std::array<PointId, 3>> faces;
+    Roof(phi_deg * kPi / 180, &points, &faces);
+    const PointId lone = 5 * 11 + 5;  // (0, 5, 0), the ridge's middle
+    ASSERT_EQ(points[lone], Eigen::Vector3d(0, 5, 0));
+    Umbrellas u;
+    SplitRidge(points, UmbrellasFromMesh(points, faces), lone, &u);
+    ASSERT_EQ(u.umbrella_count[lone], 1);
+    ASSERT_EQ(u.umbrella_count[lone + 11], 2);
+    const std::vector<float> w = FeatureWeights(points, u, 1);
+    const double fold = std::min(2 * phi_deg, 180 - 2 * phi_deg);
+    EXPECT_NEAR(w[lone], fold / 90, 1e-5);
+    for (PointId p : {lone - 11, lone + 11}) EXPECT_NEAR(w[p], fold / 90, 1e-5) << p;
+  }
+}
+
 TEST(FeatureWeights, AcrossTheUmbrellasOfOnePoint) {
   // Point 0 has two partial umbrellas meeting at neighbours 1 and 3: one in z = 0, one in the
   // plane through the x axis tilted by β. Each umbrella is flat; the crease is between them.

@@ -19,9 +19,10 @@ namespace ptsil {
 ///      several; when one side does not hold the other, any of that side's umbrellas), and
 ///    * per radial edge p–q: the largest dihedral angle between faces of p's umbrellas that share
 ///      it, counting only well-shaped faces (smallest angle ≥ 15°: slivers on anisotropic rings
-///      have arbitrary normals), and, for q in a ring of p, the dihedral angle at q–p between the
-///      well-shaped faces of q's umbrellas on either side of it: the same edge seen from its other
-///      end.
+///      have arbitrary normals), and the same edge seen from its other end, for q in a ring of p:
+///      the dihedral angle at q–p between the well-shaped faces on either side of it in one of
+///      q's umbrellas, and the largest between the boundary faces of q's partial umbrellas that
+///      end at p.
 /// The second-largest rather than the largest, so that one bad face or neighbour does not set the
 /// weight: an angle counts when a second edge, or the umbrella at the edge's other end, confirms
 /// it (a sharp edge p–q is a feature of p even where p has no second one). 0 on flat umbrellas
