@@ -276,6 +276,8 @@ void PrintDiag(const std::vector<Job>& jobs, CloudKind kind, const Flags& flags)
                                      "smooth: 1 complete %",
                                      "crease: ≥ 2 umbrellas %",
                                      "bnd missed on small holes",
+                                     "steady silhouettes",
+                                     "F1 without them: SGS vs naive",
                                      "umbrellas s"};
   if (vertices) {
     // The rings against the mesh's 1-rings (CompareRings, mesh_quality.h).
@@ -291,18 +293,22 @@ void PrintDiag(const std::vector<Job>& jobs, CloudKind kind, const Flags& flags)
       auto pct = [](std::size_t a, std::size_t b) {
         return b > 0 ? Fixed(100.0 * a / b, 2) : std::string("-");
       };
-      std::vector<std::string> row = {job.result.name,
-                                      std::to_string(q.points),
-                                      std::to_string(q.stats.without_umbrella),
-                                      std::to_string(q.stats.multi_umbrella),
-                                      std::to_string(q.points - q.stats.trusted),
-                                      std::to_string(q.stats.boundary),
-                                      pct(q.smooth_one_complete, q.smooth),
-                                      pct(q.crease_multi, q.true_crease),
-                                      vertices ? std::to_string(q.missed_small_holes) + " of " +
-                                                     std::to_string(q.boundary.missed)
-                                               : std::string("-"),
-                                      Fixed(q.umbrella_seconds, 3)};
+      std::vector<std::string> row = {
+          job.result.name,
+          std::to_string(q.points),
+          std::to_string(q.stats.without_umbrella),
+          std::to_string(q.stats.multi_umbrella),
+          std::to_string(q.points - q.stats.trusted),
+          std::to_string(q.stats.boundary),
+          pct(q.smooth_one_complete, q.smooth),
+          pct(q.crease_multi, q.true_crease),
+          vertices
+              ? std::to_string(q.missed_small_holes) + " of " + std::to_string(q.boundary.missed)
+              : std::string("-"),
+          std::to_string(q.steady),
+          Pair(ExactPrf(q.sgs_unsteady).f1, TolerantPrf(q.sgs_unsteady).f1) + " vs " +
+              Pair(ExactPrf(q.naive_unsteady).f1, TolerantPrf(q.naive_unsteady).f1),
+          Fixed(q.umbrella_seconds, 3)};
       if (vertices) {
         const RingAgreement &s = q.rings_sgs, &v = q.rings_naive;
         row.push_back(pct(s.held, s.mesh) + " / " + pct(v.held, v.mesh));

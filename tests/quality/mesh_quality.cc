@@ -215,14 +215,39 @@ std::vector<double> DefaultThresholds() {
 
 SetCounts ScoreSgs(const CloudTruth& cloud, const Umbrellas& umbrellas,
                    const std::vector<std::vector<std::uint8_t>>& truth,
-                   const std::vector<Eigen::Vector3d>& eyes, int threads) {
+                   const std::vector<Eigen::Vector3d>& eyes, int threads,
+                   const std::vector<std::uint8_t>* excluded) {
   SetCounts sum;
+  std::vector<std::uint8_t> kept_truth;
   for (std::size_t v = 0; v < eyes.size(); ++v) {
-    sum += CompareSets(
-        cloud.one_ring, truth[v],
-        BruteForceSilhouette(cloud.points, umbrellas, eyes[v], BoundaryMode::kNone, threads));
+    std::vector<PointId> predicted =
+        BruteForceSilhouette(cloud.points, umbrellas, eyes[v], BoundaryMode::kNone, threads);
+    if (!excluded) {
+      sum += CompareSets(cloud.one_ring, truth[v], predicted);
+      continue;
+    }
+    kept_truth = truth[v];
+    for (std::size_t i = 0; i < kept_truth.size(); ++i)
+      if ((*excluded)[i]) kept_truth[i] = 0;
+    predicted.erase(std::remove_if(predicted.begin(), predicted.end(),
+                                   [&](PointId p) { return (*excluded)[p] != 0; }),
+                    predicted.end());
+    sum += CompareSets(cloud.one_ring, kept_truth, predicted);
   }
   return sum;
+}
+
+std::vector<std::uint8_t> SteadySilhouettes(const std::vector<std::vector<std::uint8_t>>& truth) {
+  const std::size_t n = truth.empty() ? 0 : truth[0].size();
+  std::vector<std::uint8_t> steady(n, 0);
+  if (truth.size() < 8) return steady;
+  const std::size_t needed = truth.size() - truth.size() / 8;
+  for (std::size_t i = 0; i < n; ++i) {
+    std::size_t eyes = 0;
+    for (const std::vector<std::uint8_t>& t : truth) eyes += t[i] != 0;
+    steady[i] = eyes >= needed;
+  }
+  return steady;
 }
 
 CloudQuality MeasureCloud(const MeshTruth& truth, const CloudTruth& cloud,
@@ -258,6 +283,12 @@ CloudQuality MeasureCloud(const MeshTruth& truth, const CloudTruth& cloud,
 
   q.sgs = ScoreSgs(cloud, umbrellas, silhouettes, eyes, threads);
   q.naive = ScoreSgs(cloud, naive, silhouettes, eyes, threads);
+  const std::vector<std::uint8_t> steady = SteadySilhouettes(silhouettes);
+  q.steady = static_cast<std::size_t>(std::count(steady.begin(), steady.end(), 1));
+  q.sgs_unsteady =
+      q.steady ? ScoreSgs(cloud, umbrellas, silhouettes, eyes, threads, &steady) : q.sgs;
+  q.naive_unsteady =
+      q.steady ? ScoreSgs(cloud, naive, silhouettes, eyes, threads, &steady) : q.naive;
 
   q.threshold_t = BestThreshold(cloud, pca.normals, silhouettes, eyes, options.thresholds);
   for (std::size_t v = 0; v < eyes.size() && !options.thresholds.empty(); ++v) {

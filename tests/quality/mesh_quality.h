@@ -90,12 +90,14 @@ struct CloudQuality {
                                     // without crease points
   // Diagnostics of the SGS umbrellas.
   UmbrellaStats stats;
-  std::size_t smooth_one_complete = 0;   // smooth points with exactly one complete umbrella
-  std::size_t crease_multi = 0;          // crease points with two or more umbrellas
-  std::size_t missed_small_holes = 0;    // cloud A: missed boundary points on small holes
-  RingAgreement rings_sgs, rings_naive;  // cloud A: both umbrellas' rings against the mesh's
-  double seconds = 0;                    // wall time of MeasureCloud
-  double umbrella_seconds = 0;           // of BuildUmbrellas alone
+  std::size_t smooth_one_complete = 0;     // smooth points with exactly one complete umbrella
+  std::size_t crease_multi = 0;            // crease points with two or more umbrellas
+  std::size_t missed_small_holes = 0;      // cloud A: missed boundary points on small holes
+  RingAgreement rings_sgs, rings_naive;    // cloud A: both umbrellas' rings against the mesh's
+  std::size_t steady = 0;                  // samples SteadySilhouettes marks
+  SetCounts sgs_unsteady, naive_unsteady;  // sgs and naive without them (equal when none)
+  double seconds = 0;                      // wall time of MeasureCloud
+  double umbrella_seconds = 0;             // of BuildUmbrellas alone
 };
 
 /// A mesh's facts and its clouds' measurements.
@@ -107,10 +109,19 @@ struct MeshQuality {
 };
 
 /// Sum over the eyes of CompareSets(SGS silhouettes of `umbrellas` with BoundaryMode::kNone,
-/// truth) — the contour generator, boundary edges ignored.
+/// truth) — the contour generator, boundary edges ignored. With `excluded`, its nonzero samples
+/// are left out of both sets.
 SetCounts ScoreSgs(const CloudTruth& cloud, const Umbrellas& umbrellas,
                    const std::vector<std::vector<std::uint8_t>>& truth,
-                   const std::vector<Eigen::Vector3d>& eyes, int threads = 1);
+                   const std::vector<Eigen::Vector3d>& eyes, int threads = 1,
+                   const std::vector<std::uint8_t>* excluded = nullptr);
+
+/// Per sample, 1 when `truth` (per eye) marks it a silhouette for at least 7/8 of the eyes (14 of
+/// 16): the faces beside it face opposite ways from nearly everywhere, as at a triangle folded
+/// back onto its neighbour (dihedral near 180°) or a knife edge; a smooth surface has none, since
+/// a random eye's contour passes a given point with small probability. All 0 with fewer than 8
+/// eyes.
+std::vector<std::uint8_t> SteadySilhouettes(const std::vector<std::vector<std::uint8_t>>& truth);
 
 /// Everything on one cloud: kNN (k = umbrella.k), §4 and naive umbrellas, PCA, the eyes' truth.
 CloudQuality MeasureCloud(const MeshTruth& truth, const CloudTruth& cloud,

@@ -379,6 +379,40 @@ TEST(MeshQuality, SgsOfTheMeshOwnOneRingsMatchesTheContourGeneratorExactly) {
   }
 }
 
+TEST(MeshQuality, SteadySilhouettesAreAFoldsVerticesAndNoneOfASphere) {
+  const MeshTruth sphere = AnalyzeMesh(Icosphere(3));
+  const CloudTruth s = VerticesCloud(sphere);
+  std::vector<std::vector<std::uint8_t>> truth;
+  for (const Eigen::Vector3d& e : RandomEyes(sphere)) truth.push_back(TrueSilhouette(sphere, s, e));
+  ASSERT_EQ(truth.size(), 16u);
+  const std::vector<std::uint8_t> none = SteadySilhouettes(truth);
+  EXPECT_EQ(std::count(none.begin(), none.end(), 1), 0);
+
+  // A triangle folded back onto its neighbour across the edge 0–1: from any eye off their plane
+  // one faces it and the other does not, so 0 and 1 are silhouettes from everywhere; 2 and 3 have
+  // one face each and never are.
+  TriMesh fold;
+  fold.vertices = {{0, 0, 0}, {1, 0, 0}, {0.5, 1, 0}, {0.5, 0.9, 0.001}};
+  fold.triangles = {{0, 1, 2}, {1, 0, 3}};
+  const MeshTruth f = AnalyzeMesh(fold);
+  const CloudTruth a = VerticesCloud(f);
+  const std::vector<Eigen::Vector3d> eyes = RandomEyes(f);
+  truth.clear();
+  for (const Eigen::Vector3d& e : eyes) truth.push_back(TrueSilhouette(f, a, e));
+  const std::vector<std::uint8_t> steady = SteadySilhouettes(truth);
+  EXPECT_EQ(steady, (std::vector<std::uint8_t>{1, 1, 0, 0}));
+  // Left out of both sets, they leave nothing to find.
+  const Umbrellas own = UmbrellasFromMesh(f.mesh.vertices, f.mesh.triangles);
+  EXPECT_EQ(ScoreSgs(a, own, truth, eyes).truth, 2 * eyes.size());
+  const SetCounts without = ScoreSgs(a, own, truth, eyes, 1, &steady);
+  EXPECT_EQ(without.truth, 0u);
+  EXPECT_EQ(without.predicted, 0u);
+  // Fewer than 8 eyes decide nothing.
+  truth.resize(7);
+  const std::vector<std::uint8_t> few = SteadySilhouettes(truth);
+  EXPECT_EQ(std::count(few.begin(), few.end(), 1), 0);
+}
+
 TEST(MeshQuality, CompareRingsAgainstTheMeshOneRings) {
   const MeshTruth t = AnalyzeMesh(TorusTriMesh(40, 16, false));
   const CloudTruth a = VerticesCloud(t);
