@@ -379,7 +379,7 @@ TEST(MeshQuality, SgsOfTheMeshOwnOneRingsMatchesTheContourGeneratorExactly) {
   }
 }
 
-TEST(MeshQuality, SteadySilhouettesAreAFoldsVerticesAndNoneOfASphere) {
+TEST(MeshQuality, SteadySilhouettesAreAFoldsEdgeAndNoneOnASphere) {
   const MeshTruth sphere = AnalyzeMesh(Icosphere(3));
   const CloudTruth s = VerticesCloud(sphere);
   std::vector<std::vector<std::uint8_t>> truth;
