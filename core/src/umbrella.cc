@@ -540,21 +540,25 @@ class Builder {
   // The points pass 1b rebuilds with Q_2k: incomplete pass-1 rings on Elongated neighbourhoods.
   // Their 2k nearest neighbours are found for them only (ComputeKnnOf).
   void FindWideNeighbourhoods(const Stage& s1) {
+    FindWiderRows(2 * k_, &wide_queries_, &wide_, [&](PointId p) {
+      if (!revisit_[p]) return false;
+      const bool complete = s1.u.umbrella_count[p] == 1 && s1.u.IsComplete(s1.u.first_umbrella[p]);
+      return !complete && Elongated(p);
+    });
+  }
+
+  // The points `wants(p)` selects (tested in parallel), in id order into *queries, and their
+  // `k` nearest neighbours into *rows, a row each (ComputeKnnOf, for them only).
+  template <typename Wants>
+  void FindWiderRows(int k, std::vector<PointId>* queries, KnnGraph* rows, Wants&& wants) const {
     const std::size_t n = points_.size();
-    std::vector<std::uint8_t> wants(n, 0);
+    std::vector<std::uint8_t> selected(n, 0);
     ParallelFor(n, o_.threads, 4096, [&](std::size_t b, std::size_t e) {
-      for (std::size_t q = b; q < e; ++q) {
-        const auto p = static_cast<PointId>(q);
-        if (!revisit_[p]) continue;
-        const bool complete =
-            s1.u.umbrella_count[p] == 1 && s1.u.IsComplete(s1.u.first_umbrella[p]);
-        wants[p] = !complete && Elongated(p);
-      }
+      for (std::size_t p = b; p < e; ++p) selected[p] = wants(static_cast<PointId>(p));
     });
     for (std::size_t p = 0; p < n; ++p)
-      if (wants[p]) wide_queries_.push_back(static_cast<PointId>(p));
-    if (!wide_queries_.empty())
-      wide_ = ComputeKnnOf(points_, knn_, wide_queries_, 2 * k_, o_.threads);
+      if (selected[p]) queries->push_back(static_cast<PointId>(p));
+    if (!queries->empty()) *rows = ComputeKnnOf(points_, knn_, *queries, k, o_.threads);
   }
 
   // Pass 1b: rings whose triangle removal fired, or that stayed incomplete, are built again with
@@ -875,30 +879,21 @@ class Builder {
   // more neighbours away (couplingdown A p26: its mesh ring's far vertices are its 35th and 36th
   // nearest); the rim across has the same empty slot, so both reach each other.
   void FindSlotReach(const Stage& s1) {
-    const std::size_t n = points_.size();
-    std::vector<std::uint8_t> wants(n, 0);
-    ParallelFor(n, o_.threads, 4096, [&](std::size_t b, std::size_t e) {
-      for (std::size_t q = b; q < e; ++q) {
-        const auto p = static_cast<PointId>(q);
-        if (lender_[p] || s1.u.umbrella_count[p] != 1) continue;
-        LocalUmbrellas l;
-        Load(s1, p, l);
-        const Onering& ring = l.rings[0];
-        if (ring.IsComplete() || ring.size < 3) continue;
-        const Eigen::Vector3d actual = RingNormal(points_, p, ring);
-        const Sector gap(points_[p], ring.normal, points_[ring.ids[ring.size - 1]],
-                         points_[ring.ids[0]], o_.omega);
-        const PointId* nbrs = knn_.Row(p);
-        bool seen = false;
-        Eigen::Vector3d d;
-        for (int i = 0; i < k_ && !seen; ++i) seen = SlotSample(p, nbrs[i], ring, gap, actual, &d);
-        wants[p] = !seen;
-      }
+    FindWiderRows(kSlotReach * k_, &reach_queries_, &reach_, [&](PointId p) {
+      if (lender_[p] || s1.u.umbrella_count[p] != 1) return false;
+      LocalUmbrellas l;
+      Load(s1, p, l);
+      const Onering& ring = l.rings[0];
+      if (ring.IsComplete() || ring.size < 3) return false;
+      const Eigen::Vector3d actual = RingNormal(points_, p, ring);
+      const Sector gap(points_[p], ring.normal, points_[ring.ids[ring.size - 1]],
+                       points_[ring.ids[0]], o_.omega);
+      const PointId* nbrs = knn_.Row(p);
+      Eigen::Vector3d d;
+      for (int i = 0; i < k_; ++i)
+        if (SlotSample(p, nbrs[i], ring, gap, actual, &d)) return false;
+      return true;
     });
-    for (std::size_t p = 0; p < n; ++p)
-      if (wants[p]) reach_queries_.push_back(static_cast<PointId>(p));
-    if (!reach_queries_.empty())
-      reach_ = ComputeKnnOf(points_, knn_, reach_queries_, kSlotReach * k_, o_.threads);
   }
 
   // Pass 2, FindMultiumbrellas (Figure 5 lines 19–30, §4.4): partial umbrellas on the normals of

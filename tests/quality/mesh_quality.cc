@@ -216,23 +216,22 @@ std::vector<double> DefaultThresholds() {
 SetCounts ScoreSgs(const CloudTruth& cloud, const Umbrellas& umbrellas,
                    const std::vector<std::vector<std::uint8_t>>& truth,
                    const std::vector<Eigen::Vector3d>& eyes, int threads,
-                   const std::vector<std::uint8_t>* excluded) {
+                   const std::vector<std::uint8_t>* excluded, SetCounts* without) {
   SetCounts sum;
+  if (without) *without = SetCounts();
   std::vector<std::uint8_t> kept_truth;
   for (std::size_t v = 0; v < eyes.size(); ++v) {
     std::vector<PointId> predicted =
         BruteForceSilhouette(cloud.points, umbrellas, eyes[v], BoundaryMode::kNone, threads);
-    if (!excluded) {
-      sum += CompareSets(cloud.one_ring, truth[v], predicted);
-      continue;
-    }
+    sum += CompareSets(cloud.one_ring, truth[v], predicted);
+    if (!excluded || !without) continue;
     kept_truth = truth[v];
     for (std::size_t i = 0; i < kept_truth.size(); ++i)
       if ((*excluded)[i]) kept_truth[i] = 0;
     predicted.erase(std::remove_if(predicted.begin(), predicted.end(),
                                    [&](PointId p) { return (*excluded)[p] != 0; }),
                     predicted.end());
-    sum += CompareSets(cloud.one_ring, kept_truth, predicted);
+    *without += CompareSets(cloud.one_ring, kept_truth, predicted);
   }
   return sum;
 }
@@ -281,14 +280,10 @@ CloudQuality MeasureCloud(const MeshTruth& truth, const CloudTruth& cloud,
   po.threads = threads;
   const PcaResult pca = ComputePca(cloud.points, knn, po);
 
-  q.sgs = ScoreSgs(cloud, umbrellas, silhouettes, eyes, threads);
-  q.naive = ScoreSgs(cloud, naive, silhouettes, eyes, threads);
   const std::vector<std::uint8_t> steady = SteadySilhouettes(silhouettes);
   q.steady = static_cast<std::size_t>(std::count(steady.begin(), steady.end(), 1));
-  q.sgs_unsteady =
-      q.steady ? ScoreSgs(cloud, umbrellas, silhouettes, eyes, threads, &steady) : q.sgs;
-  q.naive_unsteady =
-      q.steady ? ScoreSgs(cloud, naive, silhouettes, eyes, threads, &steady) : q.naive;
+  q.sgs = ScoreSgs(cloud, umbrellas, silhouettes, eyes, threads, &steady, &q.sgs_unsteady);
+  q.naive = ScoreSgs(cloud, naive, silhouettes, eyes, threads, &steady, &q.naive_unsteady);
 
   q.threshold_t = BestThreshold(cloud, pca.normals, silhouettes, eyes, options.thresholds);
   for (std::size_t v = 0; v < eyes.size() && !options.thresholds.empty(); ++v) {

@@ -109,12 +109,14 @@ struct MeshQuality {
 };
 
 /// Sum over the eyes of CompareSets(SGS silhouettes of `umbrellas` with BoundaryMode::kNone,
-/// truth) — the contour generator, boundary edges ignored. With `excluded`, its nonzero samples
-/// are left out of both sets.
+/// truth) — the contour generator, boundary edges ignored. With `excluded` and `without`, the
+/// same sum with the nonzero samples of `excluded` left out of both sets goes to *without, from
+/// the same silhouettes.
 SetCounts ScoreSgs(const CloudTruth& cloud, const Umbrellas& umbrellas,
                    const std::vector<std::vector<std::uint8_t>>& truth,
                    const std::vector<Eigen::Vector3d>& eyes, int threads = 1,
-                   const std::vector<std::uint8_t>* excluded = nullptr);
+                   const std::vector<std::uint8_t>* excluded = nullptr,
+                   SetCounts* without = nullptr);
 
 /// Per sample, 1 when `truth` (per eye) marks it a silhouette for at least 7/8 of the eyes (14 of
 /// 16): the faces beside it face opposite ways from nearly everywhere, as at a triangle folded

@@ -403,8 +403,8 @@ TEST(MeshQuality, SteadySilhouettesAreAFoldsEdgeAndNoneOnASphere) {
   EXPECT_EQ(steady, (std::vector<std::uint8_t>{1, 1, 0, 0}));
   // Left out of both sets, they leave nothing to find.
   const Umbrellas own = UmbrellasFromMesh(f.mesh.vertices, f.mesh.triangles);
-  EXPECT_EQ(ScoreSgs(a, own, truth, eyes).truth, 2 * eyes.size());
-  const SetCounts without = ScoreSgs(a, own, truth, eyes, 1, &steady);
+  SetCounts without;
+  EXPECT_EQ(ScoreSgs(a, own, truth, eyes, 1, &steady, &without).truth, 2 * eyes.size());
   EXPECT_EQ(without.truth, 0u);
   EXPECT_EQ(without.predicted, 0u);
   // Fewer than 8 eyes decide nothing.
