@@ -288,6 +288,67 @@ float Weight(const Umbrellas& umbrellas, const Local& l, PointId p, Scratch* s) 
 
 }  // namespace
 
+std::vector<float> FeatureWeightsOf(const Points& points, const Umbrellas& umbrellas,
+                                    const std::vector<PointId>& ids, int threads) {
+  if (ids.empty()) return {};
+  const std::size_t n = umbrellas.num_points(), nu = umbrellas.num_umbrellas();
+  // A weight reads the umbrellas of its point, of the points in their rings and of the points
+  // whose rings hold it: those umbrellas alone, in their order, give the same weights.
+  std::vector<std::uint8_t> wanted(n, 0), keep(nu, 0);
+  for (const PointId p : ids) wanted[p] = 1;
+  auto listed = [&](std::size_t u) {  // an umbrella no point lists is ignored, as in Renumber
+    const PointId p = umbrellas.owner[u];
+    return u >= umbrellas.first_umbrella[p] &&
+           u < umbrellas.first_umbrella[p] + umbrellas.umbrella_count[p];
+  };
+  ParallelFor(nu, threads, 4096, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t u = begin; u < end; ++u) {
+      if (!listed(u)) continue;
+      bool k = wanted[umbrellas.owner[u]];
+      for (std::uint32_t j = umbrellas.ring_begin[u]; j < umbrellas.ring_begin[u + 1] && !k; ++j)
+        k = wanted[umbrellas.ring[j]];
+      keep[u] = k;
+    }
+  });
+  std::vector<std::uint8_t> owners(n, 0);
+  for (std::size_t u = 0; u < nu; ++u) {
+    if (!keep[u]) continue;
+    owners[umbrellas.owner[u]] = 1;
+    if (!wanted[umbrellas.owner[u]]) continue;
+    for (std::uint32_t j = umbrellas.ring_begin[u]; j < umbrellas.ring_begin[u + 1]; ++j)
+      owners[umbrellas.ring[j]] = 1;
+  }
+  Umbrellas sub;
+  sub.first_umbrella.assign(n, 0);
+  sub.umbrella_count.assign(n, 0);
+  sub.ring_begin.push_back(0);
+  for (std::size_t u = 0; u < nu; ++u) {
+    const PointId p = umbrellas.owner[u];
+    if (!owners[p] || !listed(u)) continue;
+    if (sub.umbrella_count[p] == 0)
+      sub.first_umbrella[p] = static_cast<std::uint32_t>(sub.owner.size());
+    ++sub.umbrella_count[p];
+    sub.owner.push_back(p);
+    sub.ring.insert(sub.ring.end(), umbrellas.ring.begin() + umbrellas.ring_begin[u],
+                    umbrellas.ring.begin() + umbrellas.ring_begin[u + 1]);
+    sub.open.insert(sub.open.end(), umbrellas.open.begin() + umbrellas.ring_begin[u],
+                    umbrellas.open.begin() + umbrellas.ring_begin[u + 1]);
+    sub.ring_begin.push_back(static_cast<std::uint32_t>(sub.ring.size()));
+  }
+  const Local l = Renumber(points, sub, threads);
+  std::vector<PointId> local(n);
+  for (std::size_t r = 0; r < n; ++r) local[l.id[r]] = static_cast<PointId>(r);
+  std::vector<float> w(ids.size(), 0.0f);
+  ParallelFor(ids.size(), threads, 256, [&](std::size_t begin, std::size_t end) {
+    Scratch scratch;
+    for (std::size_t i = begin; i < end; ++i) {
+      const PointId r = local[ids[i]];
+      if (l.first[r] != l.end[r]) w[i] = Weight(sub, l, r, &scratch);
+    }
+  });
+  return w;
+}
+
 std::vector<float> FeatureWeights(const Points& points, const Umbrellas& umbrellas, int threads) {
   const Local l = Renumber(points, umbrellas, threads);
   std::vector<float> w(umbrellas.num_points(), 0.0f);

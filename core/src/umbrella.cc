@@ -12,6 +12,7 @@
 
 #include "ptsil/error.h"
 #include "ptsil/gabriel.h"
+#include "ptsil/held_faces.h"
 #include "ptsil/layers.h"
 #include "ptsil/onering.h"
 #include "ptsil/osculating_jet.h"
@@ -352,6 +353,78 @@ void RunSparsePass(const Points& points, Stage& stage, int threads, std::atomic<
   }
   u.ring.resize(new_slots);
   u.open.resize(new_slots);
+}
+
+// Adds `fans` (sorted by point, each point with one umbrella and at most kMaxUmbrellas − 1 fans)
+// as umbrellas of their points after the point's own, in one parallel copy into the arrays of
+// `recycled` (a spent stage, whose pages are mapped, as in RunPass). A fan is open after its last
+// vertex unless closed (or cut to kMaxRing vertices); its reference normal is its point's first
+// umbrella's.
+Stage AppendFans(const Stage& s, const std::vector<HeldFan>& fans, int threads, Stage recycled) {
+  const Umbrellas& u = s.u;
+  const std::size_t n = u.num_points(), nu = u.num_umbrellas();
+  auto fan_size = [](const HeldFan& f) {
+    return static_cast<std::uint32_t>(std::min<std::size_t>(f.ring.size(), kMaxRing));
+  };
+  // Per old umbrella: the fans after it (its point's, after its point's last umbrella).
+  std::vector<std::uint32_t> fan_first(nu, 0), fan_count(nu, 0);
+  std::vector<std::uint32_t> index(nu + 1, 0), slot(nu + 1, 0);  // new positions
+  for (std::size_t i = 0; i < fans.size();) {
+    const PointId p = fans[i].point;
+    const std::size_t last = u.first_umbrella[p] + u.umbrella_count[p] - 1;
+    fan_first[last] = static_cast<std::uint32_t>(i);
+    while (i < fans.size() && fans[i].point == p) ++fan_count[last], ++i;
+  }
+  for (std::size_t a = 0; a < nu; ++a) {
+    std::uint32_t slots = u.ring_begin[a + 1] - u.ring_begin[a];
+    for (std::uint32_t f = 0; f < fan_count[a]; ++f) slots += fan_size(fans[fan_first[a] + f]);
+    index[a + 1] = index[a] + 1 + fan_count[a];
+    slot[a + 1] = slot[a] + slots;
+  }
+  Stage out = std::move(recycled);
+  Umbrellas& v = out.u;
+  v.first_umbrella.resize(n);
+  v.umbrella_count.resize(n);
+  v.owner.resize(index[nu]);
+  v.ring_begin.resize(index[nu] + 1);
+  v.ring.reserve(slot[nu] + slot[nu] / kSlotSlack);  // pass 5 grows these in place
+  v.open.reserve(slot[nu] + slot[nu] / kSlotSlack);
+  v.ring.resize(slot[nu]);
+  v.open.resize(slot[nu]);
+  out.reference.resize(index[nu]);
+  ParallelFor(nu, threads, 4096, [&](std::size_t begin, std::size_t end) {
+    for (std::size_t a = begin; a < end; ++a) {
+      const PointId p = u.owner[a];
+      const std::uint32_t b = u.ring_begin[a], m = u.ring_begin[a + 1] - b;
+      std::uint32_t at = index[a], to = slot[a];
+      std::copy(u.ring.begin() + b, u.ring.begin() + b + m, v.ring.begin() + to);
+      std::copy(u.open.begin() + b, u.open.begin() + b + m, v.open.begin() + to);
+      v.owner[at] = p;
+      v.ring_begin[at] = to;
+      out.reference[at] = s.reference[a];
+      to += m;
+      for (std::uint32_t f = 0; f < fan_count[a]; ++f) {
+        const HeldFan& fan = fans[fan_first[a] + f];
+        const std::uint32_t size = fan_size(fan);
+        ++at;
+        std::copy(fan.ring.begin(), fan.ring.begin() + size, v.ring.begin() + to);
+        std::fill(v.open.begin() + to, v.open.begin() + to + size, 0);
+        if (!fan.closed || size < fan.ring.size()) v.open[to + size - 1] = 1;
+        v.owner[at] = p;
+        v.ring_begin[at] = to;
+        out.reference[at] = s.reference[u.first_umbrella[p]];
+        to += size;
+      }
+    }
+  });
+  v.ring_begin[index[nu]] = slot[nu];
+  for (std::size_t p = 0; p < n; ++p) {
+    const std::uint32_t count = u.umbrella_count[p];
+    v.first_umbrella[p] = count > 0 ? index[u.first_umbrella[p]] : 0;
+    v.umbrella_count[p] = static_cast<std::uint8_t>(
+        count == 0 ? 0 : index[u.first_umbrella[p] + count] - index[u.first_umbrella[p]]);
+  }
+  return out;
 }
 
 // Copies point p's umbrellas from a stage into a LocalUmbrellas.
@@ -2143,12 +2216,12 @@ void DropTinyBoundaries(const Points& points, const KnnGraph& knn, const Stage& 
 Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
                               const UmbrellaOptions& options, const ProgressFn& progress) {
   const std::size_t n = points.size();
-  // Progress over the passes (1, 1b, 2, 3, the rounds of 4, 4b, and the two sweeps of 5 with 6),
-  // serialised; a false return cancels at the next block.
+  // Progress over the passes (1, 1b, 2, 3, the rounds of 4, 4b, the two sweeps of 5 with 6, and
+  // the held fans as one), serialised; a false return cancels at the next block.
   std::atomic<bool> cancelled{false};
   std::mutex progress_mutex;
   std::size_t done = 0;
-  const double total = (7.0 + kFillRounds) * std::max<std::size_t>(n, 1);
+  const double total = (8.0 + kFillRounds) * std::max<std::size_t>(n, 1);
   auto report = [&](std::size_t count) {
     if (!progress) return;
     std::lock_guard<std::mutex> lock(progress_mutex);
@@ -2224,24 +2297,25 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
   // sweep (p inserted into its ring) is seen by p in a second sweep, over the points the first
   // one's changed umbrellas hold (on the uniform CSG solid, n = 4000, one face in 24 000 still
   // hid such a sample after one sweep).
-  {
-    std::vector<std::uint8_t> visit(n, 1), swept(n, 0);
-    auto sweep = [&] {
-      RunSparsePass(points, s3, options.threads, cancelled, report,
-                    [&](PointId p, LocalUmbrellas& l) {
-                      if (!visit[p]) return false;
-                      Load(s3, p, l);
-                      bool changed = false;
-                      for (int round = 0; round < kFinRounds; ++round) {
-                        const bool removed = builder.RemoveFins(p, l);
-                        const bool inserted = builder.InsertHiddenNeighbours(s3, p, l);
-                        changed = changed || removed || inserted;
-                        if (!inserted) break;
-                      }
-                      if (changed) builder.changed_[p] = swept[p] = 1;
-                      return changed;
-                    });
-    };
+  std::vector<std::uint8_t> visit(n, 1), swept(n, 0);
+  std::function<void(std::size_t)> sweep_report = report;
+  auto sweep = [&] {
+    RunSparsePass(points, s3, options.threads, cancelled, sweep_report,
+                  [&](PointId p, LocalUmbrellas& l) {
+                    if (!visit[p]) return false;
+                    Load(s3, p, l);
+                    bool changed = false;
+                    for (int round = 0; round < kFinRounds; ++round) {
+                      const bool removed = builder.RemoveFins(p, l);
+                      const bool inserted = builder.InsertHiddenNeighbours(s3, p, l);
+                      changed = changed || removed || inserted;
+                      if (!inserted) break;
+                    }
+                    if (changed) builder.changed_[p] = swept[p] = 1;
+                    return changed;
+                  });
+  };
+  auto sweep_twice = [&] {
     sweep();
     std::fill(visit.begin(), visit.end(), 0);
     for (std::size_t u = 0; u < s3.u.num_umbrellas(); ++u) {
@@ -2250,8 +2324,8 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
         visit[s3.u.ring[j]] = 1;
     }
     sweep();
-  }
-  spare = Stage();
+  };
+  sweep_twice();
 
   std::vector<std::uint8_t> flags(n, 0);
   // Pass 1's estimates are spent: their memory takes the ring normals (fresh pages cost more than
@@ -2279,6 +2353,39 @@ Umbrellas BuildInSpatialOrder(const Points& points, const KnnGraph& knn,
   });
   DropTinyBoundaries(points, knn, s3, options.threads, flags);
   MarkVoronoiBoundary(points, knn, s3, flags);
+
+  // Held fans (held_faces.h), after the boundaries: their open ends are no boundary. They become
+  // umbrellas of their points after the point's own; then passes 5 and 6 run once more where they
+  // changed who holds whom: a fan links p to samples whose rings skipped p (pass 5 inserts p
+  // there), and a fan face may be a fin.
+  s3.u.flags = std::move(flags);  // FindHeldFans leaves boundary points alone
+  const std::vector<HeldFan> fans = FindHeldFans(points, s3.u, options.omega, options.threads);
+  flags = std::move(s3.u.flags);
+  sweep_report = [](std::size_t) {};  // the held fans' sweeps count as part of their stage
+  if (!fans.empty()) {
+    Stage next = AppendFans(s3, fans, options.threads, std::move(spare));
+    spare = std::move(s3);
+    s3 = std::move(next);
+    std::fill(visit.begin(), visit.end(), 0);
+    std::fill(swept.begin(), swept.end(), 0);
+    for (const HeldFan& f : fans) {
+      visit[f.point] = 1;
+      flags[f.point] |= kMultiUmbrella;
+      for (const PointId q : f.ring) visit[q] = 1;
+    }
+    sweep_twice();
+    // Ring normals of the points whose own ring the sweep changed.
+    ParallelFor(n, options.threads, 4096, [&](std::size_t b, std::size_t e) {
+      LocalUmbrellas l;
+      for (std::size_t p = b; p < e; ++p) {
+        if (!swept[p]) continue;
+        Load(s3, static_cast<PointId>(p), l);
+        normals[p] = RingNormal(points, static_cast<PointId>(p), l.rings[0]).cast<float>();
+      }
+    });
+  }
+  report(n);
+  spare = Stage();
   Umbrellas result = std::move(s3.u);
   result.flags = std::move(flags);
   // The lenders' normals are spent: their memory takes the jet normals.

@@ -3,6 +3,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include <gtest/gtest.h>
 
@@ -245,6 +246,32 @@ TEST(FeatureWeights, CubeEdgesOutrankFaces) {
       EXPECT_GE(w[p], 0.0f);
       EXPECT_LE(w[p], 1.0f);
     }
+  }
+}
+
+TEST(FeatureWeights, OfSomePointsEqualsTheWholeCloudsWeights) {
+  for (const char* shape : {"cube", "torus"}) {
+    SyntheticOptions o;
+    o.n = 3000;
+    o.sampling = Sampling::kUniform;
+    o.seed = 3;
+    const SyntheticCloud c = MakeShape(shape, o);
+    const Umbrellas u = Build(c.points);
+    const std::vector<float> all = FeatureWeights(c.points, u, 2);
+    std::vector<PointId> ids;
+    for (PointId p = 5; p < c.points.size(); p += 7) ids.push_back(p);
+    ids.push_back(0);  // any order
+    const std::vector<float> some = FeatureWeightsOf(c.points, u, ids, 2);
+    ASSERT_EQ(some.size(), ids.size());
+    std::size_t sharp = 0;
+    for (std::size_t i = 0; i < ids.size(); ++i) {
+      EXPECT_EQ(some[i], all[ids[i]]) << shape << " point " << ids[i];
+      sharp += some[i] > 0.3f;
+    }
+    if (std::string(shape) == "cube") {
+      EXPECT_GT(sharp, 0u);
+    }
+    EXPECT_TRUE(FeatureWeightsOf(c.points, u, {}, 2).empty());
   }
 }
 

@@ -125,21 +125,36 @@ TEST(UmbrellaTest, GridCubeEdgesGetTwoUmbrellasCornersThreeAllOriented) {
 }
 
 TEST(UmbrellaTest, SameResultForAnyThreadCount) {
+  // A random sphere, and a creased solid where held fans are added (held_faces.h: the points with
+  // a complete first umbrella and more).
   std::mt19937 rng(1);
   std::normal_distribution<double> g;
-  Points pts;
+  Points sphere;
   for (int i = 0; i < 20000; ++i)
-    pts.push_back(Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized());
-  const Umbrellas a = Build(pts, 1), b = Build(pts, 2);
-  EXPECT_EQ(a.first_umbrella, b.first_umbrella);
-  EXPECT_EQ(a.umbrella_count, b.umbrella_count);
-  EXPECT_EQ(a.flags, b.flags);
-  EXPECT_EQ(a.ring_begin, b.ring_begin);
-  EXPECT_EQ(a.owner, b.owner);
-  EXPECT_EQ(a.ring, b.ring);
-  EXPECT_EQ(a.open, b.open);
-  ASSERT_EQ(a.normals.size(), b.normals.size());
-  for (std::size_t i = 0; i < a.normals.size(); ++i) EXPECT_EQ(a.normals[i], b.normals[i]);
+    sphere.push_back(Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized());
+  SyntheticOptions o;
+  o.n = 4000;
+  o.sampling = Sampling::kAnisotropic;
+  o.seed = 1;
+  const Points csg = MakeShape("csg", o).points;
+  for (const Points* pts : {static_cast<const Points*>(&sphere), &csg}) {
+    const Umbrellas a = Build(*pts, 1), b = Build(*pts, 2);
+    EXPECT_EQ(a.first_umbrella, b.first_umbrella);
+    EXPECT_EQ(a.umbrella_count, b.umbrella_count);
+    EXPECT_EQ(a.flags, b.flags);
+    EXPECT_EQ(a.ring_begin, b.ring_begin);
+    EXPECT_EQ(a.owner, b.owner);
+    EXPECT_EQ(a.ring, b.ring);
+    EXPECT_EQ(a.open, b.open);
+    ASSERT_EQ(a.normals.size(), b.normals.size());
+    for (std::size_t i = 0; i < a.normals.size(); ++i) EXPECT_EQ(a.normals[i], b.normals[i]);
+    if (pts == &csg) {
+      std::size_t with_fans = 0;
+      for (PointId p = 0; p < pts->size(); ++p)
+        with_fans += a.umbrella_count[p] > 1 && a.IsComplete(a.first_umbrella[p]);
+      EXPECT_GT(with_fans, 0u);
+    }
+  }
 }
 
 TEST(UmbrellaTest, DuplicatesAndTinyCloudsNeitherCrashNorMakeNaNs) {

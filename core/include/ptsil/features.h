@@ -31,4 +31,9 @@ namespace ptsil {
 std::vector<float> FeatureWeights(const Points& points, const Umbrellas& umbrellas,
                                   int threads = 0);
 
+/// FeatureWeights of the points `ids` only, in their order: the same values, at a cost that grows
+/// with their neighbourhoods (and one pass over the umbrellas), not with the cloud.
+std::vector<float> FeatureWeightsOf(const Points& points, const Umbrellas& umbrellas,
+                                    const std::vector<PointId>& ids, int threads = 0);
+
 }  // namespace ptsil
