@@ -70,7 +70,10 @@ void SilhouetteEdges(const Points& points, const Umbrellas& umbrellas, PointId p
       back |= touches[j].kind == 0;
       open += touches[j].kind == -1;
     }
-    const bool boundary = open == 1;  // open in exactly one umbrella: IsBoundaryEdge
+    // Open in exactly one umbrella of a point flagged as boundary: IsBoundaryEdge (open ends of
+    // an unflagged point, such as its held fans', are no boundary).
+    const bool boundary =
+        open == 1 && (umbrellas.flags.empty() || (umbrellas.flags[p] & kBoundary) != 0);
     if ((front && back) || (boundary && (mode == BoundaryMode::kAlwaysOn ||
                                          (mode == BoundaryMode::kFrontFacing && front)))) {
       out->push_back(touches[i].q);

@@ -115,6 +115,33 @@ TEST(ConsensusArcs, BoundaryEdgesFollowTheBoundaryMode) {
   }
 }
 
+TEST(ConsensusArcs, OpenEndsOfAPointNotFlaggedAsBoundaryAreNoBoundaryEdges) {
+  // The boundary modes read the flags (IsBoundaryEdge): with no point flagged, every mode's arcs
+  // are the contour's, as for a point whose open ends are held fans' (umbrella.h).
+  Points points;
+  std::vector<Tri> triangles;
+  TorusMesh(40, 20, true, &points, &triangles);
+  Umbrellas u = UmbrellasFromMesh(points, triangles);
+  std::fill(u.flags.begin(), u.flags.end(), std::uint8_t{0});
+  std::mt19937_64 rng(3);
+  std::uniform_int_distribution<long long> coord(-40000, 40000);
+  std::size_t arcs_at_open_ends = 0;
+  for (int view = 0; view < 30; ++view) {
+    const Eigen::Vector3d e(coord(rng), coord(rng), coord(rng));
+    std::vector<Arc> contour;
+    for (const auto& [edge, f] : EdgesOf(points, triangles, e).faces) {
+      if (f.size() == 2 && f[0] != f[1]) contour.push_back(edge);
+    }
+    for (BoundaryMode mode : {BoundaryMode::kFrontFacing, BoundaryMode::kAlwaysOn}) {
+      const std::vector<PointId> s = BruteForceSilhouette(points, u, e, mode);
+      EXPECT_EQ(s, BruteForceSilhouette(points, u, e, BoundaryMode::kNone));
+      EXPECT_EQ(ConsensusArcs(points, u, s, e, mode), contour) << static_cast<int>(mode);
+      for (PointId p : s) arcs_at_open_ends += !u.IsComplete(u.first_umbrella[p]);
+    }
+  }
+  EXPECT_GT(arcs_at_open_ends, 0u);  // the contour reaches the open rim
+}
+
 TEST(BoundaryArcs, AreTheMeshBoundaryEdges) {
   Points points;
   std::vector<Tri> triangles;
