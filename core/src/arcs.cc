@@ -34,10 +34,10 @@ void SilhouetteEdges(const Points& points, const Umbrellas& umbrellas, PointId p
                      const Eigen::Vector3d& eye, BoundaryMode mode, std::vector<PointId>* out) {
   out->clear();
   // Every face touching each radial edge p–q, over all umbrellas of p (an edge two partial
-  // umbrellas share has a face in each), and how many umbrellas leave the edge open.
+  // umbrellas share has a face in each), and whether the edge is a boundary edge.
   struct Touch {
     PointId q;
-    std::int8_t kind;  // 1 front face, 0 back face, -1 the edge is open in this umbrella
+    std::int8_t kind;  // 1 front face, 0 back face, -1 a boundary edge (IsBoundaryEdge)
   };
   std::vector<Touch> touches;
   std::vector<std::int8_t> facing;  // per slot: 1 front, 0 back, -1 absent (open)
@@ -56,24 +56,19 @@ void SilhouetteEdges(const Points& points, const Umbrellas& umbrellas, PointId p
       const std::int8_t before = facing[(j + m - 1) % m], after = facing[j];
       if (before >= 0) touches.push_back({q, before});
       if (after >= 0) touches.push_back({q, after});
-      if (before < 0 || after < 0) touches.push_back({q, -1});
+      if ((before < 0 || after < 0) && IsBoundaryEdge(umbrellas, u, j)) touches.push_back({q, -1});
     }
   }
   std::sort(touches.begin(), touches.end(),
             [](const Touch& a, const Touch& b) { return a.q < b.q; });
   for (std::size_t i = 0; i < touches.size();) {
     std::size_t j = i;
-    bool front = false, back = false;
-    int open = 0;
+    bool front = false, back = false, boundary = false;
     for (; j < touches.size() && touches[j].q == touches[i].q; ++j) {
       front |= touches[j].kind == 1;
       back |= touches[j].kind == 0;
-      open += touches[j].kind == -1;
+      boundary |= touches[j].kind == -1;
     }
-    // Open in exactly one umbrella of a point flagged as boundary: IsBoundaryEdge (open ends of
-    // an unflagged point, such as its held fans', are no boundary).
-    const bool boundary =
-        open == 1 && (umbrellas.flags.empty() || (umbrellas.flags[p] & kBoundary) != 0);
     if ((front && back) || (boundary && (mode == BoundaryMode::kAlwaysOn ||
                                          (mode == BoundaryMode::kFrontFacing && front)))) {
       out->push_back(touches[i].q);

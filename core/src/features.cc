@@ -296,14 +296,9 @@ std::vector<float> FeatureWeightsOf(const Points& points, const Umbrellas& umbre
   // whose rings hold it: those umbrellas alone, in their order, give the same weights.
   std::vector<std::uint8_t> wanted(n, 0), keep(nu, 0);
   for (const PointId p : ids) wanted[p] = 1;
-  auto listed = [&](std::size_t u) {  // an umbrella no point lists is ignored, as in Renumber
-    const PointId p = umbrellas.owner[u];
-    return u >= umbrellas.first_umbrella[p] &&
-           u < umbrellas.first_umbrella[p] + umbrellas.umbrella_count[p];
-  };
   ParallelFor(nu, threads, 4096, [&](std::size_t begin, std::size_t end) {
     for (std::size_t u = begin; u < end; ++u) {
-      if (!listed(u)) continue;
+      if (!umbrellas.IsListed(u)) continue;  // ignored, as in Renumber
       bool k = wanted[umbrellas.owner[u]];
       for (std::uint32_t j = umbrellas.ring_begin[u]; j < umbrellas.ring_begin[u + 1] && !k; ++j)
         k = wanted[umbrellas.ring[j]];
@@ -324,7 +319,7 @@ std::vector<float> FeatureWeightsOf(const Points& points, const Umbrellas& umbre
   sub.ring_begin.push_back(0);
   for (std::size_t u = 0; u < nu; ++u) {
     const PointId p = umbrellas.owner[u];
-    if (!owners[p] || !listed(u)) continue;
+    if (!owners[p] || !umbrellas.IsListed(u)) continue;
     if (sub.umbrella_count[p] == 0)
       sub.first_umbrella[p] = static_cast<std::uint32_t>(sub.owner.size());
     ++sub.umbrella_count[p];

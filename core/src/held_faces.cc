@@ -128,9 +128,7 @@ std::vector<HeldFan> FindHeldFans(const Points& points, const Umbrellas& um, dou
       out.push_back({p, a, b});
     };
     for (std::size_t u = begin; u < end; ++u) {
-      const PointId owner = um.owner[u];
-      if (u < um.first_umbrella[owner] || u >= um.first_umbrella[owner] + um.umbrella_count[owner])
-        continue;  // an umbrella no point lists is ignored, as everywhere
+      if (!um.IsListed(u)) continue;  // ignored, as everywhere
       ForEachFace(um, u, [&](PointId q, PointId a, PointId b) {
         if (normal[a].isZero() && normal[b].isZero()) return;
         const Eigen::Vector3d c = (points[b] - points[a]).cross(points[q] - points[a]);

@@ -80,6 +80,12 @@ struct Umbrellas {
   std::size_t num_umbrellas() const { return owner.size(); }
   std::size_t RingSize(std::size_t u) const { return ring_begin[u + 1] - ring_begin[u]; }
   bool IsComplete(std::size_t u) const;
+  /// Whether umbrella u's owner lists it among its umbrellas (an umbrella no point lists is
+  /// ignored).
+  bool IsListed(std::size_t u) const {
+    const PointId p = owner[u];
+    return u >= first_umbrella[p] && u < first_umbrella[p] + umbrella_count[p];
+  }
   std::size_t NumFaces(std::size_t u) const;
   /// Bytes held by the arrays above.
   std::size_t MemoryBytes() const;
