@@ -97,8 +97,9 @@ std::vector<HeldFan> FindHeldFans(const Points& points, const Umbrellas& um, dou
   std::vector<Eigen::Vector3f> normal(n, Eigen::Vector3f::Zero());
   ParallelFor(n, threads, 4096, [&](std::size_t begin, std::size_t end) {
     for (std::size_t p = begin; p < end; ++p) {
-      if (um.umbrella_count[p] != 1 || !um.IsComplete(um.first_umbrella[p])) continue;
-      // At a boundary point a fan's open ends would be boundary edges.
+      // A single umbrella, complete or partial: a partial one's open slot is no boundary unless
+      // the point is flagged, and at a flagged point a fan's open ends would be boundary edges.
+      if (um.umbrella_count[p] != 1) continue;
       if (!um.flags.empty() && (um.flags[p] & kBoundary)) continue;
       const Eigen::Vector3d sum = UmbrellaNormal(points, um, um.first_umbrella[p]);
       if (sum.norm() > 0) normal[p] = sum.normalized().cast<float>();

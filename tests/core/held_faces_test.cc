@@ -26,12 +26,13 @@ void AddUmbrella(Umbrellas* u, PointId owner, const std::vector<PointId>& ring, 
 // Point 0 at the origin with a complete flat hexagon ring 1..6 on z = 0 (counter-clockwise about
 // +z), and above the ring's first sectors samples whose partial umbrellas hold 0 in faces that
 // rise from its plane: 7 holds (7, 0, 1) and (7, 9, 0), 8 holds (8, 0, 2). `lift` scales the
-// heights of 7, 8 and 9; without `with_8`, 8 has no umbrella.
+// heights of 7, 8 and 9; without `with_8`, 8 has no umbrella; with `partial`, 0's ring is open
+// from 6 to 1.
 struct Bend {
   Points points;
   Umbrellas umbrellas;
 };
-Bend MakeBend(double lift, bool with_8 = true) {
+Bend MakeBend(double lift, bool with_8 = true, bool partial = false) {
   Bend b;
   b.points.push_back(Eigen::Vector3d::Zero());
   for (int k = 0; k < 6; ++k)
@@ -45,7 +46,7 @@ Bend MakeBend(double lift, bool with_8 = true) {
   u.umbrella_count.assign(b.points.size(), 0);
   u.flags.assign(b.points.size(), 0);
   u.ring_begin.push_back(0);
-  AddUmbrella(&u, 0, {1, 2, 3, 4, 5, 6}, false);
+  AddUmbrella(&u, 0, {1, 2, 3, 4, 5, 6}, partial);  // partial: open from 6 to 1
   AddUmbrella(&u, 7, {9, 0, 1}, true);              // faces (7, 9, 0), (7, 0, 1)
   if (with_8) AddUmbrella(&u, 8, {0, 2, 3}, true);  // faces (8, 0, 2), (8, 2, 3)
   return b;
@@ -87,6 +88,20 @@ TEST(HeldFans, NoneAtAPointThatNoSecondNeighbourConfirmsSharp) {
   // Only 7 holds 0: one link, so 0's feature weight (the second largest edge angle) stays 0.
   const Bend b = MakeBend(1.0, false);
   ASSERT_LT(FeatureWeights(b.points, b.umbrellas)[0], 1.0 / 3);
+  EXPECT_TRUE(FindHeldFans(b.points, b.umbrellas, kPi / 6, 1).empty());
+}
+
+TEST(HeldFans, APartialRingTakesThemUnlessItsPointIsABoundaryPoint) {
+  // The same bend with 0's ring open from 6 to 1: an open slot of a point not flagged as boundary
+  // is no boundary, and the faces above its sectors are held as before.
+  Bend b = MakeBend(1.0, true, true);
+  ASSERT_GE(FeatureWeights(b.points, b.umbrellas)[0], 1.0 / 3);
+  const std::vector<HeldFan> fans = FindHeldFans(b.points, b.umbrellas, kPi / 6, 1);
+  ASSERT_EQ(fans.size(), 2u);
+  EXPECT_EQ(fans[0].ring, (std::vector<PointId>{1, 7, 9}));
+  EXPECT_EQ(fans[1].ring, (std::vector<PointId>{2, 8}));
+  // Flagged as boundary, 0 gets none: a fan's open ends would be boundary edges there.
+  b.umbrellas.flags[0] = kBoundary;
   EXPECT_TRUE(FindHeldFans(b.points, b.umbrellas, kPi / 6, 1).empty());
 }
 

@@ -12,7 +12,7 @@ namespace ptsil {
 /// Per point, in [0, 1]: the paper's ESOD weight (§5), an unoriented angle acos|n_i·n_j| divided
 /// by π/2, made robust to badly shaped umbrellas. Each umbrella's normal is the unit
 /// area-weighted mean of its face normals. A point's weight is the largest of
-///  - the angle between two of its umbrellas (partial ones, or its complete one and a held fan,
+///  - the angle between two of its umbrellas (partial ones, or its first one and a held fan,
 ///    held_faces.h: a crease by construction), and
 ///  - the second-largest edge angle of the point, over two kinds of edge angle:
 ///    * per link p–q (q in a ring of p, or p in a ring of q): the angle between the umbrella of p

@@ -21,15 +21,16 @@ struct HeldFan {
 /// §3 defines the SGS of p as the planes tangent to the surface over p's Voronoi cell. Where the
 /// surface bends sharply at p, the ω filter keeps p's ring on one side of the bend (the samples
 /// beyond it stand more than ω off p's plane) while the neighbours there, whose rings are built on
-/// their own planes, hold p in faces that follow the bend. For each point with a single complete
-/// umbrella, no kBoundary flag (when `umbrellas.flags` is set: a fan's open ends would be boundary
-/// edges there) and a feature weight (FeatureWeights, features.h) of at least ω (as a fraction of
-/// π/2, the weight's unit): the faces (q, p, x) of other points' umbrellas whose plane stands
-/// between ω and 2ω on p's umbrella (the angle between their normals) and that p's ring does not
-/// span, as faces (p, x, q) oriented like p's (beyond 2ω the orientation relative to p's plane is
-/// no longer clear: two sheets, a knife edge), chained through their shared edges into fans; the
-/// two fans with the most faces. Smooth points, and points whose umbrellas follow a crease already,
-/// get none. Sorted by point; deterministic for any thread count (0 = all cores).
+/// their own planes, hold p in faces that follow the bend. For each point with a single umbrella
+/// (complete, or partial: at a point not flagged its open slot is no boundary), no kBoundary flag
+/// (when `umbrellas.flags` is set: a fan's open ends would be boundary edges there) and a feature
+/// weight (FeatureWeights, features.h) of at least ω (as a fraction of π/2, the weight's unit): the
+/// faces (q, p, x) of other points' umbrellas whose plane stands between ω and 2ω on p's umbrella
+/// (the angle between their normals) and that p's ring does not span, as faces (p, x, q) oriented
+/// like p's (beyond 2ω the orientation relative to p's plane is no longer clear: two sheets, a
+/// knife edge), chained through their shared edges into fans; the two fans with the most faces.
+/// Smooth points, and points whose umbrellas follow a crease already, get none. Sorted by point;
+/// deterministic for any thread count (0 = all cores).
 std::vector<HeldFan> FindHeldFans(const Points& points, const Umbrellas& umbrellas, double omega,
                                   int threads);
 

@@ -40,8 +40,8 @@ enum PointFlag : std::uint8_t {
                        // nothing beyond it (a tiny hole in the cloud is no boundary); or its
                        // Voronoi cell (among its k nearest neighbours and the arc's ends) meets a
                        // boundary arc, as §3 defines the curves a point carries
-  kMultiUmbrella = 4,  // p has two or more umbrellas: a sharp feature (partial umbrellas, or a
-                       // complete one and the held fans that follow it, held_faces.h)
+  kMultiUmbrella = 4,  // p has two or more umbrellas: a sharp feature (partial umbrellas, or
+                       // one umbrella and the held fans that follow it, held_faces.h)
 };
 
 /// The local reconstruction of every point: zero or more umbrellas (one-ring fans) per point.
@@ -53,9 +53,10 @@ enum PointFlag : std::uint8_t {
 /// rotated so that the last slot is open. The radial edge owner–ring[j] is a boundary edge iff slot
 /// j or slot j−1 is open. Faces of one umbrella are oriented alike, and the umbrellas of one point
 /// are oriented consistently with each other through the boundary edges they share, so (q_j − p) ×
-/// (q_{j+1} − p) is a consistent face normal over all of p's umbrellas. The umbrellas after a
-/// complete first one are held fans (held_faces.h): faces of the neighbours' umbrellas at p, open
-/// after their last vertex and oriented like the first; their open ends are no boundary.
+/// (q_{j+1} − p) is a consistent face normal over all of p's umbrellas. The umbrellas after the
+/// first are further partial umbrellas of a sharp feature, or held fans (held_faces.h): faces of
+/// the neighbours' umbrellas at p, open after their last vertex and oriented like the first, at
+/// points not flagged kBoundary (whose open edges are no boundary edges: IsBoundaryEdge, sgs.h).
 ///
 /// Storage is flat (no per-point allocation); umbrellas are stored in spatial order, so use
 /// first_umbrella / umbrella_count to find a point's umbrellas.
@@ -129,8 +130,8 @@ UmbrellaStats ComputeStats(const Umbrellas& umbrellas);
 /// that p's ring skips, seen from a face's rim edge under an angle over π/2, are inserted there
 /// (pass 5, a second sweep where the first changed who holds p), and fins, faces narrower than ω at
 /// p standing more than π/2 − ω on the ring's plane, lose their farther vertex (pass 6,
-/// umbrella.cc); then points on a sharp feature whose single complete ring stays on one side of
-/// the bend take the faces their neighbours hold them in as held fans (FindHeldFans,
+/// umbrella.cc); then points on a sharp feature whose single ring stays on one side of the bend
+/// take the faces their neighbours hold them in as held fans (FindHeldFans,
 /// held_faces.h; passes 5 and 6 once more where the fans changed who holds whom); normals are then
 /// refined by JetNormals. `knn` must have k ≥ options.k (only the first options.k neighbours are
 /// used). Results are identical for any thread count.
