@@ -21,12 +21,12 @@ foreach(src ${ptsil_quality_tests})
   add_executable(${target} ${src})
   target_link_libraries(${target} PRIVATE ptsil_mesh_quality ptsil_quality_support ptsil::core GTest::gtest
                         GTest::gtest_main ptsil_build_flags)
-  # Suite UmbrellaTargets holds the thresholds not met yet (umbrella_quality_test.cc): label
-  # `targets`, registered only with -DPTSIL_TARGET_TESTS=ON.
-  gtest_discover_tests(${target} TEST_FILTER "-UmbrellaTargets.*" DISCOVERY_TIMEOUT 60
+  # Suites named *Targets hold the thresholds not met yet (umbrella_quality_test.cc,
+  # silhouette_quality_test.cc): label `targets`, registered only with -DPTSIL_TARGET_TESTS=ON.
+  gtest_discover_tests(${target} TEST_FILTER "-*Targets.*" DISCOVERY_TIMEOUT 60
                        PROPERTIES LABELS quality TIMEOUT 600)
-  if(PTSIL_TARGET_TESTS AND name STREQUAL "umbrella_quality_test")
-    gtest_discover_tests(${target} TEST_FILTER "UmbrellaTargets.*" DISCOVERY_TIMEOUT 60
+  if(PTSIL_TARGET_TESTS AND name MATCHES "^(umbrella|silhouette)_quality_test$")
+    gtest_discover_tests(${target} TEST_FILTER "*Targets.*" DISCOVERY_TIMEOUT 60
                          PROPERTIES LABELS targets TIMEOUT 600)
   endif()
 endforeach()
