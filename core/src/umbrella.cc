@@ -1037,6 +1037,21 @@ class Builder {
         if (!reject && on_boundaries < 2) cands[kept++] = cands[c];
       }
       Onering ring = BuildOnering(points_, p, cands, kept, normal, r_tg, o_);
+      // The γ test measures faces against p's own Gabriel radius, which p's nearest neighbours
+      // set: at a crease sampled like CAD mesh vertices they lie along the crease and across it
+      // on the densely sampled face (uniform-random samples: a close pair), while the lender's
+      // face is sampled more sparsely and its faces at p open as "holes". At the lender's scale
+      // (its Gabriel radius) they are kept, only where they close p with its other umbrellas: a
+      // crease, not a fill reaching over a true hole (mannequin-devil B without that condition: 4
+      // of its 139 true boundary points lost).
+      if (ring.empty() && pick >= 0 && r_tg_[nbrs[pick]] > r_tg) {
+        ring = BuildOnering(points_, p, cands, kept, normal, r_tg_[nbrs[pick]], o_);
+        if (!ring.empty()) {
+          LocalUmbrellas joined = out;
+          joined.rings[joined.count++] = ring;
+          if (HasOpenBoundary(joined)) ring = Onering();
+        }
+      }
       if (ring.empty()) continue;
       if (FoldsBack(p, out, ring)) continue;
       if (!from_lender && !ClosesOnPartialPlane(out, ring)) continue;

@@ -781,6 +781,43 @@ StepScore ScoreStepCreases(const Step& s, double h) {
   return score;
 }
 
+// A right-angle crease along the y axis sampled like the vertices of a CAD part: crease samples 1
+// apart; on face z = 0 (x > 0) rows across the crease, samples 0.9 apart along x, rows 4 apart;
+// on face x = 0 (z > 0) rows along the crease 4 apart, samples 2 apart. A crease sample's nearest
+// neighbours (its crease and row neighbours, 0.9 and 1 away) make its Gabriel radius about 0.67,
+// while its umbrella on x = 0 has faces reaching 4 along z, over the γ bound at that scale; at the
+// scale of that face's own samples (their Gabriel radius is about 2) they are no boundary.
+Points SparseCreaseFace() {
+  Points pts;
+  for (int j = -12; j <= 12; ++j) pts.emplace_back(0, j, 0);
+  for (int k = -3; k <= 3; ++k)
+    for (int i = 1; i <= 12; ++i) pts.emplace_back(0.9 * i, 4 * k, 0);
+  for (int r = 1; r <= 3; ++r)
+    for (int j = -6; j <= 6; ++j) pts.emplace_back(0, 2 * j, 4 * r);
+  return pts;
+}
+
+TEST(UmbrellaTest, ACreaseSampleWhoseOtherFaceIsSampledSparselyGetsBothUmbrellas) {
+  const Points pts = SparseCreaseFace();
+  const Umbrellas u = Build(pts);
+  // The crease samples away from the cloud's ends (the first 25 points): two umbrellas, one on
+  // each face, and no boundary. Before the lender's scale was tried: 6 of the 13 had one.
+  int checked = 0;
+  for (PointId p = 0; p < 25; ++p) {
+    if (std::abs(pts[p].y()) > 6) continue;
+    ++checked;
+    EXPECT_EQ(u.umbrella_count[p], 2) << "crease sample y = " << pts[p].y();
+    EXPECT_FALSE(u.flags[p] & kBoundary) << "crease sample y = " << pts[p].y();
+    bool on_z0 = false, on_x0 = false;
+    for (const Eigen::Vector3d& n : FaceNormals(pts, u, p)) {
+      on_z0 = on_z0 || std::abs(n.z()) > 0.99;
+      on_x0 = on_x0 || std::abs(n.x()) > 0.99;
+    }
+    EXPECT_TRUE(on_z0 && on_x0) << "crease sample y = " << pts[p].y();
+  }
+  EXPECT_EQ(checked, 13);
+}
+
 TEST(UmbrellaTest, BothFacesOfALowStepMeetAtItsCreases) {
   // A crease vertex sees its flat face only as a few far samples in its umbrella's open slot; no
   // neighbour has that face's plane. Its umbrellas must hold both faces, so that it is on the

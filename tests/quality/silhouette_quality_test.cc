@@ -248,7 +248,7 @@ TEST(SilhouetteQuality, SgsBeatsThresholdingAndNaiveUmbrellasOnADensityGradient)
 TEST(SilhouetteQuality, SgsBeatsThresholdingAndNaiveUmbrellasOnUniformRandomSamples) {
   CompareMethods(kUniform);
 }
-TEST(SilhouetteTargets, SgsBeatsThresholdingAndNaiveUmbrellasOnAnisotropicRows) {
+TEST(SilhouetteQuality, SgsBeatsThresholdingAndNaiveUmbrellasOnAnisotropicRows) {
   CompareMethods(kAniso);
 }
 TEST(SilhouetteTargets, SgsBeatsThresholdingAndNaiveUmbrellasUnderNoise) { CompareMethods(kNoisy); }
