@@ -801,7 +801,7 @@ TEST(UmbrellaTest, ACreaseSampleWhoseOtherFaceIsSampledSparselyGetsBothUmbrellas
   const Points pts = SparseCreaseFace();
   const Umbrellas u = Build(pts);
   // The crease samples away from the cloud's ends (the first 25 points): two umbrellas, one on
-  // each face, and no boundary. Before the lender's scale was tried: 6 of the 13 had one.
+  // each face, and no boundary (at p's own scale alone, 6 of the 13 get one).
   int checked = 0;
   for (PointId p = 0; p < 25; ++p) {
     if (std::abs(pts[p].y()) > 6) continue;
