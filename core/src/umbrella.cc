@@ -778,6 +778,13 @@ class Builder {
     return false;
   }
 
+  // Whether p's umbrellas `l` with `ring` added leave no open boundary.
+  static bool Closes(const LocalUmbrellas& l, const Onering& ring) {
+    LocalUmbrellas joined = l;
+    joined.rings[joined.count++] = ring;
+    return !HasOpenBoundary(joined);
+  }
+
   // Whether `ring`, built on the plane of a neighbour's partial fan, may join p's umbrellas `l`:
   // together they leave no open boundary, and none of its vertices beyond l is a lender. A lender
   // lies inside a smooth sheet, never on a narrow face, so a fan down to it is a wall between two
@@ -785,9 +792,7 @@ class Builder {
   // sheets at n = 4000 their rims' missed samples went 7.0 -> 9.7 % without this test, 7.9 % with).
   // A partial fan as the only umbrella never closes p, so this rule adds none to a bare point.
   bool ClosesOnPartialPlane(const LocalUmbrellas& l, const Onering& ring) const {
-    LocalUmbrellas joined = l;
-    joined.rings[joined.count++] = ring;
-    if (HasOpenBoundary(joined)) return false;
+    if (!Closes(l, ring)) return false;
     for (int j = 0; j < ring.size; ++j)
       if (lender_[ring.ids[j]] && !Holds(l, ring.ids[j])) return false;
     return true;
@@ -1046,11 +1051,7 @@ class Builder {
       // of its 139 true boundary points lost).
       if (ring.empty() && pick >= 0 && r_tg_[nbrs[pick]] > r_tg) {
         ring = BuildOnering(points_, p, cands, kept, normal, r_tg_[nbrs[pick]], o_);
-        if (!ring.empty()) {
-          LocalUmbrellas joined = out;
-          joined.rings[joined.count++] = ring;
-          if (HasOpenBoundary(joined)) ring = Onering();
-        }
+        if (!ring.empty() && !Closes(out, ring)) ring = Onering();
       }
       if (ring.empty()) continue;
       if (FoldsBack(p, out, ring)) continue;

@@ -125,8 +125,8 @@ TEST(UmbrellaTest, GridCubeEdgesGetTwoUmbrellasCornersThreeAllOriented) {
 }
 
 TEST(UmbrellaTest, SameResultForAnyThreadCount) {
-  // A random sphere, and a creased solid where held fans are added (held_faces.h: the points with
-  // a complete first umbrella and more).
+  // A random sphere, and a creased solid where held fans are added (held_faces.h; counted below
+  // at the points with a complete first umbrella and more).
   std::mt19937 rng(1);
   std::normal_distribution<double> g;
   Points sphere;
