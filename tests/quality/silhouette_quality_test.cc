@@ -27,6 +27,7 @@
 #include "ptsil/arcs.h"
 #include "ptsil/baselines.h"
 #include "ptsil/features.h"
+#include "ptsil/jet_smoothing.h"
 #include "ptsil/knn.h"
 #include "ptsil/naive_umbrella.h"
 #include "ptsil/sgs.h"
@@ -42,21 +43,26 @@ namespace {
 constexpr std::size_t kSamples = 5000;
 
 // One way of sampling the shapes (as in umbrella_quality_test.cc): a sampling and the noise added
-// after it, in spacings along the normals.
+// after it, in spacings along the normals; with `smoothed`, every method is given the cloud after
+// JetSmooth (jet_smoothing.h, default options) instead, the truth staying that of the samples.
 struct SamplingCase {
   const char* name;
   Sampling sampling;
   double noise;
+  bool smoothed = false;
 };
 const SamplingCase kBlue{"blue noise", Sampling::kBlueNoise, 0};
 const SamplingCase kGradient{"4x density gradient", Sampling::kDensityGradient, 0};
 const SamplingCase kUniform{"uniform random", Sampling::kUniform, 0};
 const SamplingCase kAniso{"anisotropic rows", Sampling::kAnisotropic, 0};
 const SamplingCase kNoisy{"blue noise + noise 0.1 x spacing", Sampling::kBlueNoise, 0.1};
+const SamplingCase kNoisySmoothed{"blue noise + noise 0.1 x spacing, jet-smoothed",
+                                  Sampling::kBlueNoise, 0.1, true};
 
 struct Prepared {
   SyntheticCloud cloud;
-  KnnGraph knn;
+  KnnGraph knn;   // of the samples: the truth's Voronoi cells
+  Points points;  // the positions the methods see: the samples, or JetSmooth's output
   Umbrellas real, naive;
   std::vector<Eigen::Vector3f> pca_normals;
   std::vector<std::vector<Eigen::Vector3d>> patch_normals;  // per point, per patch bit (or zero)
@@ -80,11 +86,15 @@ const Prepared& Prepare(const std::string& name, const SamplingCase& sampling = 
   p.knn = ComputeKnn(p.cloud.points, ko);
   UmbrellaOptions uo;
   uo.threads = 2;
-  p.real = BuildUmbrellas(p.cloud.points, p.knn, uo);
-  p.naive = BuildNaiveUmbrellas(p.cloud.points, p.knn, 16, 2);
+  JetSmoothingOptions jo;
+  jo.threads = 2;
+  p.points = sampling.smoothed ? JetSmooth(p.cloud.points, uo, jo) : p.cloud.points;
+  const KnnGraph knn = sampling.smoothed ? ComputeKnn(p.points, ko) : p.knn;
+  p.real = BuildUmbrellas(p.points, knn, uo);
+  p.naive = BuildNaiveUmbrellas(p.points, knn, 16, 2);
   PcaOptions po;
   po.threads = 2;
-  p.pca_normals = ComputePca(p.cloud.points, p.knn, po).normals;
+  p.pca_normals = ComputePca(p.points, knn, po).normals;
   const std::size_t n = p.cloud.points.size();
   p.patch_normals.assign(n, std::vector<Eigen::Vector3d>(32, Eigen::Vector3d::Zero()));
   for (std::size_t i = 0; i < n; ++i) {
@@ -187,9 +197,9 @@ Row Evaluate(const std::string& name, const SamplingCase& sampling) {
   Counts real, naive;
   for (std::size_t i = 0; i < eyes.size(); ++i) {
     real.Add(truth[i],
-             BruteForceSilhouette(s.cloud.points, s.real, eyes[i], BoundaryMode::kAlwaysOn, 2));
+             BruteForceSilhouette(s.points, s.real, eyes[i], BoundaryMode::kAlwaysOn, 2));
     naive.Add(truth[i],
-              BruteForceSilhouette(s.cloud.points, s.naive, eyes[i], BoundaryMode::kAlwaysOn, 2));
+              BruteForceSilhouette(s.points, s.naive, eyes[i], BoundaryMode::kAlwaysOn, 2));
   }
   Row row{real.F1(), naive.F1(), 0, 0, ""};
   // The baseline at its best: threshold searched over t, on umbrella and on PCA normals.
@@ -200,7 +210,7 @@ Row Evaluate(const std::string& name, const SamplingCase& sampling) {
       const double t = 0.005 * k;
       Counts c;
       for (std::size_t i = 0; i < eyes.size(); ++i) {
-        c.Add(truth[i], ThresholdSilhouette(s.cloud.points, *normals, eyes[i], t));
+        c.Add(truth[i], ThresholdSilhouette(s.points, *normals, eyes[i], t));
       }
       if (c.F1() > row.thr_best) row = {row.sgs_real, row.sgs_naive, c.F1(), t, label};
     }
@@ -252,6 +262,11 @@ TEST(SilhouetteQuality, SgsBeatsThresholdingAndNaiveUmbrellasOnAnisotropicRows) 
   CompareMethods(kAniso);
 }
 TEST(SilhouetteTargets, SgsBeatsThresholdingAndNaiveUmbrellasUnderNoise) { CompareMethods(kNoisy); }
+// The same noisy clouds denoised first, as the paper's were (WLOP, §6), every method on the
+// smoothed positions: the opt-in remedy for scans (jet_smoothing.h).
+TEST(SilhouetteQuality, SgsBeatsThresholdingAndNaiveUmbrellasUnderNoiseAfterJetSmoothing) {
+  CompareMethods(kNoisySmoothed);
+}
 
 TEST(SilhouetteQuality, SphereSilhouetteIsTheCellsTheCircleCrosses) {
   // Truth by sampling the silhouette circle densely and taking each sample's nearest cloud point:

@@ -1,0 +1,135 @@
+#include "ptsil/jet_smoothing.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include <Eigen/Geometry>
+#include <Eigen/QR>
+
+#include "ptsil/error.h"
+#include "ptsil/knn.h"
+#include "ptsil/osculating_jet.h"
+#include "ptsil/parallel.h"
+
+namespace ptsil {
+namespace {
+
+// Three rings of a mesh-like fan hold about 37 points; more add nothing to a six-term fit.
+constexpr int kMaxFitPoints = 96;
+
+using FitMatrix = Eigen::Matrix<double, Eigen::Dynamic, 6, 0, kMaxFitPoints, 6>;
+using FitVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxFitPoints, 1>;
+
+// The offset along `z` that puts p on the quadric jet fitted to p and `s` (count ids) in a frame
+// with z axis `z`, or 0 when the fit is not determined. A move beyond half the neighbourhood's
+// mean distance is no noise but a fit gone wrong (a lopsided or folded neighbourhood): p stays.
+double JetOffset(const Points& points, PointId p, const PointId* s, int count,
+                 const Eigen::Vector3d& z) {
+  const Eigen::Vector3d x =
+      (std::abs(z.x()) < 0.9 ? Eigen::Vector3d::UnitX() : Eigen::Vector3d::UnitY())
+          .cross(z)
+          .normalized();
+  const Eigen::Vector3d y = z.cross(x);
+  const Eigen::Vector3d& P = points[p];
+  double scale = 0, mean = 0;
+  for (int i = 0; i < count; ++i) {
+    const double d = (points[s[i]] - P).norm();
+    scale = std::max(scale, d);
+    mean += d;
+  }
+  if (!(scale > 0)) return 0;
+  mean /= count;
+  // Coordinates scaled to [−1, 1], so that the fit is equally conditioned at any size.
+  FitMatrix a(count + 1, 6);
+  FitVector w(count + 1);
+  a.row(0) << 0, 0, 0, 0, 0, 1;
+  w(0) = 0;
+  for (int i = 0; i < count; ++i) {
+    const Eigen::Vector3d d = (points[s[i]] - P) / scale;
+    const double u = d.dot(x), v = d.dot(y);
+    a.row(i + 1) << u * u, u * v, v * v, u, v, 1;
+    w(i + 1) = d.dot(z);
+  }
+  const Eigen::ColPivHouseholderQR<FitMatrix> qr(a);
+  if (qr.rank() < 6) return 0;
+  const double f = qr.solve(w)(5) * scale;
+  if (!std::isfinite(f) || std::abs(f) > 0.5 * mean) return 0;
+  return f;
+}
+
+// One projection round on the umbrellas of `points` (see JetSmooth).
+Points Project(const Points& points, const Umbrellas& u, double omega, int rings, int threads) {
+  const std::size_t n = points.size();
+  Points out = points;
+  const double cos_omega = std::cos(omega);
+  ParallelFor(n, threads, 2048, [&](std::size_t begin, std::size_t end) {
+    PointId seen[kMaxFitPoints + 1];
+    PointId fit[kMaxFitPoints];
+    for (std::size_t i = begin; i < end; ++i) {
+      const PointId p = static_cast<PointId>(i);
+      if (u.umbrella_count[p] != 1 || u.normals[p].isZero()) continue;
+      const Eigen::Vector3f zf = u.normals[p];
+      // Breadth first through the rings of one-umbrella points; `seen` holds p and the points
+      // reached so far, in the order reached.
+      int num_seen = 0;
+      seen[num_seen++] = p;
+      int ring_begin = 0;
+      for (int r = 0; r < rings && num_seen < kMaxFitPoints + 1; ++r) {
+        const int ring_end = num_seen;
+        for (int k = ring_begin; k < ring_end && num_seen < kMaxFitPoints + 1; ++k) {
+          const PointId q = seen[k];
+          if (u.umbrella_count[q] != 1) continue;
+          const std::size_t uq = u.first_umbrella[q];
+          for (std::uint32_t j = u.ring_begin[uq];
+               j < u.ring_begin[uq + 1] && num_seen < kMaxFitPoints + 1; ++j) {
+            const PointId v = u.ring[j];
+            if (std::find(seen, seen + num_seen, v) == seen + num_seen) seen[num_seen++] = v;
+          }
+        }
+        ring_begin = ring_end;
+      }
+      int count = 0;
+      for (int k = 1; k < num_seen; ++k) {
+        const PointId v = seen[k];
+        if (u.umbrella_count[v] != 1 || std::abs(u.normals[v].dot(zf)) < cos_omega) continue;
+        fit[count++] = v;
+      }
+      if (count < kJetMinNeighbours) continue;
+      const Eigen::Vector3d z = zf.cast<double>().normalized();
+      out[p] = points[p] + JetOffset(points, p, fit, count, z) * z;
+    }
+  });
+  return out;
+}
+
+}  // namespace
+
+void ValidateJetSmoothing(const JetSmoothingOptions& o) {
+  auto fail = [](const std::string& what) { throw Error(ErrorCode::kInvalidArgument, what); };
+  if (o.iterations < 0 || o.iterations > 16)
+    fail("jet smoothing iterations must be in [0, 16], got " + std::to_string(o.iterations));
+  if (o.rings < 1 || o.rings > 4)
+    fail("jet smoothing rings must be in [1, 4], got " + std::to_string(o.rings));
+  if (o.threads < 0) fail("threads must be >= 0");
+}
+
+Points JetSmooth(const Points& points, const UmbrellaOptions& umbrella,
+                 const JetSmoothingOptions& options) {
+  ValidateJetSmoothing(options);
+  UmbrellaOptions uo = umbrella;
+  uo.threads = options.threads;
+  ValidateOptions(uo);
+  Points current = points;
+  for (int it = 0; it < options.iterations; ++it) {
+    KnnOptions ko;
+    ko.k = uo.k;
+    ko.threads = options.threads;
+    const KnnGraph knn = ComputeKnn(current, ko);
+    const Umbrellas u = BuildUmbrellas(current, knn, uo);
+    current = Project(current, u, uo.omega, options.rings, options.threads);
+  }
+  return current;
+}
+
+}  // namespace ptsil
