@@ -5,7 +5,12 @@
 //
 //   ptsil-bench-meshes [--dir DIR] [--meshes a,b,c|path.off] [--cloud A|B|both] [--markdown]
 //                      [--threads N] [--diag] [--k K] [--gamma G] [--phi-deg D]
-//                      [--omega-deg D] [--omega-t-deg D] [--eyes N]
+//                      [--omega-deg D] [--omega-t-deg D] [--eyes N] [--noise S]
+//                      [--jet-smoothing N]
+//
+// --noise S moves every point by a Gaussian of S spacings along the surface normal after the truth
+// is taken (a scan's noise); --jet-smoothing N denoises with N rounds of JetSmooth before every
+// method (jet_smoothing.h).
 //
 // DIR defaults to $PTSIL_MESH_DIR, else <repo>/build/meshes (deploy/fetch-meshes.sh fills it).
 // Meshes run in parallel on --threads workers (default: all cores), the largest first.
@@ -25,6 +30,7 @@
 #include <vector>
 
 #include "mesh_quality.h"
+#include "ptsil/jet_smoothing.h"
 #include "ptsil/parallel.h"
 #include "support.h"
 
@@ -51,7 +57,8 @@ struct Flags {
                "ptsil-bench-meshes: %s\n"
                "usage: ptsil-bench-meshes [--dir DIR] [--meshes a,b,c|path.off] "
                "[--cloud A|B|both] [--markdown] [--threads N] [--diag] [--k K] [--gamma G] "
-               "[--phi-deg D] [--omega-deg D] [--omega-t-deg D] [--eyes N]\n",
+               "[--phi-deg D] [--omega-deg D] [--omega-t-deg D] [--eyes N] [--noise S] "
+               "[--jet-smoothing N]\n",
                message.c_str());
   std::exit(2);
 }
@@ -125,12 +132,20 @@ Flags ParseFlags(int argc, char** argv) {
       f.options.umbrella.omega_t = ParseNumber(arg, value) * kDeg;
     } else if (arg == "--eyes") {
       f.options.eyes = ParseCount(arg, value);
+    } else if (arg == "--noise") {
+      f.options.noise = ParseNumber(arg, value);
+      if (!(f.options.noise >= 0 && f.options.noise <= 1)) Usage("--noise: expected 0..1 spacings");
+    } else if (arg == "--jet-smoothing") {
+      f.options.jet_smoothing = ParseCount(arg, value);
     } else {
       Usage("unknown flag " + arg);
     }
   }
   try {
     ptsil::ValidateOptions(f.options.umbrella);
+    ptsil::JetSmoothingOptions jo;
+    jo.iterations = f.options.jet_smoothing;
+    ptsil::ValidateJetSmoothing(jo);
   } catch (const std::exception& e) {
     Usage(e.what());
   }

@@ -18,8 +18,9 @@ namespace {
 // Three rings of a mesh-like fan hold about 37 points; more add nothing to a six-term fit.
 constexpr int kMaxFitPoints = 96;
 
-using FitMatrix = Eigen::Matrix<double, Eigen::Dynamic, 6, 0, kMaxFitPoints, 6>;
-using FitVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxFitPoints, 1>;
+// p and up to kMaxFitPoints neighbours.
+using FitMatrix = Eigen::Matrix<double, Eigen::Dynamic, 6, 0, kMaxFitPoints + 1, 6>;
+using FitVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxFitPoints + 1, 1>;
 
 // The offset along `z` that puts p on the quadric jet fitted to p and `s` (count ids) in a frame
 // with z axis `z`, or 0 when the fit is not determined. A move beyond half the neighbourhood's

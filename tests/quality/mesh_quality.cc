@@ -6,10 +6,12 @@
 #include <cstdlib>
 #include <limits>
 #include <numeric>
+#include <random>
 
 #include "ptsil/baselines.h"
 #include "ptsil/features.h"
 #include "ptsil/gabriel.h"
+#include "ptsil/jet_smoothing.h"
 #include "ptsil/knn.h"
 #include "ptsil/naive_umbrella.h"
 #include "ptsil/onering.h"
@@ -249,6 +251,25 @@ std::vector<std::uint8_t> SteadySilhouettes(const std::vector<std::vector<std::u
   return steady;
 }
 
+namespace {
+
+// Moves every point of `cloud` by a Gaussian of `noise` × its spacing along the truth's normal
+// there (see HarnessOptions::noise); points without one stay.
+void AddNoise(const MeshTruth& truth, double noise, CloudTruth* cloud) {
+  // Box-Muller on mt19937_64 (specified bit for bit, unlike std::normal_distribution).
+  std::mt19937_64 rng(7);
+  auto uniform = [&rng] { return static_cast<double>(rng() >> 11) * 0x1.0p-53; };
+  for (std::size_t i = 0; i < cloud->points.size(); ++i) {
+    const Eigen::Vector3d& n = cloud->kind == CloudKind::kVertices
+                                   ? truth.vertex_normals[i]
+                                   : truth.face_normals[cloud->sample_faces[i]];
+    const double r = std::sqrt(-2 * std::log(1 - uniform()));
+    cloud->points[i] += noise * cloud->spacing * r * std::cos(2 * kPi * uniform()) * n;
+  }
+}
+
+}  // namespace
+
 CloudQuality MeasureCloud(const MeshTruth& truth, const CloudTruth& cloud,
                           const std::vector<Eigen::Vector3d>& eyes, const HarnessOptions& options) {
   const auto start = std::chrono::steady_clock::now();
@@ -267,29 +288,40 @@ CloudQuality MeasureCloud(const MeshTruth& truth, const CloudTruth& cloud,
 
   UmbrellaOptions uo = options.umbrella;
   uo.threads = threads;
+  // What the methods see: the cloud, or its noisy and / or smoothed positions (same ids, truth).
+  CloudTruth processed;
+  if (options.noise > 0 || options.jet_smoothing > 0) {
+    processed = cloud;
+    if (options.noise > 0) AddNoise(truth, options.noise, &processed);
+    JetSmoothingOptions jo;
+    jo.iterations = options.jet_smoothing;
+    jo.threads = threads;
+    if (jo.iterations > 0) processed.points = JetSmooth(processed.points, uo, jo);
+  }
+  const CloudTruth& seen = processed.points.empty() ? cloud : processed;
   KnnOptions ko;
   ko.k = uo.k;
   ko.threads = threads;
-  const KnnGraph knn = ComputeKnn(cloud.points, ko);
+  const KnnGraph knn = ComputeKnn(seen.points, ko);
   const auto umbrella_start = std::chrono::steady_clock::now();
-  const Umbrellas umbrellas = BuildUmbrellas(cloud.points, knn, uo);
+  const Umbrellas umbrellas = BuildUmbrellas(seen.points, knn, uo);
   q.umbrella_seconds = Seconds(umbrella_start);
-  const Umbrellas naive = BuildNaiveUmbrellas(cloud.points, knn, uo.k, threads);
+  const Umbrellas naive = BuildNaiveUmbrellas(seen.points, knn, uo.k, threads);
   PcaOptions po;
   po.k = uo.k;
   po.threads = threads;
-  const PcaResult pca = ComputePca(cloud.points, knn, po);
+  const PcaResult pca = ComputePca(seen.points, knn, po);
 
   const std::vector<std::uint8_t> steady = SteadySilhouettes(silhouettes);
   q.steady = static_cast<std::size_t>(std::count(steady.begin(), steady.end(), 1));
-  q.sgs = ScoreSgs(cloud, umbrellas, silhouettes, eyes, threads, &steady, &q.sgs_unsteady);
-  q.naive = ScoreSgs(cloud, naive, silhouettes, eyes, threads, &steady, &q.naive_unsteady);
+  q.sgs = ScoreSgs(seen, umbrellas, silhouettes, eyes, threads, &steady, &q.sgs_unsteady);
+  q.naive = ScoreSgs(seen, naive, silhouettes, eyes, threads, &steady, &q.naive_unsteady);
 
-  q.threshold_t = BestThreshold(cloud, pca.normals, silhouettes, eyes, options.thresholds);
+  q.threshold_t = BestThreshold(seen, pca.normals, silhouettes, eyes, options.thresholds);
   for (std::size_t v = 0; v < eyes.size() && !options.thresholds.empty(); ++v) {
-    q.threshold += CompareSets(
-        cloud.one_ring, silhouettes[v],
-        ThresholdSilhouette(cloud.points, pca.normals, eyes[v], q.threshold_t, threads));
+    q.threshold +=
+        CompareSets(cloud.one_ring, silhouettes[v],
+                    ThresholdSilhouette(seen.points, pca.normals, eyes[v], q.threshold_t, threads));
   }
 
   std::vector<std::uint8_t> detected(q.points);
@@ -298,12 +330,12 @@ CloudQuality MeasureCloud(const MeshTruth& truth, const CloudTruth& cloud,
   if (cloud.kind == CloudKind::kVertices) {
     for (PointId i = 0; i < q.points; ++i)
       q.missed_small_holes += cloud.boundary[i] && !detected[i] && truth.small_hole[i];
-    q.rings_sgs = CompareRings(cloud, knn, umbrellas, uo);
-    q.rings_naive = CompareRings(cloud, knn, naive, uo);
+    q.rings_sgs = CompareRings(seen, knn, umbrellas, uo);
+    q.rings_naive = CompareRings(seen, knn, naive, uo);
   }
   q.normal_sgs = MedianNormalError(cloud, umbrellas.normals);
   q.normal_pca = MedianNormalError(cloud, pca.normals);
-  q.auc_sgs = RocAuc(FeatureWeights(cloud.points, umbrellas, threads), cloud.crease);
+  q.auc_sgs = RocAuc(FeatureWeights(seen.points, umbrellas, threads), cloud.crease);
   q.auc_pca = RocAuc(pca.surface_variation, cloud.crease);
   if (q.true_crease == 0) q.auc_sgs = q.auc_pca = std::numeric_limits<double>::quiet_NaN();
 

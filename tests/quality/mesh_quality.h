@@ -73,6 +73,11 @@ struct HarnessOptions {
   std::vector<double> thresholds = DefaultThresholds();  // PCA thresholding sweep
   int eyes = 16;                                         // random eyes per mesh (RandomEyes)
   int threads = 1;                                       // threads for the core calls
+  // A scanner's noise: Gaussian offsets of this many spacings along the surface normal (cloud B:
+  // the sample's face normal; A: the vertex normal), seeded, added after the truth, which stays
+  // that of the clean cloud. Every method then sees the noisy positions.
+  double noise = 0;
+  int jet_smoothing = 0;  // JetSmooth rounds (jet_smoothing.h) before every method; 0: none
 };
 
 /// Every measurement on one cloud of a mesh.

@@ -18,12 +18,14 @@
 #include <mutex>
 #include <ostream>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
 
 #include "mesh_quality.h"
+#include "ptsil/jet_smoothing.h"
 
 #ifndef PTSIL_DEFAULT_MESH_DIR
 #define PTSIL_DEFAULT_MESH_DIR "build/meshes"
@@ -38,14 +40,18 @@ constexpr double kExtraPercent = 10;       // (a), % of true boundary points
 constexpr double kF1Slack = 0.01;          // (b) per mesh
 constexpr double kMeanF1Gain = 0.05;       // (b) mean
 constexpr double kMeanAuc = 0.9;           // (d) mean
+constexpr double kScanNoise = 0.1;         // RealMeshNoise: × spacing, along the normals
 
 // The measurement of one mesh and cloud, computed once per process; fails the calling test (and
-// returns null) when the mesh is missing or cannot be measured.
-const CloudQuality* Measure(const std::string& mesh, CloudKind kind) {
+// returns null) when the mesh is missing or cannot be measured. `noise` and `jet_smoothing` as in
+// HarnessOptions (the thresholds take neither).
+const CloudQuality* Measure(const std::string& mesh, CloudKind kind, double noise = 0,
+                            int jet_smoothing = 0) {
   static std::mutex mutex;
-  static std::map<std::pair<std::string, CloudKind>, CloudQuality> cache;
+  static std::map<std::tuple<std::string, CloudKind, double, int>, CloudQuality> cache;
   const std::lock_guard<std::mutex> lock(mutex);
-  auto it = cache.find({mesh, kind});
+  const auto key = std::make_tuple(mesh, kind, noise, jet_smoothing);
+  auto it = cache.find(key);
   if (it != cache.end()) return &it->second;
   const std::string path = MeshPath(MeshDir(PTSIL_DEFAULT_MESH_DIR), mesh);
   if (!std::filesystem::is_regular_file(path)) {
@@ -57,8 +63,10 @@ const CloudQuality* Measure(const std::string& mesh, CloudKind kind) {
   try {
     HarnessOptions options;
     options.threads = 2;
+    options.noise = noise;
+    options.jet_smoothing = jet_smoothing;
     MeshQuality q = MeasureMesh(path, {kind}, options);
-    return &cache.emplace(std::make_pair(mesh, kind), q.clouds.at(0)).first->second;
+    return &cache.emplace(key, q.clouds.at(0)).first->second;
   } catch (const std::exception& e) {
     ADD_FAILURE() << path << ": " << e.what();
     return nullptr;
@@ -149,6 +157,32 @@ TEST_P(RealMeshMeans, BeatNaiveAndSeparateFeatures) {
   ASSERT_GT(with_features, 0u);
   EXPECT_GE(auc / static_cast<double>(with_features), kMeanAuc)
       << "(d) mean feature AUC over the " << with_features << " meshes with sharp points";
+}
+
+// Noisy scans (cloud B + 0.1 × spacing of noise): denoised with JetSmooth's defaults, SGS gains
+// on both F1s and beats PCA thresholding at its best t, which it does not on the raw noisy cloud
+// (tolerant F1). Not one of the thresholds: the evidence for the opt-in denoising.
+TEST(RealMeshNoise, JetSmoothingRestoresSgsOnNoisyScans) {
+  const int rounds = JetSmoothingOptions{}.iterations;
+  double raw_exact = 0, raw_tolerant = 0, exact = 0, tolerant = 0, thr_exact = 0, thr_tolerant = 0;
+  std::size_t meshes = 0;
+  for (const std::string& mesh : RealMeshNames()) {
+    const CloudQuality* raw = Measure(mesh, CloudKind::kResampled, kScanNoise);
+    const CloudQuality* smoothed = Measure(mesh, CloudKind::kResampled, kScanNoise, rounds);
+    if (raw == nullptr || smoothed == nullptr) continue;
+    ++meshes;
+    raw_exact += ExactPrf(raw->sgs).f1;
+    raw_tolerant += TolerantPrf(raw->sgs).f1;
+    exact += ExactPrf(smoothed->sgs).f1;
+    tolerant += TolerantPrf(smoothed->sgs).f1;
+    thr_exact += ExactPrf(smoothed->threshold).f1;
+    thr_tolerant += TolerantPrf(smoothed->threshold).f1;
+  }
+  ASSERT_EQ(meshes, RealMeshNames().size());
+  EXPECT_GT(exact, raw_exact) << "mean exact F1, smoothed vs raw";
+  EXPECT_GT(tolerant, raw_tolerant) << "mean tolerant F1, smoothed vs raw";
+  EXPECT_GT(exact, thr_exact) << "mean exact F1, SGS vs PCA thresholding, both smoothed";
+  EXPECT_GT(tolerant, thr_tolerant) << "mean tolerant F1, SGS vs PCA thresholding, both smoothed";
 }
 
 INSTANTIATE_TEST_SUITE_P(Meshes, RealMeshMeans,

@@ -196,8 +196,7 @@ Row Evaluate(const std::string& name, const SamplingCase& sampling) {
   for (const auto& e : eyes) truth.push_back(Truth(s, e));
   Counts real, naive;
   for (std::size_t i = 0; i < eyes.size(); ++i) {
-    real.Add(truth[i],
-             BruteForceSilhouette(s.points, s.real, eyes[i], BoundaryMode::kAlwaysOn, 2));
+    real.Add(truth[i], BruteForceSilhouette(s.points, s.real, eyes[i], BoundaryMode::kAlwaysOn, 2));
     naive.Add(truth[i],
               BruteForceSilhouette(s.points, s.naive, eyes[i], BoundaryMode::kAlwaysOn, 2));
   }
