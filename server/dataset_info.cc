@@ -14,6 +14,7 @@ std::map<std::string, std::vector<double>> Fields(const DatasetStatus& s) {
   const UmbrellaStats& t = s.stats;
   return {
       {"options", {double(o.k), o.omega, o.omega_t, o.phi, o.gamma}},
+      {"jet_smoothing", {double(o.jet_smoothing)}},  // absent from files before it: 0
       {"points", {double(s.points)}},
       {"stats",
        {double(t.points), double(t.umbrellas), double(t.faces), double(t.without_umbrella),
@@ -54,6 +55,7 @@ std::optional<DatasetStatus> DecodeDatasetInfo(const std::string& text) {
     while (fields >> v) read[key].push_back(v);
     if (!fields.eof()) return std::nullopt;
   }
+  if (!read.count("jet_smoothing")) read["jet_smoothing"] = {0};
   const auto expected = Fields(DatasetStatus{});
   for (const auto& [key, values] : expected) {
     if (read[key].size() != values.size()) return std::nullopt;
@@ -66,6 +68,9 @@ std::optional<DatasetStatus> DecodeDatasetInfo(const std::string& text) {
   s.options.omega_t = o[2];
   s.options.phi = o[3];
   s.options.gamma = o[4];
+  const double jet = read["jet_smoothing"][0];
+  if (!(jet >= 0 && jet <= kMaxJetSmoothing)) return std::nullopt;
+  s.options.jet_smoothing = static_cast<int>(jet);
   s.points = n(read["points"][0]);
   const auto& t = read["stats"];
   s.stats = {n(t[0]), n(t[1]), n(t[2]), n(t[3]), n(t[4]), n(t[5]), n(t[6])};

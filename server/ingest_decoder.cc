@@ -52,6 +52,13 @@ UmbrellaOptions OptionsFromProto(const v1::UmbrellaParameters& p) {
     }
     o.gamma = p.gamma();
   }
+  if (p.has_jet_smoothing()) {
+    if (p.jet_smoothing() > static_cast<std::uint32_t>(kMaxJetSmoothing)) {
+      Invalid("field 'parameters.jet_smoothing' is " + std::to_string(p.jet_smoothing()) +
+              ", must be in [0, " + std::to_string(kMaxJetSmoothing) + "]");
+    }
+    o.jet_smoothing = static_cast<int>(p.jet_smoothing());
+  }
   ValidateOptions(o);
   return o;
 }

@@ -20,6 +20,7 @@
 #include "dataset_info.h"
 #include "memory_budget.h"
 #include "ptsil/error.h"
+#include "ptsil/jet_smoothing.h"
 #include "ptsil/knn.h"
 #include "ptsil/snapshot.h"
 #include "ptsil/synthetic.h"
@@ -373,6 +374,7 @@ void Registry::LoadOne(const std::shared_ptr<Dataset>& dataset) {
   const UmbrellaStats stats = ComputeStats(s.umbrellas);
   SilhouetteOptions engine_options;
   engine_options.threads = options_.threads;
+  if (!s.smoothed.empty()) s.points = std::move(s.smoothed);  // what the umbrellas were built on
   auto engine = std::make_shared<const SilhouetteEngine>(std::move(s.points),
                                                          std::move(s.umbrellas), engine_options);
   dataset->SetReady(std::move(engine), stats, s.preprocess_seconds);
@@ -671,11 +673,25 @@ void Registry::Preprocess(const std::shared_ptr<Dataset>& dataset, Points points
         return !dataset->cancelled();
       };
     };
+    // Denoising first where the dataset asks for it (parameters.jet_smoothing): the umbrellas,
+    // the index and the engine's positions are the smoothed points', the store keeps both. Its
+    // rounds peak below the pass after them (no index build), and their one more position array
+    // fits kPreprocessBytesPerPoint's margin.
+    Points smoothed;
+    const double smoothing = options.jet_smoothing > 0 ? 0.6 : 0.0;  // of the progress bar
+    if (options.jet_smoothing > 0) {
+      JetSmoothingOptions jo;
+      jo.iterations = options.jet_smoothing;
+      jo.threads = options_.threads;
+      smoothed = JetSmooth(points, options, jo, stage(0.0, smoothing));
+    }
+    const Points& built_on = smoothed.empty() ? points : smoothed;
+    const double knn_end = smoothing + 0.3 * (0.9 - smoothing) / 0.9;
     KnnOptions knn_options;
     knn_options.k = options.k;
     knn_options.threads = options_.threads;
-    KnnGraph knn = ComputeKnn(points, knn_options, stage(0.0, 0.3));
-    Umbrellas umbrellas = BuildUmbrellas(points, knn, options, stage(0.3, 0.9));
+    KnnGraph knn = ComputeKnn(built_on, knn_options, stage(smoothing, knn_end));
+    Umbrellas umbrellas = BuildUmbrellas(built_on, knn, options, stage(knn_end, 0.9));
     knn = KnnGraph();
     if (dataset->cancelled()) throw Error(ErrorCode::kCancelled, "preprocessing cancelled");
     const UmbrellaStats stats = ComputeStats(umbrellas);
@@ -687,15 +703,18 @@ void Registry::Preprocess(const std::shared_ptr<Dataset>& dataset, Points points
       s.points = std::move(points);
       s.has_umbrellas = true;
       s.umbrellas = std::move(umbrellas);
+      s.smoothed = std::move(smoothed);
       s.preprocess_seconds = umbrella_seconds;
       persist_now(s);
       points = std::move(s.points);
       umbrellas = std::move(s.umbrellas);
+      smoothed = std::move(s.smoothed);
       ReleaseName(dataset->name());  // stored: the store's copy now, before anyone sees READY
     }
     dataset->SetProgress(0.95);
     SilhouetteOptions engine_options;
     engine_options.threads = options_.threads;
+    if (!smoothed.empty()) points = std::move(smoothed);
     auto engine = std::make_shared<const SilhouetteEngine>(std::move(points), std::move(umbrellas),
                                                            engine_options);
     const double seconds = SecondsSince(t0);

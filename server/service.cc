@@ -407,6 +407,7 @@ v1::UmbrellaParameters OptionsToProto(const UmbrellaOptions& o) {
   p.set_omega_t_deg(o.omega_t / kDegree);
   p.set_phi_deg(o.phi / kDegree);
   p.set_gamma(o.gamma);
+  p.set_jet_smoothing(static_cast<std::uint32_t>(o.jet_smoothing));
   return p;
 }
 

@@ -27,9 +27,11 @@ namespace {
 constexpr char kUsage[] = R"(usage: ptsil-client [--server HOST:PORT] COMMAND [options]
 
   ingest FILE [--name NAME] [--k 16] [--omega-deg 30] [--omega-t-deg 10] [--phi-deg 150]
-              [--gamma 2]
+              [--gamma 2] [--jet-smoothing 0]
       Upload a PLY, XYZ or OFF cloud, wait until it is READY, print a summary.
-      NAME defaults to the file name without its extension.
+      NAME defaults to the file name without its extension. --jet-smoothing N denoises a
+      noisy scan with N rounds (0..16; 4 is a good start) before the reconstruction; leave
+      it 0 for mesh vertices and clean clouds.
   list                      List the datasets.
   info NAME                 Show one dataset's state, parameters and statistics.
   delete NAME               Delete a dataset (from memory and disk).
@@ -160,8 +162,9 @@ void PrintDataset(const ptsil::v1::Dataset& d, bool parameters) {
   }
   if (parameters) {
     const auto& p = d.parameters();
-    std::printf("  parameters        k=%u omega=%g° omega_t=%g° phi=%g° gamma=%g\n", p.k(),
-                p.omega_deg(), p.omega_t_deg(), p.phi_deg(), p.gamma());
+    std::printf(
+        "  parameters        k=%u omega=%g° omega_t=%g° phi=%g° gamma=%g jet_smoothing=%u\n", p.k(),
+        p.omega_deg(), p.omega_t_deg(), p.phi_deg(), p.gamma(), p.jet_smoothing());
     const auto &lo = s.bounds_min(), &hi = s.bounds_max();
     std::printf("  bounds            [%g, %g, %g] .. [%g, %g, %g]\n", lo.x(), lo.y(), lo.z(),
                 hi.x(), hi.y(), hi.z());
@@ -181,8 +184,10 @@ std::string DefaultName(const std::string& path) {
 }
 
 int Ingest(ptsil::Client& client, const std::vector<std::string>& argv) {
-  const Args args(argv, {"--name", "--k", "--omega-deg", "--omega-t-deg", "--phi-deg", "--gamma"},
-                  {});
+  const Args args(
+      argv,
+      {"--name", "--k", "--omega-deg", "--omega-t-deg", "--phi-deg", "--gamma", "--jet-smoothing"},
+      {});
   if (args.positional().size() != 1) Usage("ingest needs exactly one FILE");
   const std::string file = args.positional()[0];
   ptsil::v1::UmbrellaParameters p;
@@ -194,6 +199,10 @@ int Ingest(ptsil::Client& client, const std::vector<std::string>& argv) {
   if (auto v = args.number("--omega-t-deg")) p.set_omega_t_deg(*v);
   if (auto v = args.number("--phi-deg")) p.set_phi_deg(*v);
   if (auto v = args.number("--gamma")) p.set_gamma(*v);
+  if (auto v = args.number("--jet-smoothing")) {
+    if (*v != std::floor(*v) || *v < 0) Usage("--jet-smoothing must be a non-negative integer");
+    p.set_jet_smoothing(static_cast<std::uint32_t>(std::min(*v, 1e9)));
+  }
   const std::string name = args.value("--name").value_or(DefaultName(file));
 
   const ptsil::Points points = ptsil::ReadPointCloud(file);  // throws with file and line

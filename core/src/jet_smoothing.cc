@@ -108,26 +108,35 @@ Points Project(const Points& points, const Umbrellas& u, double omega, int rings
 
 void ValidateJetSmoothing(const JetSmoothingOptions& o) {
   auto fail = [](const std::string& what) { throw Error(ErrorCode::kInvalidArgument, what); };
-  if (o.iterations < 0 || o.iterations > 16)
-    fail("jet smoothing iterations must be in [0, 16], got " + std::to_string(o.iterations));
+  if (o.iterations < 0 || o.iterations > kMaxJetSmoothing)
+    fail("jet smoothing iterations must be in [0, " + std::to_string(kMaxJetSmoothing) + "], got " +
+         std::to_string(o.iterations));
   if (o.rings < 1 || o.rings > 4)
     fail("jet smoothing rings must be in [1, 4], got " + std::to_string(o.rings));
   if (o.threads < 0) fail("threads must be >= 0");
 }
 
 Points JetSmooth(const Points& points, const UmbrellaOptions& umbrella,
-                 const JetSmoothingOptions& options) {
+                 const JetSmoothingOptions& options, const ProgressFn& progress) {
   ValidateJetSmoothing(options);
   UmbrellaOptions uo = umbrella;
   uo.threads = options.threads;
   ValidateOptions(uo);
   Points current = points;
-  for (int it = 0; it < options.iterations; ++it) {
+  const int rounds = options.iterations;
+  // Of a round, the kNN takes about a fifth, the umbrellas the rest (the projection is cheap).
+  auto stage = [&](int round, double from, double to) -> ProgressFn {
+    if (!progress) return {};
+    return [&progress, round, from, to, rounds](double f) {
+      return progress((round + from + f * (to - from)) / rounds);
+    };
+  };
+  for (int round = 0; round < rounds; ++round) {
     KnnOptions ko;
     ko.k = uo.k;
     ko.threads = options.threads;
-    const KnnGraph knn = ComputeKnn(current, ko);
-    const Umbrellas u = BuildUmbrellas(current, knn, uo);
+    const KnnGraph knn = ComputeKnn(current, ko, stage(round, 0, 0.2));
+    const Umbrellas u = BuildUmbrellas(current, knn, uo, stage(round, 0.2, 1));
     current = Project(current, u, uo.omega, options.rings, options.threads);
   }
   return current;

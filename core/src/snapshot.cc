@@ -308,6 +308,7 @@ void WriteSnapshot(const std::string& path, const Snapshot& s) {
     w.Value<double>(s.options.omega_t);
     w.Value<double>(s.options.phi);
     w.Value<double>(s.options.gamma);
+    w.Value<std::int32_t>(s.options.jet_smoothing);
     w.Value<double>(s.preprocess_seconds);
     w.Array(s.points);
     w.Value<std::uint8_t>(s.has_umbrellas ? 1 : 0);
@@ -321,6 +322,7 @@ void WriteSnapshot(const std::string& path, const Snapshot& s) {
       w.Array(u.owner);
       w.Array(u.ring);
       w.Array(u.open);
+      w.Array(s.smoothed);
     }
     Header h;
     h.version = kSnapshotVersion;
@@ -391,7 +393,7 @@ Snapshot ReadSnapshot(const std::string& path) {
   std::memcpy(&h.version, hb.data() + 8, 4);
   std::memcpy(&h.payload_size, hb.data() + 16, 8);
   std::memcpy(&h.payload_crc, hb.data() + 24, 4);
-  if (h.version != kSnapshotVersion) {
+  if (h.version != kSnapshotVersion && h.version != 1) {
     throw Error(ErrorCode::kDataLoss, path + ": unsupported snapshot version " +
                                           std::to_string(h.version) + " (this build reads " +
                                           std::to_string(kSnapshotVersion) + ")");
@@ -414,6 +416,7 @@ Snapshot ReadSnapshot(const std::string& path) {
   s.options.omega_t = r.Value<double>("options.omega_t");
   s.options.phi = r.Value<double>("options.phi");
   s.options.gamma = r.Value<double>("options.gamma");
+  if (h.version >= 2) s.options.jet_smoothing = r.Value<std::int32_t>("options.jet_smoothing");
   s.options.threads = 0;
   s.preprocess_seconds = r.Value<double>("preprocess_seconds");
   r.Array(&s.points, "points");
@@ -430,6 +433,7 @@ Snapshot ReadSnapshot(const std::string& path) {
     r.Array(&u.owner, "owner");
     r.Array(&u.ring, "ring");
     r.Array(&u.open, "open");
+    if (h.version >= 2) r.Array(&s.smoothed, "smoothed");
   }
   if (r.left() != 0) {
     throw Error(ErrorCode::kDataLoss,
@@ -445,6 +449,16 @@ Snapshot ReadSnapshot(const std::string& path) {
   }
   if (s.points.size() > std::numeric_limits<PointId>::max()) Inconsistent(path, "too many points");
   if (s.has_umbrellas) CheckUmbrellas(path, s.points.size(), s.umbrellas);
+  if (s.options.jet_smoothing < 0 || s.options.jet_smoothing > kMaxJetSmoothing)
+    Inconsistent(path, "jet_smoothing " + std::to_string(s.options.jet_smoothing));
+  const bool want_smoothed = s.has_umbrellas && s.options.jet_smoothing > 0;
+  if (s.smoothed.size() != (want_smoothed ? s.points.size() : 0))
+    Inconsistent(path, std::to_string(s.smoothed.size()) + " smoothed positions for " +
+                           std::to_string(s.points.size()) + " points");
+  for (std::size_t i = 0; i < s.smoothed.size(); ++i) {
+    if (!s.smoothed[i].allFinite())
+      Inconsistent(path, "smoothed position " + std::to_string(i) + " is not finite");
+  }
   return s;
 }
 

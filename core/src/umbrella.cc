@@ -1984,6 +1984,9 @@ void ValidateOptions(const UmbrellaOptions& o) {
   if (!(o.omega_t >= 0 && o.omega_t < o.omega)) fail("omega_t must be in [0, omega) radians");
   if (!(o.phi > kPi / 2 && o.phi <= kPi)) fail("phi must be in (pi/2, pi] radians");
   if (!(o.gamma >= 1 && std::isfinite(o.gamma))) fail("gamma must be a finite number >= 1");
+  if (o.jet_smoothing < 0 || o.jet_smoothing > kMaxJetSmoothing)
+    fail("jet_smoothing must be in [0, " + std::to_string(kMaxJetSmoothing) + "] rounds, got " +
+         std::to_string(o.jet_smoothing));
   if (o.threads < 0) fail("threads must be >= 0");
 }
 

@@ -3,8 +3,10 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
@@ -82,6 +84,7 @@ void ExpectEqual(const Snapshot& a, const Snapshot& b) {
   EXPECT_EQ(a.options.omega_t, b.options.omega_t);
   EXPECT_EQ(a.options.phi, b.options.phi);
   EXPECT_EQ(a.options.gamma, b.options.gamma);
+  EXPECT_EQ(a.options.jet_smoothing, b.options.jet_smoothing);
   EXPECT_EQ(a.preprocess_seconds, b.preprocess_seconds);
   EXPECT_EQ(a.points, b.points);
   ASSERT_EQ(a.has_umbrellas, b.has_umbrellas);
@@ -94,6 +97,27 @@ void ExpectEqual(const Snapshot& a, const Snapshot& b) {
   EXPECT_EQ(a.umbrellas.owner, b.umbrellas.owner);
   EXPECT_EQ(a.umbrellas.ring, b.umbrellas.ring);
   EXPECT_EQ(a.umbrellas.open, b.umbrellas.open);
+  EXPECT_EQ(a.smoothed, b.smoothed);
+}
+
+// The pyramid as denoised before its umbrellas were built: two rounds, every point moved a little.
+Snapshot MakeSmoothedPyramid() {
+  Snapshot s = MakePyramid();
+  s.options.jet_smoothing = 2;
+  for (const Eigen::Vector3d& p : s.points) s.smoothed.push_back(p + Eigen::Vector3d(0, 0, 0.01));
+  return s;
+}
+
+// Replaces the header of `bytes` by a valid one for `version` and the payload that follows.
+void Reheader(std::vector<char>* bytes, std::uint32_t version) {
+  unsigned char* b = reinterpret_cast<unsigned char*>(bytes->data());
+  std::memcpy(b + 8, &version, 4);
+  const std::uint64_t payload = bytes->size() - 40;
+  std::memcpy(b + 16, &payload, 8);
+  const std::uint32_t payload_crc = Crc32c(b + 40, payload);
+  std::memcpy(b + 24, &payload_crc, 4);
+  const std::uint32_t header_crc = Crc32c(b, 32);
+  std::memcpy(b + 32, &header_crc, 4);
 }
 
 ErrorCode ReadCode(const std::string& path, std::string* message = nullptr) {
@@ -125,6 +149,42 @@ TEST(SnapshotTest, RoundTripWithUmbrellas) {
   WriteSnapshot(path, s);
   ExpectEqual(ReadSnapshot(path), s);
   EXPECT_TRUE(TempFilesBeside(path).empty()) << "the temporary file must be renamed away";
+  std::remove(path.c_str());
+}
+
+TEST(SnapshotTest, RoundTripWithSmoothedPositions) {
+  const std::string path = TempPath("smoothed.snap");
+  const Snapshot s = MakeSmoothedPyramid();
+  WriteSnapshot(path, s);
+  ExpectEqual(ReadSnapshot(path), s);
+  std::remove(path.c_str());
+}
+
+// Files of version 1, before jet smoothing: no jet_smoothing field after gamma and no smoothed
+// positions after the umbrellas. They read as jet_smoothing 0.
+TEST(SnapshotTest, ReadsVersion1Files) {
+  const std::string path = TempPath("version1.snap");
+  const Snapshot s = MakePyramid();
+  WriteSnapshot(path, s);
+  std::vector<char> bytes = ReadBytes(path);
+  // Payload: name length (8), name, k (4), omega, omega_t, phi, gamma (4 × 8), jet_smoothing (4).
+  const std::size_t jet_at = 40 + 8 + s.name.size() + 4 + 4 * 8;
+  std::int32_t jet = -1;
+  std::memcpy(&jet, bytes.data() + jet_at, 4);
+  ASSERT_EQ(jet, 0);
+  bytes.erase(bytes.begin() + jet_at, bytes.begin() + jet_at + 4);
+  // The smoothed positions' element count, 0, ends the payload.
+  ASSERT_EQ(std::count(bytes.end() - 8, bytes.end(), 0), 8);
+  bytes.resize(bytes.size() - 8);
+  Reheader(&bytes, 1);
+  WriteBytes(path, bytes);
+  ExpectEqual(ReadSnapshot(path), s);
+  // And a version this build does not know is refused, naming it.
+  Reheader(&bytes, 3);
+  WriteBytes(path, bytes);
+  std::string message;
+  EXPECT_EQ(ReadCode(path, &message), ErrorCode::kDataLoss);
+  EXPECT_NE(message.find("unsupported snapshot version 3"), std::string::npos) << message;
   std::remove(path.c_str());
 }
 
@@ -289,6 +349,28 @@ TEST(SnapshotTest, InconsistentContentsAreRejectedDespiteAValidChecksum) {
   WriteSnapshot(path, s);
   EXPECT_EQ(ReadCode(path, &message), ErrorCode::kDataLoss);
   EXPECT_NE(message.find("fewer than 2 ring slots"), std::string::npos) << message;
+
+  s = MakeSmoothedPyramid();
+  s.smoothed.pop_back();  // fewer smoothed positions than points
+  WriteSnapshot(path, s);
+  EXPECT_EQ(ReadCode(path, &message), ErrorCode::kDataLoss);
+  EXPECT_NE(message.find("4 smoothed positions for 5 points"), std::string::npos) << message;
+
+  s = MakePyramid();
+  s.smoothed = s.points;  // smoothed positions without jet smoothing
+  WriteSnapshot(path, s);
+  EXPECT_EQ(ReadCode(path), ErrorCode::kDataLoss);
+
+  s = MakeSmoothedPyramid();
+  s.smoothed[1].x() = std::nan("");
+  WriteSnapshot(path, s);
+  EXPECT_EQ(ReadCode(path, &message), ErrorCode::kDataLoss);
+  EXPECT_NE(message.find("smoothed position 1"), std::string::npos) << message;
+
+  s = MakePyramid();
+  s.options.jet_smoothing = 99;
+  WriteSnapshot(path, s);
+  EXPECT_EQ(ReadCode(path), ErrorCode::kDataLoss);
 
   s = MakePyramid();
   s.points[2].y() = std::nan("");

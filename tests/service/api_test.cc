@@ -34,6 +34,7 @@ TEST_F(ApiTest, IngestReachesReadyWithStatistics) {
   EXPECT_EQ(d.progress(), 1.0);
   EXPECT_EQ(d.parameters().k(), 16u);
   EXPECT_DOUBLE_EQ(d.parameters().omega_deg(), 30.0);
+  EXPECT_EQ(d.parameters().jet_smoothing(), 0u);
   const auto list = client().ListDatasets();
   ASSERT_EQ(list.size(), 1u);
   EXPECT_EQ(list[0].name(), "torus");
@@ -173,6 +174,14 @@ TEST_F(ApiTest, BadUploadsAreRejectedAndLeaveNothingBehind) {
   v1::UmbrellaParameters gamma;
   gamma.set_gamma(0.5);
   EXPECT_EQ(CodeOf([&] { client().Ingest("bad", *points_, gamma); }),
+            grpc::StatusCode::INVALID_ARGUMENT);
+  v1::UmbrellaParameters smoothing;
+  smoothing.set_jet_smoothing(17);
+  EXPECT_NE(MessageOf([&] {
+              client().Ingest("bad", *points_, smoothing);
+            }).find("parameters.jet_smoothing"),
+            std::string::npos);
+  EXPECT_EQ(CodeOf([&] { client().Ingest("bad", *points_, smoothing); }),
             grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_EQ(CodeOf([&] { client().Ingest("../escape", *points_); }),
             grpc::StatusCode::INVALID_ARGUMENT);

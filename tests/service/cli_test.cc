@@ -105,7 +105,7 @@ TEST_F(CliTest, IngestListInfoDelete) {
   r = Client("info donut");
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("k=12 omega=28°"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("gamma=2.5"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("gamma=2.5 jet_smoothing=0"), std::string::npos) << r.out;
 
   r = Client("delete donut");
   EXPECT_EQ(r.status, 0) << r.err;
@@ -124,6 +124,20 @@ TEST_F(CliTest, IngestNamesTheDatasetAfterTheFile) {
   const CliRun r = Client("ingest " + File("my-cloud.xyz"));
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_EQ(server_->client->GetDataset("my-cloud").state(), v1::DATASET_STATE_READY);
+}
+
+TEST_F(CliTest, IngestJetSmoothingReachesTheServerAndOutOfRangeIsRefused) {
+  CliRun r = Client("ingest " + TorusPly() + " --name smooth --jet-smoothing 1");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_EQ(server_->client->GetDataset("smooth").parameters().jet_smoothing(), 1u);
+  r = Client("info smooth");
+  ASSERT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.out.find("jet_smoothing=1"), std::string::npos) << r.out;
+  r = Client("ingest " + TorusPly() + " --name rough --jet-smoothing 17");
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("parameters.jet_smoothing"), std::string::npos) << r.err;
+  EXPECT_EQ(Client("ingest " + TorusPly() + " --name rough --jet-smoothing 1.5").status, 2);
+  EXPECT_EQ(Client("ingest " + TorusPly() + " --name rough --jet-smoothing -1").status, 2);
 }
 
 TEST_F(CliTest, BadInputFilesFailWithTheFileNamed) {

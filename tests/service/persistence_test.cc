@@ -6,6 +6,7 @@
 #include <fstream>
 
 #include "ptsil/snapshot.h"
+#include "ptsil/synthetic.h"
 #include "service_test_util.h"
 
 namespace ptsil::testing {
@@ -60,6 +61,57 @@ TEST(PersistenceTest, RestartServesTheSameDatasetsWithoutRecomputing) {
   }
   stream->Close();
   EXPECT_EQ(s.client->Export("torus", false).points, points) << "same ids, same coordinates";
+}
+
+// parameters.jet_smoothing: the server serves the silhouettes, normals and positions of the
+// denoised cloud (JetSmooth in core, the truth built here), stores both clouds, and after a
+// restart serves the same without smoothing or preprocessing again.
+TEST(PersistenceTest, JetSmoothedDatasetServesTheSmoothedCloudAcrossARestart) {
+  TempDir dir("jet");
+  SyntheticOptions so;
+  so.n = 2000;
+  so.seed = 5;
+  so.noise = 0.1;
+  const Points points = MakeTorus(so).points;
+  v1::UmbrellaParameters p;
+  p.set_jet_smoothing(2);
+  const Points smoothed = LocalSmoothed(points, 2);
+  const auto truth = LocalEngine(smoothed);
+  const auto raw = LocalEngine(points);
+  const auto eyes = OrbitEyes(8);
+  auto expect_smoothed = [&](Client& client, const char* when) {
+    std::size_t differ = 0;
+    for (std::size_t i = 0; i < eyes.size(); ++i) {
+      const std::vector<PointId> got = client.GetSilhouette("noisy", eyes[i]);
+      EXPECT_EQ(got, truth->BruteForce(eyes[i])) << when << ", view " << i;
+      differ += got != raw->BruteForce(eyes[i]);
+    }
+    EXPECT_GT(differ, 0u) << when << ": the raw cloud's silhouettes, not the smoothed one's";
+    const ExportedDataset e = client.Export("noisy", false);
+    ASSERT_EQ(e.points.size(), points.size()) << when;
+    double off = 0;
+    for (std::size_t i = 0; i < points.size(); ++i)
+      off = std::max(off, (e.points[i] - smoothed[i]).norm());
+    EXPECT_LT(off, 1e-6) << when << ": exported positions are the smoothed ones";
+  };
+  {
+    std::atomic<int> preprocessed{0};
+    TestServer s(CountingOptions(dir.path(), &preprocessed));
+    const v1::Dataset d = IngestReady(*s.client, "noisy", points, p);
+    EXPECT_EQ(d.parameters().jet_smoothing(), 2u);
+    expect_smoothed(*s.client, "after ingest");
+  }
+  std::atomic<int> preprocessed{0};
+  TestServer s(CountingOptions(dir.path(), &preprocessed));
+  const v1::Dataset back = s.client->Watch("noisy");
+  ASSERT_EQ(back.state(), v1::DATASET_STATE_READY) << back.failure_reason();
+  EXPECT_EQ(preprocessed.load(), 0) << "umbrellas must be loaded, not recomputed";
+  EXPECT_EQ(back.parameters().jet_smoothing(), 2u);
+  expect_smoothed(*s.client, "after the restart");
+  // The stored snapshot keeps the input too.
+  const Snapshot stored = ReadSnapshot(dir.path() + "/noisy.snap");
+  EXPECT_EQ(stored.points, points);
+  EXPECT_EQ(stored.smoothed, smoothed);
 }
 
 TEST(PersistenceTest, CorruptedSnapshotIsFailedAndNeverServed) {

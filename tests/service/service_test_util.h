@@ -19,6 +19,7 @@
 #include <gtest/gtest.h>
 
 #include "ptsil/client.h"
+#include "ptsil/jet_smoothing.h"
 #include "ptsil/knn.h"
 #include "ptsil/silhouette.h"
 #include "ptsil/synthetic.h"
@@ -118,6 +119,16 @@ inline std::shared_ptr<const SilhouetteEngine> LocalEngine(const Points& points,
   const KnnGraph knn = ComputeKnn(points, k);
   Umbrellas u = BuildUmbrellas(points, knn, options);
   return std::make_shared<const SilhouetteEngine>(points, std::move(u));
+}
+
+/// What a server makes of `points` ingested with parameters.jet_smoothing = rounds (default
+/// parameters otherwise): core's JetSmooth of them, on which the umbrellas are built.
+inline Points LocalSmoothed(const Points& points, int rounds) {
+  UmbrellaOptions o;
+  o.jet_smoothing = rounds;
+  JetSmoothingOptions jo;
+  jo.iterations = rounds;
+  return JetSmooth(points, o, jo);
 }
 
 /// Eyes on a tilted orbit of radius `r` around the origin, plus a close one and a far one.

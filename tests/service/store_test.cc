@@ -94,6 +94,23 @@ TEST_F(StoreTest, TheOtherReplicaLoadsTheSnapshotWithoutPreprocessing) {
   stream->Close();
 }
 
+// A jet-smoothed dataset: B lists its parameter from the store's info file and serves the
+// smoothed cloud's silhouettes from the snapshot, smoothing nothing itself.
+TEST_F(StoreTest, TheOtherReplicaServesAJetSmoothedDatasetAsStored) {
+  const Points points = SmallTorus(2000, 5);
+  v1::UmbrellaParameters p;
+  p.set_jet_smoothing(1);
+  const auto truth = LocalEngine(LocalSmoothed(points, 1));
+  IngestReady(a_->client(), "smooth", points, p);
+  const auto listed = b_->client().ListDatasets();
+  ASSERT_EQ(listed.size(), 1u);
+  EXPECT_EQ(listed[0].parameters().jet_smoothing(), 1u);
+  for (const auto& eye : OrbitEyes(6)) {
+    EXPECT_EQ(Silhouette(b_->client(), "smooth", eye), truth->BruteForce(eye));
+  }
+  EXPECT_EQ(b_->preprocessed, 0);
+}
+
 TEST_F(StoreTest, DeletesLeaveATombstoneTheOtherReplicaHonours) {
   const Points first = SmallTorus(1500, 7), second = SmallTorus(1800, 8);
   IngestReady(a_->client(), "shape", first);

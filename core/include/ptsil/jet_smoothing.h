@@ -5,8 +5,9 @@
 // times over. The paper's clouds were all smoothed first (WLOP, §6); the §4 umbrellas of a raw
 // noisy cloud see each sample's offset undamped in their face planes, so the silhouette-generating
 // sets widen and a point is reported far off the contour (at 0.1 × spacing of noise SGS falls
-// below normal thresholding). Off by default: on mesh vertices and clean scans there is no noise,
-// and the fit would move the vertices of a coarse tessellation, whose facets are the truth.
+// below normal thresholding). Off by default (UmbrellaOptions::jet_smoothing, the ingest
+// parameter of the same name): mesh vertices and clean scans have no noise, and the fit would move
+// the vertices of a coarse tessellation, whose facets are the truth.
 
 #include "ptsil/cloud.h"
 #include "ptsil/umbrella.h"
@@ -20,8 +21,8 @@ struct JetSmoothingOptions {
   int threads = 0;     // worker threads, 0 = all cores
 };
 
-/// Throws Error(kInvalidArgument) naming the first out-of-range field (iterations in [0, 16],
-/// rings in [1, 4]).
+/// Throws Error(kInvalidArgument) naming the first out-of-range field (iterations in [0,
+/// kMaxJetSmoothing], rings in [1, 4]).
 void ValidateJetSmoothing(const JetSmoothingOptions& options);
 
 /// The points after `options.iterations` rounds of: k nearest neighbours and the §4 umbrellas
@@ -32,8 +33,9 @@ void ValidateJetSmoothing(const JetSmoothingOptions& options);
 /// normal lies within ω of p's (same sheet, same side of a crease): p moves by f. Points on a sharp
 /// feature (several umbrellas), without umbrella, or with fewer than kJetMinNeighbours such
 /// neighbours stay, so creases, corners and the gap between close sheets are kept. Ids and order
-/// are kept. Deterministic for any thread count.
+/// are kept. Deterministic for any thread count. `progress` sees the fraction of all rounds done;
+/// returning false cancels (Error(kCancelled)).
 Points JetSmooth(const Points& points, const UmbrellaOptions& umbrella,
-                 const JetSmoothingOptions& options = {});
+                 const JetSmoothingOptions& options = {}, const ProgressFn& progress = {});
 
 }  // namespace ptsil

@@ -20,11 +20,14 @@ struct Snapshot {
   Points points;                  // in input order
   bool has_umbrellas = false;     // false: stored right after upload, preprocessing not done
   Umbrellas umbrellas;            // valid when has_umbrellas
+  Points smoothed;                // with umbrellas and options.jet_smoothing > 0: the positions
+                                  // the umbrellas were built on (JetSmooth's), else empty
   double preprocess_seconds = 0;  // wall time the preprocessing took, for statistics
 };
 
-/// Current on-disk format version. Files of other versions are rejected.
-constexpr std::uint32_t kSnapshotVersion = 1;
+/// Current on-disk format version: 2 adds options.jet_smoothing and the smoothed positions.
+/// Version 1 files are read too (as jet_smoothing 0); files of other versions are rejected.
+constexpr std::uint32_t kSnapshotVersion = 2;
 
 /// Writes `snapshot` to `path` atomically: to a temporary file of a fresh name
 /// (SnapshotTempPath with 16 random hex digits) created with O_CREAT|O_EXCL|O_NOFOLLOW, fsync,

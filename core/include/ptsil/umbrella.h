@@ -14,6 +14,9 @@ namespace ptsil {
 
 constexpr double kPi = 3.14159265358979323846;
 
+/// Most rounds of jet smoothing (UmbrellaOptions::jet_smoothing, JetSmoothingOptions).
+constexpr int kMaxJetSmoothing = 16;
+
 /// Parameters of the umbrella construction (paper §4, Figure 5; defaults from §6).
 struct UmbrellaOptions {
   int k = 16;              // |Q_k(p)|: nearest neighbours considered per point
@@ -23,8 +26,11 @@ struct UmbrellaOptions {
                               // ours, measured (README, section "Umbrellas").
   double phi = kPi - kPi / 6;  // φ: a triangle whose angle at p exceeds φ is a concave boundary
                                // (§4.3); the paper uses φ = π − ω
-  double gamma = 2.0;  // γ: triangles with circumradius r_t > γ·r_tG mark a boundary (§4.3)
-  int threads = 0;     // worker threads, 0 = all cores
+  double gamma = 2.0;     // γ: triangles with circumradius r_t > γ·r_tG mark a boundary (§4.3)
+  int jet_smoothing = 0;  // rounds of JetSmooth (jet_smoothing.h) on the positions before the
+                          // reconstruction, for noisy scans (the paper smoothed first, §6); 0:
+                          // none. A pipeline step: BuildUmbrellas itself takes the positions given
+  int threads = 0;        // worker threads, 0 = all cores
 };
 
 /// Throws Error(kInvalidArgument) naming the first out-of-range field.
