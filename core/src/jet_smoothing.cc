@@ -41,20 +41,23 @@ double JetOffset(const Points& points, PointId p, const PointId* s, int count,
   }
   if (!(scale > 0)) return 0;
   mean /= count;
-  // Coordinates scaled to [−1, 1], so that the fit is equally conditioned at any size.
+  // Coordinates scaled to [−1, 1], so that the fit is equally conditioned at any size. Columns:
+  // 1, u, v, u², uv, v².
   FitMatrix a(count + 1, 6);
   FitVector w(count + 1);
-  a.row(0) << 0, 0, 0, 0, 0, 1;
+  a.row(0).setZero();
+  a(0, 0) = 1;
   w(0) = 0;
   for (int i = 0; i < count; ++i) {
     const Eigen::Vector3d d = (points[s[i]] - P) / scale;
     const double u = d.dot(x), v = d.dot(y);
-    a.row(i + 1) << u * u, u * v, v * v, u, v, 1;
+    a(i + 1, 0) = 1, a(i + 1, 1) = u, a(i + 1, 2) = v;
+    a(i + 1, 3) = u * u, a(i + 1, 4) = u * v, a(i + 1, 5) = v * v;
     w(i + 1) = d.dot(z);
   }
   const Eigen::ColPivHouseholderQR<FitMatrix> qr(a);
   if (qr.rank() < 6) return 0;
-  const double f = qr.solve(w)(5) * scale;
+  const double f = qr.solve(w)(0) * scale;
   if (!std::isfinite(f) || std::abs(f) > 0.5 * mean) return 0;
   return f;
 }
@@ -63,7 +66,7 @@ double JetOffset(const Points& points, PointId p, const PointId* s, int count,
 Points Project(const Points& points, const Umbrellas& u, double omega, int rings, int threads) {
   const std::size_t n = points.size();
   Points out = points;
-  const double cos_omega = std::cos(omega);
+  const double cos_omega = std::cos(omega), tan_omega = std::tan(omega);
   ParallelFor(n, threads, 2048, [&](std::size_t begin, std::size_t end) {
     PointId seen[kMaxFitPoints + 1];
     PointId fit[kMaxFitPoints];
@@ -90,15 +93,21 @@ Points Project(const Points& points, const Umbrellas& u, double omega, int rings
         }
         ring_begin = ring_end;
       }
+      // Same sheet: one umbrella whose normal lies within ω of p's, and (the ω filter of §4.1)
+      // seen from p under an elevation of at most ω over p's tangent plane. Close parallel
+      // sheets have the same normals; the elevation tells the other one apart.
+      const Eigen::Vector3d zd = zf.cast<double>().normalized();
       int count = 0;
       for (int k = 1; k < num_seen; ++k) {
         const PointId v = seen[k];
         if (u.umbrella_count[v] != 1 || std::abs(u.normals[v].dot(zf)) < cos_omega) continue;
+        const Eigen::Vector3d d = points[v] - points[p];
+        const double up = std::abs(d.dot(zd));
+        if (up > tan_omega * std::sqrt(std::max(0.0, d.squaredNorm() - up * up))) continue;
         fit[count++] = v;
       }
       if (count < kJetMinNeighbours) continue;
-      const Eigen::Vector3d z = zf.cast<double>().normalized();
-      out[p] = points[p] + JetOffset(points, p, fit, count, z) * z;
+      out[p] = points[p] + JetOffset(points, p, fit, count, zd) * zd;
     }
   });
   return out;

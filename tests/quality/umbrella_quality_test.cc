@@ -14,6 +14,7 @@
 #include <gtest/gtest.h>
 
 #include "ptsil/baselines.h"
+#include "ptsil/jet_smoothing.h"
 #include "ptsil/knn.h"
 #include "ptsil/synthetic.h"
 #include "ptsil/umbrella.h"
@@ -129,7 +130,9 @@ Figures Measure(const SyntheticCloud& c, const Umbrellas& u, const PcaResult& pc
 struct SamplingCase {
   const char* name;
   Sampling sampling;
-  double noise;  // x spacing, along the normals
+  double noise;           // x spacing, along the normals
+  bool smoothed = false;  // umbrellas built on JetSmooth's output (jet_smoothing.h), the truth
+                          // staying the samples'
 };
 
 const SamplingCase kBlue{"blue", Sampling::kBlueNoise, 0};
@@ -137,6 +140,7 @@ const SamplingCase kGradient{"gradient", Sampling::kDensityGradient, 0};
 const SamplingCase kUniform{"uniform", Sampling::kUniform, 0};
 const SamplingCase kAniso{"aniso", Sampling::kAnisotropic, 0};
 const SamplingCase kNoisy{"blue+noise0.1", Sampling::kBlueNoise, 0.1};
+const SamplingCase kNoisySmoothed{"blue+noise0.1+jet", Sampling::kBlueNoise, 0.1, true};
 
 struct Run {
   SamplingCase sampling;
@@ -154,13 +158,16 @@ Figures Evaluate(const std::string& shape, const SamplingCase& sampling, std::si
   KnnOptions ko;
   ko.k = 16;
   ko.threads = kThreads;
-  const KnnGraph knn = ComputeKnn(cloud.points, ko);
   UmbrellaOptions uo;
   uo.threads = kThreads;
-  const Umbrellas umbrellas = BuildUmbrellas(cloud.points, knn, uo);
+  JetSmoothingOptions jo;
+  jo.threads = kThreads;
+  const Points points = sampling.smoothed ? JetSmooth(cloud.points, uo, jo) : cloud.points;
+  const KnnGraph knn = ComputeKnn(points, ko);
+  const Umbrellas umbrellas = BuildUmbrellas(points, knn, uo);
   PcaOptions po;
   po.threads = kThreads;
-  const PcaResult pca = ComputePca(cloud.points, knn, po);
+  const PcaResult pca = ComputePca(points, knn, po);
   return Measure(cloud, umbrellas, pca);
 }
 
@@ -296,6 +303,18 @@ PTSIL_SHAPE_TEST(UmbrellaQuality, CsgSolidNoisy, "csg", kNoisy, ExpectFeatures)
 PTSIL_SHAPE_TEST(UmbrellaQuality, SphereNoisy, "sphere", kNoisy, ExpectClosedSmooth)
 PTSIL_SHAPE_TEST(UmbrellaQuality, TorusNoisy, "torus", kNoisy, ExpectClosedSmooth)
 PTSIL_SHAPE_TEST(UmbrellaQuality, FingersNoisy, "fingers", kNoisy, ExpectSeparated)
+
+// The noisy clouds denoised first (jet_smoothing.h, opt-in): the same thresholds.
+PTSIL_SHAPE_TEST(UmbrellaQuality, CubeNoisySmoothed, "cube", kNoisySmoothed, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaQuality, CsgSolidNoisySmoothed, "csg", kNoisySmoothed, ExpectFeatures)
+PTSIL_SHAPE_TEST(UmbrellaQuality, TwoSheetsNoisySmoothed, "two_sheets", kNoisySmoothed,
+                 ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaQuality, FingersNoisySmoothed, "fingers", kNoisySmoothed, ExpectSeparated)
+PTSIL_SHAPE_TEST(UmbrellaQuality, SphereNoisySmoothed, "sphere", kNoisySmoothed, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, TorusNoisySmoothed, "torus", kNoisySmoothed, ExpectClosedSmooth)
+PTSIL_SHAPE_TEST(UmbrellaQuality, DiskNoisySmoothed, "disk", kNoisySmoothed, ExpectBoundary)
+PTSIL_SHAPE_TEST(UmbrellaQuality, HemisphereNoisySmoothed, "hemisphere", kNoisySmoothed,
+                 ExpectBoundary)
 
 PTSIL_SHAPE_TEST(UmbrellaTargets, CubeUniform, "cube", kUniform, ExpectFeatures)
 PTSIL_SHAPE_TEST(UmbrellaTargets, CsgSolidUniform, "csg", kUniform, ExpectFeatures)

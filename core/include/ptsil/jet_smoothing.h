@@ -30,7 +30,9 @@ void ValidateJetSmoothing(const JetSmoothingOptions& options);
 /// point with exactly one umbrella moves along its normal onto the quadric z = a u² + b uv + c v² +
 /// d u + e v + f fitted by least squares, in a frame whose z axis is its normal, to itself and its
 /// umbrella neighbours up to `rings` rings out, each taken only when it has one umbrella whose
-/// normal lies within ω of p's (same sheet, same side of a crease): p moves by f. Points on a sharp
+/// normal lies within ω of p's (same side of a crease) and p sees it under an elevation of at most
+/// ω over its tangent plane (same sheet: §4.1's filter; close parallel sheets share normals): p
+/// moves by f. Points on a sharp
 /// feature (several umbrellas), without umbrella, or with fewer than kJetMinNeighbours such
 /// neighbours stay, so creases, corners and the gap between close sheets are kept. Ids and order
 /// are kept. Deterministic for any thread count. `progress` sees the fraction of all rounds done;
