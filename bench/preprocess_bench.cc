@@ -3,7 +3,7 @@
 //
 //   ptsil-bench-preprocess [--sizes 100000,1000000] [--threads 1,2] [--shapes torus,cube,sphere]
 //                          [--k 16] [--repeats 1] [--knn-only] [--no-pca] [--markdown]
-//                          [--baseline] [--leaf-sizes 8,16,32] [--engine]
+//                          [--baseline] [--leaf-sizes 8,16,32] [--engine] [--jet-smoothing N]
 //
 // Shapes: torus and cube surface uniform random (ids in random order), sphere a Fibonacci
 // spiral (blue-noise-like, ids along the spiral).
@@ -12,6 +12,10 @@
 // ready/knn = (kNN + umbrellas + engine) / kNN, the preprocessing a dataset takes from its last
 // point to READY, over kNN alone measured in the same run; ready/knn_cpu is the same in process
 // CPU seconds, steadier when other work shares the machine.
+//
+// --jet-smoothing N adds JetSmooth's N rounds (jet_smoothing.h, the ingest parameter for noisy
+// scans) and jet/pre = JetSmooth / (kNN + umbrellas), what the option adds to a dataset's
+// preprocessing relative to the default, measured in the same run.
 //
 // Every time is the best of --repeats runs, in seconds of wall time. --baseline adds a table
 // comparing ComputeKnn with plain nanoflann queried in input order (the k+1 nearest, the point
@@ -37,6 +41,7 @@
 #include "ptsil/baselines.h"
 #include "ptsil/cloud.h"
 #include "ptsil/error.h"
+#include "ptsil/jet_smoothing.h"
 #include "ptsil/knn.h"
 #include "ptsil/parallel.h"
 #include "ptsil/silhouette.h"
@@ -58,6 +63,7 @@ struct Flags {
   bool pca = true;
   bool markdown = false;
   bool baseline = false;
+  int jet_smoothing = 0;
 };
 
 [[noreturn]] void Usage(const std::string& message) {
@@ -65,7 +71,7 @@ struct Flags {
                "ptsil-bench-preprocess: %s\n"
                "usage: ptsil-bench-preprocess [--sizes N,N...] [--threads T,T...] "
                "[--shapes torus,cube] [--k K] [--repeats R] [--knn-only] [--no-pca] "
-               "[--markdown] [--baseline] [--leaf-sizes L,L...]\n",
+               "[--markdown] [--baseline] [--leaf-sizes L,L...] [--engine] [--jet-smoothing N]\n",
                message.c_str());
   std::exit(2);
 }
@@ -131,6 +137,10 @@ Flags ParseFlags(int argc, char** argv) {
       flags.markdown = true;
     } else if (arg == "--baseline") {
       flags.baseline = true;
+    } else if (arg == "--jet-smoothing") {
+      flags.jet_smoothing = static_cast<int>(ParsePositive(arg, value()));
+      if (flags.jet_smoothing > ptsil::kMaxJetSmoothing)
+        Usage("--jet-smoothing: at most " + std::to_string(ptsil::kMaxJetSmoothing) + " rounds");
     } else {
       Usage("unknown flag '" + arg + "'");
     }
@@ -327,6 +337,9 @@ int main(int argc, char** argv) {
   if (flags.engine) {
     for (const char* c : {"engine_s", "ready/knn", "ready/knn_cpu"}) columns.push_back(c);
   }
+  if (flags.jet_smoothing > 0) {
+    for (const char* c : {"jet_s", "jet/pre"}) columns.push_back(c);
+  }
   Table main_table(columns, flags.markdown);
   Table baseline_table({"shape", "n", "threads", "nanoflann_input_order_s", "knn_s", "speedup"},
                        flags.markdown);
@@ -392,6 +405,16 @@ int main(int argc, char** argv) {
                 Fixed((knn_t.cpu_s + umbrellas_t.cpu_s + engine_t.cpu_s) / knn_t.cpu_s, 2));
           } else if (flags.engine) {
             for (int c = 0; c < 3; ++c) main_table.LastRow().push_back("-");
+          }
+          if (flags.jet_smoothing > 0) {
+            ptsil::UmbrellaOptions options;
+            options.k = flags.k;
+            ptsil::JetSmoothingOptions jet;
+            jet.iterations = flags.jet_smoothing;
+            jet.threads = static_cast<int>(threads);
+            const Timing t = Best(flags.repeats, [&] { ptsil::JetSmooth(points, options, jet); });
+            main_table.LastRow().push_back(Fixed(t.wall_s, 3));
+            main_table.LastRow().push_back(umbrellas ? Fixed(t.wall_s / total_s, 2) : "-");
           }
           if (flags.baseline) {
             const Timing plain =

@@ -4,8 +4,8 @@
 #include <cmath>
 #include <string>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Geometry>
-#include <Eigen/QR>
 
 #include "ptsil/error.h"
 #include "ptsil/knn.h"
@@ -17,10 +17,8 @@ namespace {
 
 // Three rings of a mesh-like fan hold about 37 points; more add nothing to a six-term fit.
 constexpr int kMaxFitPoints = 96;
-
-// p and up to kMaxFitPoints neighbours.
-using FitMatrix = Eigen::Matrix<double, Eigen::Dynamic, 6, 0, kMaxFitPoints + 1, 6>;
-using FitVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxFitPoints + 1, 1>;
+constexpr int kSlotBits = 8;  // the membership set of the points reached: 256 slots
+constexpr int kSlots = 1 << kSlotBits;
 
 // The offset along `z` that puts p on the quadric jet fitted to p and `s` (count ids) in a frame
 // with z axis `z`, or 0 when the fit is not determined. A move beyond half the neighbourhood's
@@ -41,23 +39,26 @@ double JetOffset(const Points& points, PointId p, const PointId* s, int count,
   }
   if (!(scale > 0)) return 0;
   mean /= count;
-  // Coordinates scaled to [−1, 1], so that the fit is equally conditioned at any size. Columns:
-  // 1, u, v, u², uv, v².
-  FitMatrix a(count + 1, 6);
-  FitVector w(count + 1);
-  a.row(0).setZero();
-  a(0, 0) = 1;
-  w(0) = 0;
+  // Normal equations of the least-squares fit, in coordinates scaled to [−1, 1] so that they are
+  // equally conditioned at any size. Monomials: 1, u, v, u², uv, v²; p itself is the row (1, 0,
+  // ..., 0) with height 0.
+  Eigen::Matrix<double, 6, 6> m = Eigen::Matrix<double, 6, 6>::Zero();
+  Eigen::Matrix<double, 6, 1> rhs = Eigen::Matrix<double, 6, 1>::Zero();
+  m(0, 0) = 1;
   for (int i = 0; i < count; ++i) {
     const Eigen::Vector3d d = (points[s[i]] - P) / scale;
     const double u = d.dot(x), v = d.dot(y);
-    a(i + 1, 0) = 1, a(i + 1, 1) = u, a(i + 1, 2) = v;
-    a(i + 1, 3) = u * u, a(i + 1, 4) = u * v, a(i + 1, 5) = v * v;
-    w(i + 1) = d.dot(z);
+    Eigen::Matrix<double, 6, 1> row;
+    row << 1, u, v, u * u, u * v, v * v;
+    m.selfadjointView<Eigen::Lower>().rankUpdate(row);
+    rhs += d.dot(z) * row;
   }
-  const Eigen::ColPivHouseholderQR<FitMatrix> qr(a);
-  if (qr.rank() < 6) return 0;
-  const double f = qr.solve(w)(0) * scale;
+  const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> ldlt(m.selfadjointView<Eigen::Lower>());
+  // Undetermined (the neighbours on a line, or too few directions): the pivots span over 10¹²,
+  // JetNormals' bound on the squared Cholesky diagonal.
+  const Eigen::Matrix<double, 6, 1> pivots = ldlt.vectorD().cwiseAbs();
+  if (ldlt.info() != Eigen::Success || !(pivots.minCoeff() > 1e-12 * pivots.maxCoeff())) return 0;
+  const double f = ldlt.solve(rhs)(0) * scale;
   if (!std::isfinite(f) || std::abs(f) > 0.5 * mean) return 0;
   return f;
 }
@@ -70,6 +71,10 @@ Points Project(const Points& points, const Umbrellas& u, double omega, int rings
   ParallelFor(n, threads, 2048, [&](std::size_t begin, std::size_t end) {
     PointId seen[kMaxFitPoints + 1];
     PointId fit[kMaxFitPoints];
+    // Membership of `seen`: open addressing at a load of at most (kMaxFitPoints + 1) / kSlots;
+    // a slot is p's while slot_owner says so, so nothing is cleared between points.
+    PointId slot_id[kSlots], slot_owner[kSlots];
+    std::fill(slot_owner, slot_owner + kSlots, static_cast<PointId>(begin == 0 ? n : 0));
     for (std::size_t i = begin; i < end; ++i) {
       const PointId p = static_cast<PointId>(i);
       if (u.umbrella_count[p] != 1 || u.normals[p].isZero()) continue;
@@ -77,7 +82,17 @@ Points Project(const Points& points, const Umbrellas& u, double omega, int rings
       // Breadth first through the rings of one-umbrella points; `seen` holds p and the points
       // reached so far, in the order reached.
       int num_seen = 0;
-      seen[num_seen++] = p;
+      auto insert = [&](PointId v) {
+        std::uint32_t h = (v * 2654435761u) >> (32 - kSlotBits);
+        while (slot_owner[h] == p) {
+          if (slot_id[h] == v) return;
+          h = (h + 1) & (kSlots - 1);
+        }
+        slot_owner[h] = p;
+        slot_id[h] = v;
+        seen[num_seen++] = v;
+      };
+      insert(p);
       int ring_begin = 0;
       for (int r = 0; r < rings && num_seen < kMaxFitPoints + 1; ++r) {
         const int ring_end = num_seen;
@@ -87,8 +102,7 @@ Points Project(const Points& points, const Umbrellas& u, double omega, int rings
           const std::size_t uq = u.first_umbrella[q];
           for (std::uint32_t j = u.ring_begin[uq];
                j < u.ring_begin[uq + 1] && num_seen < kMaxFitPoints + 1; ++j) {
-            const PointId v = u.ring[j];
-            if (std::find(seen, seen + num_seen, v) == seen + num_seen) seen[num_seen++] = v;
+            insert(u.ring[j]);
           }
         }
         ring_begin = ring_end;
