@@ -7,6 +7,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 
+#include "neighbour_set.h"
 #include "ptsil/error.h"
 #include "ptsil/knn.h"
 #include "ptsil/osculating_jet.h"
@@ -17,8 +18,7 @@ namespace {
 
 // Three rings of a mesh-like fan hold about 37 points; more add nothing to a six-term fit.
 constexpr int kMaxFitPoints = 96;
-constexpr int kSlotBits = 8;  // the membership set of the points reached: 256 slots
-constexpr int kSlots = 1 << kSlotBits;
+static_assert(kMaxFitPoints + 1 <= NeighbourSet::kSlots / 2, "the set's load stays at one half");
 
 // The offset along `z` that puts p on the quadric jet fitted to p and `s` (count ids) in a frame
 // with z axis `z`, or 0 when the fit is not determined. A move beyond half the neighbourhood's
@@ -71,10 +71,8 @@ Points Project(const Points& points, const Umbrellas& u, double omega, int rings
   ParallelFor(n, threads, 2048, [&](std::size_t begin, std::size_t end) {
     PointId seen[kMaxFitPoints + 1];
     PointId fit[kMaxFitPoints];
-    // Membership of `seen`: open addressing at a load of at most (kMaxFitPoints + 1) / kSlots;
-    // a slot is p's while slot_owner says so, so nothing is cleared between points.
-    PointId slot_id[kSlots], slot_owner[kSlots];
-    std::fill(slot_owner, slot_owner + kSlots, static_cast<PointId>(begin == 0 ? n : 0));
+    // Membership of `seen` (at most kMaxFitPoints + 1 ids, within the set's load of one half).
+    NeighbourSet members(begin, n);
     for (std::size_t i = begin; i < end; ++i) {
       const PointId p = static_cast<PointId>(i);
       if (u.umbrella_count[p] != 1 || u.normals[p].isZero()) continue;
@@ -83,14 +81,7 @@ Points Project(const Points& points, const Umbrellas& u, double omega, int rings
       // reached so far, in the order reached.
       int num_seen = 0;
       auto insert = [&](PointId v) {
-        std::uint32_t h = (v * 2654435761u) >> (32 - kSlotBits);
-        while (slot_owner[h] == p) {
-          if (slot_id[h] == v) return;
-          h = (h + 1) & (kSlots - 1);
-        }
-        slot_owner[h] = p;
-        slot_id[h] = v;
-        seen[num_seen++] = v;
+        if (members.Insert(p, v)) seen[num_seen++] = v;
       };
       insert(p);
       int ring_begin = 0;

@@ -6,6 +6,7 @@
 
 #include <Eigen/Geometry>
 
+#include "neighbour_set.h"
 #include "ptsil/parallel.h"
 
 namespace ptsil {
@@ -13,10 +14,9 @@ namespace {
 
 // Most two-rings hold about 19 points; beyond this many the fit is determined anyway.
 constexpr int kMaxJetPoints = 64;
-// The set of ids a point's gathering has looked at (some 36 in practice): open addressing at a
-// load of at most one half, so gathering stops after kSeenSlots / 2 ids.
-constexpr int kSeenBits = 8;
-constexpr int kSeenSlots = 1 << kSeenBits;
+// The ids a point's gathering has looked at (some 36 in practice) go into a NeighbourSet, whose
+// load stays at most one half: gathering stops after this many ids.
+constexpr int kMaxSeen = NeighbourSet::kSlots / 2;
 
 // Above this F statistic the cubic jet's residual is smaller than the quadric's by more than noise
 // explains (about the 0.1 % level for the two-ring's sizes), so the cubic is used: on noise-free
@@ -188,9 +188,7 @@ void JetNormals(const Points& points, const Umbrellas& umbrellas,
   const double cos_omega = std::cos(omega);
   ParallelFor(n, threads, 4096, [&](std::size_t begin, std::size_t end) {
     PointId s[kMaxJetPoints];
-    // The set's slots are p's while seen_by says so: no clearing between points.
-    PointId seen[kSeenSlots], seen_by[kSeenSlots];
-    std::fill(seen_by, seen_by + kSeenSlots, static_cast<PointId>(begin == 0 ? n : 0));
+    NeighbourSet seen(begin, n);
     for (std::size_t i = begin; i < end; ++i) {
       const PointId p = static_cast<PointId>(i);
       out[p] = ring_normals[p];
@@ -202,14 +200,8 @@ void JetNormals(const Points& points, const Umbrellas& umbrellas,
       // second ring) costs neither a search nor a second load of its normal.
       int num_seen = 0;
       auto add = [&](PointId q) {
-        if (q == p || count == kMaxJetPoints || num_seen == kSeenSlots / 2) return;
-        std::uint32_t h = (q * 2654435761u) >> (32 - kSeenBits);
-        while (seen_by[h] == p) {
-          if (seen[h] == q) return;
-          h = (h + 1) & (kSeenSlots - 1);
-        }
-        seen_by[h] = p;
-        seen[h] = q;
+        if (q == p || count == kMaxJetPoints || num_seen == kMaxSeen) return;
+        if (!seen.Insert(p, q)) return;
         ++num_seen;
         // (A point without umbrella has a zero normal, which fails this too: cos ω > 0.)
         const Eigen::Vector3f& nq = ring_normals[q];
