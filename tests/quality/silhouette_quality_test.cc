@@ -89,7 +89,9 @@ const Prepared& Prepare(const std::string& name, const SamplingCase& sampling = 
   JetSmoothingOptions jo;
   jo.threads = 2;
   p.points = sampling.smoothed ? JetSmooth(p.cloud.points, uo, jo) : p.cloud.points;
-  const KnnGraph knn = sampling.smoothed ? ComputeKnn(p.points, ko) : p.knn;
+  KnnGraph smoothed_knn;
+  if (sampling.smoothed) smoothed_knn = ComputeKnn(p.points, ko);
+  const KnnGraph& knn = sampling.smoothed ? smoothed_knn : p.knn;
   p.real = BuildUmbrellas(p.points, knn, uo);
   p.naive = BuildNaiveUmbrellas(p.points, knn, 16, 2);
   PcaOptions po;
